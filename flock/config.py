@@ -1,0 +1,245 @@
+"""Typed configuration: the one place where flock's numbers live.
+
+Defaults are the paper's Table 1 (the world) and Table 2 (Double DQN), with the
+details that ``shared/SPEC.md`` pins down. ``params.yaml`` holds the same
+values for the DVC pipeline; :func:`load_config` reads it and
+:func:`apply_overrides` applies ``section.key=value`` strings from the CLI.
+Every dataclass validates itself on construction and raises
+:class:`ConfigError` with a message that names the offending field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Literal
+
+from flock.errors import FlockError
+
+UPDATE_ORDERS = ("sequential", "synchronous")
+
+
+class ConfigError(FlockError, ValueError):
+    """A configuration value is invalid; the message names the field."""
+
+
+def _help(text: str, default: Any) -> Any:
+    return field(default=default, metadata={"help": text})
+
+
+def _require(ok: bool, name: str, message: str) -> None:
+    if not ok:
+        raise ConfigError(f"{name}: {message}")
+
+
+def _check_number(obj: Any, name: str, *, positive: bool = False, nonneg: bool = False) -> None:
+    value = getattr(obj, name)
+    _require(
+        isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value),
+        f"{type(obj).section}.{name}",
+        f"must be a finite number, got {value!r}",
+    )
+    if positive:
+        _require(value > 0, f"{type(obj).section}.{name}", f"must be > 0, got {value!r}")
+    if nonneg:
+        _require(value >= 0, f"{type(obj).section}.{name}", f"must be >= 0, got {value!r}")
+
+
+def _check_int(obj: Any, name: str, minimum: int) -> None:
+    value = getattr(obj, name)
+    _require(
+        isinstance(value, int) and not isinstance(value, bool),
+        f"{type(obj).section}.{name}",
+        f"must be an integer, got {value!r}",
+    )
+    _require(value >= minimum, f"{type(obj).section}.{name}", f"must be >= {minimum}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """The boids world, the agent's observation and the reward (paper Table 1, SPEC 1-3)."""
+
+    section = "env"
+
+    size: float = _help("side of the square world [0, size]^2", 50.0)
+    population: int = _help("members in the world; member 0 is the learning agent", 10)
+    inner_radius: float = _help("separation radius R_i (inclusive)", 3.0)
+    outer_radius: float = _help("perception radius R_o for cohesion and alignment (inclusive)", 10.0)
+    border_distance: float = _help("distance from a wall at which the border push starts", 10.0)
+    alignment_strength: float = _help("weight of the alignment rule", 0.3)
+    cohesion_strength: float = _help("weight of the cohesion rule", 0.005)
+    separation_strength: float = _help("weight of the separation rule (a sum, not a mean)", 0.1)
+    border_strength: float = _help("per-coordinate push away from a wall", 0.5)
+    update: Literal["sequential", "synchronous"] = _help(
+        "member update order: 'sequential' (AgentPy, default) or 'synchronous'", "sequential"
+    )
+    episode_steps: int = _help("steps per episode; episodes end by truncation", 50)
+    w_f: float = _help("weight of the flocking error eps_f in the reward", 1.0)
+    w_g: float = _help("weight of the grouping error eps_g in the reward", 1.0)
+    grouping_offset: float = _help("constant of eps_g = -(offset + distance to centre) when alone", 10.0)
+
+    def __post_init__(self) -> None:
+        for name in (
+            "size",
+            "inner_radius",
+            "outer_radius",
+            "border_distance",
+            "alignment_strength",
+            "cohesion_strength",
+            "separation_strength",
+            "border_strength",
+            "w_f",
+            "w_g",
+            "grouping_offset",
+        ):
+            _check_number(self, name, nonneg=True)
+        _check_number(self, "size", positive=True)
+        _check_number(self, "outer_radius", positive=True)
+        _require(
+            self.inner_radius <= self.outer_radius,
+            "env.inner_radius",
+            f"must not exceed env.outer_radius ({self.inner_radius} > {self.outer_radius})",
+        )
+        _check_int(self, "population", 2)
+        _check_int(self, "episode_steps", 1)
+        _require(
+            self.update in UPDATE_ORDERS,
+            "env.update",
+            f"must be one of {', '.join(UPDATE_ORDERS)}, got {self.update!r}",
+        )
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    """Double DQN hyperparameters (paper Table 2, SPEC 5)."""
+
+    section = "dqn"
+
+    hidden: tuple[int, ...] = _help("hidden widths of the Linear-BatchNorm-LeakyReLU blocks", (64, 32, 16))
+    negative_slope: float = _help("LeakyReLU negative slope", 0.01)
+    gamma: float = _help("discount factor", 0.9)
+    lr: float = _help("Adam learning rate", 1e-3)
+    buffer_size: int = _help("replay buffer capacity (transitions)", 100_000)
+    batch_size: int = _help("minibatch size", 34)
+    target_update: int = _help("environment steps between target-network syncs", 20_000)
+    train_freq: int = _help("environment steps per gradient update", 1)
+    eps_start: float = _help("initial exploration epsilon", 0.9)
+    eps_end: float = _help("final exploration epsilon", 0.01)
+    eps_decay_steps: int = _help("steps of linear epsilon decay", 250_000)
+    total_steps: int = _help("online training steps", 500_000)
+    eval_every: int = _help("environment steps between evaluations", 10_000)
+    eval_episodes: int = _help("evaluation episodes (50 steps each: 20 = 1000 steps)", 20)
+
+    def __post_init__(self) -> None:
+        _require(
+            isinstance(self.hidden, (tuple, list))
+            and len(self.hidden) > 0
+            and all(isinstance(h, int) and h > 0 for h in self.hidden),
+            "dqn.hidden",
+            f"must be a non-empty list of positive integers, got {self.hidden!r}",
+        )
+        object.__setattr__(self, "hidden", tuple(self.hidden))
+        for name in ("negative_slope", "lr", "eps_start", "eps_end"):
+            _check_number(self, name, nonneg=True)
+        _check_number(self, "lr", positive=True)
+        _check_number(self, "gamma")
+        _require(0 <= self.gamma <= 1, "dqn.gamma", f"must lie in [0, 1], got {self.gamma!r}")
+        for name in ("eps_start", "eps_end"):
+            _require(0 <= getattr(self, name) <= 1, f"dqn.{name}", "must lie in [0, 1]")
+        for name in (
+            "buffer_size",
+            "batch_size",
+            "target_update",
+            "train_freq",
+            "eps_decay_steps",
+            "total_steps",
+            "eval_every",
+            "eval_episodes",
+        ):
+            _check_int(self, name, 1)
+
+
+@dataclass(frozen=True)
+class Config:
+    """Everything flock reads: one section per dataclass, as in ``params.yaml``."""
+
+    env: EnvConfig = field(default_factory=EnvConfig)
+    dqn: DQNConfig = field(default_factory=DQNConfig)
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """Plain nested dict (tuples as lists), fit for YAML, JSON and checkpoints."""
+        out: dict[str, dict[str, Any]] = {}
+        for f in fields(self):
+            section = dataclasses.asdict(getattr(self, f.name))
+            out[f.name] = {k: list(v) if isinstance(v, tuple) else v for k, v in section.items()}
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any] | None) -> Config:
+        """Build from a nested dict; unknown sections are ignored, unknown keys are errors."""
+        data = data or {}
+        if not isinstance(data, dict):
+            raise ConfigError("config: expected a mapping of sections")
+        kwargs = {}
+        for f in fields(cls):
+            section_cls = f.default_factory  # type: ignore[misc]
+            kwargs[f.name] = _build_section(section_cls, data.get(f.name) or {})
+        return cls(**kwargs)
+
+
+def _build_section(section_cls: type, values: dict[str, Any]) -> Any:
+    if not isinstance(values, dict):
+        raise ConfigError(f"{section_cls.section}: expected a mapping, got {values!r}")
+    known = {f.name: f for f in fields(section_cls)}
+    unknown = sorted(set(values) - set(known))
+    if unknown:
+        raise ConfigError(f"{section_cls.section}.{unknown[0]}: unknown setting")
+    coerced = {}
+    for key, value in values.items():
+        default = known[key].default
+        # YAML writes 50 for 50.0: accept ints where the default is a float.
+        if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        coerced[key] = value
+    return section_cls(**coerced)
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | None = None) -> Config:
+    """Read ``params.yaml`` (or the defaults when ``path`` is None) and apply ``overrides``."""
+    data: dict[str, Any] = {}
+    if path is not None:
+        import yaml
+
+        p = Path(path)
+        if not p.is_file():
+            raise ConfigError(f"{p}: no such parameters file")
+        try:
+            data = yaml.safe_load(p.read_text()) or {}
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{p}: not valid YAML ({exc.__class__.__name__})") from None
+    cfg = Config.from_dict(data)
+    return apply_overrides(cfg, overrides or [])
+
+
+def apply_overrides(cfg: Config, overrides: list[str]) -> Config:
+    """Apply ``section.key=value`` strings (values parsed as YAML scalars)."""
+    if not overrides:
+        return cfg
+    import yaml
+
+    data = cfg.to_dict()
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        section, dot, name = key.strip().partition(".")
+        if not sep or not dot or not name:
+            raise ConfigError(f"{item}: override must look like section.key=value")
+        if section not in data:
+            raise ConfigError(f"{section}: unknown section (known: {', '.join(data)})")
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            value = raw
+        data[section][name] = value
+    return Config.from_dict(data)

@@ -1,0 +1,288 @@
+"""Gymnasium environments: one agent among Reynolds boids (SPEC sections 1-3).
+
+:class:`FlockEnv` is one world; :class:`FlockVectorEnv` steps E worlds in one
+compiled call. Both are registered as ``flock/Flock-v0`` when :mod:`flock` is
+imported::
+
+    env = gymnasium.make("flock/Flock-v0")
+    venv = gymnasium.make_vec("flock/Flock-v0", num_envs=1024)
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from flock import sim
+from flock.config import EnvConfig
+from flock.dynamics import Backend, Dynamics
+
+
+def observation_space(cfg: EnvConfig) -> spaces.Box:
+    """The 11-value Box of SPEC section 2, with finite bounds."""
+    ro, ri = cfg.outer_radius, cfg.inner_radius
+    low = np.array([0, 0, -1, -1, -1, -1, -ro, -ro, -ri, -ri, 0], dtype=np.float32)
+    high = np.array([cfg.size, cfg.size, 1, 1, 1, 1, ro, ro, ri, ri, cfg.population - 1], dtype=np.float32)
+    return spaces.Box(low, high, dtype=np.float32)
+
+
+def _check_world(name: str, x: Any, shape: tuple[int, ...]) -> np.ndarray:
+    arr = np.asarray(x, dtype=np.float64)
+    if arr.shape != shape:
+        raise ValueError(f"options[{name!r}]: expected shape {shape}, got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"options[{name!r}]: values must be finite")
+    return arr.copy()
+
+
+def _world_from_options(
+    options: dict | None, cfg: EnvConfig, lead: tuple[int, ...]
+) -> tuple[np.ndarray, np.ndarray] | None:
+    if not options or ("positions" not in options and "velocities" not in options):
+        return None
+    if "positions" not in options or "velocities" not in options:
+        raise ValueError("options: give both 'positions' and 'velocities'")
+    shape = (*lead, cfg.population, 2)
+    pos = _check_world("positions", options["positions"], shape)
+    if (pos < 0).any() or (pos > cfg.size).any():
+        raise ValueError(f"options['positions']: must lie in [0, {cfg.size}]")
+    return pos, _check_world("velocities", options["velocities"], shape)
+
+
+class FlockEnv(gym.Env):
+    """One learning agent (member 0) among ``population - 1`` Reynolds boids.
+
+    **World**: the square ``[0, size]^2``; boids follow AgentPy's flocking rule
+    (cohesion, separation, alignment, border) in the ``update`` order of the config.
+
+    **Action space**: ``Discrete(9)``; action ``k = 3*(vx+1) + (vy+1)`` sets the
+    agent's velocity to ``(vx, vy)`` in ``{-1, 0, 1}^2`` (not normalised).
+
+    **Observation space**: ``Box(11,)`` float32 of the agent: position ``p``,
+    velocity ``v``, mean velocity ``a`` of the neighbours within ``R_o``, their
+    centre of mass minus ``p`` (``c``), ``p`` minus the centre of mass of the
+    neighbours within ``R_i`` (``s``), and their count ``n`` (zeros when empty).
+
+    **Reward**: ``w_f * eps_f + w_g * eps_g`` (paper equations 1-3): ``eps_f`` is
+    minus the mean squared difference of (a, s, c) between the next observation and
+    the one the Reynolds velocity would have given; ``eps_g = -(10 + distance to
+    the centre)`` when the agent has no neighbour. ``info`` holds both terms.
+
+    **Starting state**: positions uniform on ``[0, size)^2``, velocities
+    ``normalize(u)``, ``u`` uniform on ``[-0.5, 0.5)^2``; or the world given by
+    ``reset(options={"positions": (N, 2), "velocities": (N, 2)})``.
+
+    **Episode end**: truncation after ``episode_steps`` (50) steps, never termination.
+
+    The current world is ``positions`` and ``velocities`` (float64, ``(N, 2)``).
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        config: EnvConfig | None = None,
+        backend: Backend = "numba",
+        max_episode_steps: int | None = None,
+        **overrides: Any,
+    ) -> None:
+        cfg = config or EnvConfig()
+        if max_episode_steps is not None:
+            overrides["episode_steps"] = max_episode_steps
+        if overrides:
+            cfg = EnvConfig(**{**cfg.__dict__, **overrides})
+        self.config = cfg
+        self.dynamics = Dynamics(cfg, backend)
+        self.observation_space = observation_space(cfg)
+        self.action_space = spaces.Discrete(sim.N_ACTIONS)
+        self.positions = np.zeros((cfg.population, 2))
+        self.velocities = np.zeros((cfg.population, 2))
+        self.steps = 0
+
+    def _obs(self) -> np.ndarray:
+        return sim.observe(self.positions[None], self.velocities[None], self.config)[0].astype(np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        given = _world_from_options(options, self.config, ())
+        if given is None:
+            self.positions, self.velocities = sim.initial_state(self.np_random, self.config)
+        else:
+            self.positions, self.velocities = given
+        self.steps = 0
+        return self._obs(), {}
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
+        if not self.action_space.contains(action):
+            raise ValueError(f"action: must be an integer in [0, {sim.N_ACTIONS}), got {action!r}")
+        tr = self.dynamics.transition(self.positions[None], self.velocities[None], np.array([action]))
+        self.positions, self.velocities = tr.positions[0], tr.velocities[0]
+        self.steps += 1
+        info = {"eps_f": float(tr.eps_f[0]), "eps_g": float(tr.eps_g[0])}
+        truncated = self.steps >= self.config.episode_steps
+        return tr.obs[0].astype(np.float32), float(tr.reward[0]), False, truncated, info
+
+
+class FlockVectorEnv(VectorEnv):
+    """E independent :class:`FlockEnv` worlds stepped together, arrays ``(E, N, 2)``.
+
+    Seeding: ``reset(seed=s)`` seeds world ``e`` with ``s + e`` (a list seeds each
+    world with its own entry), so world ``e`` follows exactly the trajectory of
+    ``FlockEnv().reset(seed=s + e)`` under the same actions, later autoresets included.
+
+    Autoreset: ``NEXT_STEP`` (Gymnasium's default): the step after a world's
+    episode ends resets it and returns its first observation with reward 0, and
+    no transition; mask it out of replay. ``SAME_STEP``: the ending step resets at
+    once and puts the last observation in ``info["final_obs"]``.
+
+    With ``label_expert=True``, ``info`` also carries, for the returned
+    observations, the Reynolds expert's ``expert_action`` (a*) and
+    ``reynolds_velocity``; the step then reuses the nine candidate worlds
+    computed for the label, so labelling costs one expert evaluation a step.
+    ``info`` always carries ``eps_f`` and ``eps_g`` (E,).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int,
+        config: EnvConfig | None = None,
+        backend: Backend = "numba",
+        label_expert: bool = False,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        max_episode_steps: int | None = None,
+        **overrides: Any,
+    ) -> None:
+        if not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs: must be a positive integer, got {num_envs!r}")
+        cfg = config or EnvConfig()
+        if max_episode_steps is not None:
+            overrides["episode_steps"] = max_episode_steps
+        if overrides:
+            cfg = EnvConfig(**{**cfg.__dict__, **overrides})
+        mode = AutoresetMode(autoreset_mode)
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(f"autoreset_mode: NEXT_STEP or SAME_STEP, got {mode}")
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
+        self.config = cfg
+        self.num_envs = num_envs
+        self.dynamics = Dynamics(cfg, backend)
+        self.label_expert = label_expert
+        self.single_observation_space = observation_space(cfg)
+        self.single_action_space = spaces.Discrete(sim.N_ACTIONS)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        n = cfg.population
+        self.positions = np.zeros((num_envs, n, 2))
+        self.velocities = np.zeros((num_envs, n, 2))
+        self.steps = np.zeros(num_envs, dtype=np.int64)
+        self._rngs: list[np.random.Generator] = []
+        self._needs_reset = np.zeros(num_envs, dtype=bool)
+        self._labels: sim.Labels | None = None
+
+    # -- state helpers -------------------------------------------------------
+    def _draw(self, worlds: np.ndarray) -> None:
+        """New random worlds for ``worlds``, each from its own generator.
+
+        Same draws as :func:`flock.sim.initial_state` (4N doubles: positions, then
+        velocities); only the draw is per world, the arithmetic is batched.
+        """
+        n = self.config.population
+        u = np.empty((len(worlds), 2, n, 2))
+        for k, e in enumerate(worlds):  # one generator a world: only at episode starts
+            self._rngs[e].random(out=u[k])
+        self.positions[worlds] = u[:, 0] * self.config.size
+        self.velocities[worlds] = sim.normalize(u[:, 1] - 0.5)
+        self.steps[worlds] = 0
+
+    def _observe(self) -> tuple[np.ndarray, dict]:
+        obs = sim.observe(self.positions, self.velocities, self.config)
+        return obs, self._label_info()
+
+    def _label_info(self) -> dict:
+        if not self.label_expert:
+            return {}
+        self._labels = self.dynamics.label(self.positions, self.velocities)
+        return {
+            "expert_action": self._labels.expert_action,
+            "reynolds_velocity": self._labels.reynolds_velocity,
+        }
+
+    # -- gymnasium API -------------------------------------------------------
+    def reset(
+        self, *, seed: int | list[int] | None = None, options: dict | None = None
+    ) -> tuple[np.ndarray, dict]:
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + e for e in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed: expected {self.num_envs} seeds, got {len(seeds)}")
+        if seed is not None or not self._rngs:
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        given = _world_from_options(options, self.config, (self.num_envs,))
+        if given is None:
+            self._draw(np.arange(self.num_envs))
+        else:
+            self.positions, self.velocities = given
+            self.steps[:] = 0
+        self._needs_reset[:] = False
+        obs, info = self._observe()
+        return obs.astype(np.float32), info
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        actions = np.asarray(actions)
+        if actions.shape != (self.num_envs,) or not np.issubdtype(actions.dtype, np.integer):
+            raise ValueError(
+                f"actions: expected {self.num_envs} integers, got shape {actions.shape} {actions.dtype}"
+            )
+        if ((actions < 0) | (actions >= sim.N_ACTIONS)).any():
+            raise ValueError(f"actions: must lie in [0, {sim.N_ACTIONS})")
+        if self._labels is not None:
+            idx = np.arange(self.num_envs)
+            lab = self._labels
+            self.positions = lab.positions[idx, actions]
+            self.velocities = lab.velocities[idx, actions]
+            obs = lab.obs[idx, actions]
+            reward, eps_f, eps_g = lab.rewards[idx, actions], lab.eps_f[idx, actions], lab.eps_g[idx, actions]
+        else:
+            tr = self.dynamics.transition(self.positions, self.velocities, actions)
+            self.positions, self.velocities, obs = tr.positions, tr.velocities, tr.obs
+            reward, eps_f, eps_g = tr.reward, tr.eps_f, tr.eps_g
+        self.steps += 1
+        truncated = self.steps >= self.config.episode_steps
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        info: dict[str, Any] = {}
+
+        restart = (
+            self._needs_reset if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP else truncated
+        )
+        if restart.any():
+            worlds = np.flatnonzero(restart)
+            if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
+                # These worlds ended last step: this step only resets them.
+                reward = np.where(restart, 0.0, reward)
+                eps_f = np.where(restart, 0.0, eps_f)
+                eps_g = np.where(restart, 0.0, eps_g)
+                truncated = truncated & ~restart
+            else:
+                info["final_obs"] = obs.astype(np.float32).copy()
+                info["_final_obs"] = restart.copy()
+            self._draw(worlds)
+            obs = obs.copy()
+            obs[worlds] = sim.observe(self.positions[worlds], self.velocities[worlds], self.config)
+        if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
+            self._needs_reset = truncated.copy()
+        info.update(self._label_info())
+        info["eps_f"] = eps_f
+        info["eps_g"] = eps_g
+        return obs.astype(np.float32), reward, terminated, truncated, info

@@ -1,0 +1,302 @@
+"""Compiled (numba) versions of :mod:`flock.sim` for the hot paths.
+
+Same maths as the numpy reference, one world at a time inside a loop over
+worlds, so that a step of E worlds is one call. The position-only parts of the
+rule (neighbour lists, cohesion, separation, border) are computed once per
+state and shared by every candidate next world: the action world, the Reynolds
+world and, for the expert, all nine actions. No ``fastmath``: results match the
+reference to rounding. This module imports numba; import it lazily.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from flock.config import EnvConfig
+from flock.sim import ACTIONS, N_ACTIONS, OBS_DIM, TIE_TOL
+
+_ACTIONS = np.ascontiguousarray(ACTIONS)
+
+
+def pack_params(cfg: EnvConfig) -> np.ndarray:
+    """The config as the float64 vector the kernels read."""
+    return np.array(
+        [
+            cfg.size,
+            cfg.inner_radius**2,
+            cfg.outer_radius**2,
+            cfg.border_distance,
+            cfg.alignment_strength,
+            cfg.cohesion_strength,
+            cfg.separation_strength,
+            cfg.border_strength,
+            cfg.w_f,
+            cfg.w_g,
+            cfg.grouping_offset,
+            1.0 if cfg.update == "sequential" else 0.0,
+        ],
+        dtype=np.float64,
+    )
+
+
+@njit(cache=True)
+def _prepare(pos, prm, nbr, cnt, base):
+    """Neighbour lists within R_o and the position-only rule terms of every member.
+
+    Each pair is visited once; neighbour lists still come out in ascending index
+    order, so sums run in the same order as in a plain double loop.
+    """
+    n = pos.shape[0]
+    size, ri2, ro2, bd = prm[0], prm[1], prm[2], prm[3]
+    coh, sep, bs = prm[5], prm[6], prm[7]
+    for i in range(n):
+        cnt[i] = 0
+        base[i, 0] = 0.0  # centre-of-mass sums, then cohesion + separation
+        base[i, 1] = 0.0
+        base[i, 2] = 0.0  # separation sums, then border
+        base[i, 3] = 0.0
+    for i in range(n):
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        for j in range(i + 1, n):
+            xj = pos[j, 0]
+            yj = pos[j, 1]
+            dx = xj - xi
+            dy = yj - yi
+            d2 = dx * dx + dy * dy
+            if d2 <= ro2:
+                nbr[i, cnt[i]] = j
+                cnt[i] += 1
+                nbr[j, cnt[j]] = i
+                cnt[j] += 1
+                base[i, 0] += xj
+                base[i, 1] += yj
+                base[j, 0] += xi
+                base[j, 1] += yi
+                if d2 <= ri2:
+                    base[i, 2] += xi - xj
+                    base[i, 3] += yi - yj
+                    base[j, 2] += xj - xi
+                    base[j, 3] += yj - yi
+    for i in range(n):
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        c = cnt[i]
+        if c > 0:
+            hx = coh * (base[i, 0] / c - xi)
+            hy = coh * (base[i, 1] / c - yi)
+        else:
+            hx = 0.0
+            hy = 0.0
+        base[i, 0] = hx + sep * base[i, 2]
+        base[i, 1] = hy + sep * base[i, 3]
+        base[i, 2] = bs if xi < bd else (-bs if xi > size - bd else 0.0)
+        base[i, 3] = bs if yi < bd else (-bs if yi > size - bd else 0.0)
+
+
+@njit(cache=True)
+def _rule_velocity(i, vel, seen, prm, nbr, cnt, base, out, k):
+    """Boid rule for member i, alignment over ``seen``; writes the unit velocity into out[k]."""
+    al = prm[4]
+    c = cnt[i]
+    ax = 0.0
+    ay = 0.0
+    if c > 0:
+        mx = 0.0
+        my = 0.0
+        for q in range(c):
+            j = nbr[i, q]
+            mx += seen[j, 0]
+            my += seen[j, 1]
+        ax = al * (mx / c - vel[i, 0])
+        ay = al * (my / c - vel[i, 1])
+    vx = vel[i, 0] + (base[i, 0] + ax + base[i, 2])
+    vy = vel[i, 1] + (base[i, 1] + ay + base[i, 3])
+    norm = math.sqrt(vx * vx + vy * vy)
+    if norm > 0.0:
+        vx /= norm
+        vy /= norm
+    out[k, 0] = vx
+    out[k, 1] = vy
+
+
+@njit(cache=True)
+def _advance(pos, vel, prm, nbr, cnt, base, ux, uy, out_pos, out_vel):
+    """The next world when the agent moves with (ux, uy).
+
+    The boid rule is written out here rather than calling :func:`_rule_velocity`:
+    a call per member passing arrays costs more than the arithmetic.
+    """
+    n = pos.shape[0]
+    size = prm[0]
+    al = prm[4]
+    sequential = prm[11] > 0.5
+    out_vel[0, 0] = ux
+    out_vel[0, 1] = uy
+    for i in range(1, n):
+        out_vel[i, 0] = vel[i, 0]
+        out_vel[i, 1] = vel[i, 1]
+    seen = out_vel if sequential else vel
+    for i in range(1, n):
+        c = cnt[i]
+        ax = 0.0
+        ay = 0.0
+        if c > 0:
+            mx = 0.0
+            my = 0.0
+            for q in range(c):
+                j = nbr[i, q]
+                mx += seen[j, 0]
+                my += seen[j, 1]
+            ax = al * (mx / c - vel[i, 0])
+            ay = al * (my / c - vel[i, 1])
+        vx = vel[i, 0] + (base[i, 0] + ax + base[i, 2])
+        vy = vel[i, 1] + (base[i, 1] + ay + base[i, 3])
+        norm = math.sqrt(vx * vx + vy * vy)
+        if norm > 0.0:
+            vx /= norm
+            vy /= norm
+        out_vel[i, 0] = vx
+        out_vel[i, 1] = vy
+    for i in range(n):
+        for d in range(2):
+            x = pos[i, d] + out_vel[i, d]
+            out_pos[i, d] = min(max(x, 0.0), size)
+
+
+@njit(cache=True)
+def _observe(pos, vel, prm, obs):
+    """The agent's 11 observation values (float64) into ``obs``."""
+    n = pos.shape[0]
+    ri2, ro2 = prm[1], prm[2]
+    px = pos[0, 0]
+    py = pos[0, 1]
+    no = 0
+    ni = 0
+    ax = 0.0
+    ay = 0.0
+    cx = 0.0
+    cy = 0.0
+    sx = 0.0
+    sy = 0.0
+    for j in range(1, n):
+        dx = pos[j, 0] - px
+        dy = pos[j, 1] - py
+        d2 = dx * dx + dy * dy
+        if d2 <= ro2:
+            no += 1
+            ax += vel[j, 0]
+            ay += vel[j, 1]
+            cx += pos[j, 0]
+            cy += pos[j, 1]
+        if d2 <= ri2:
+            ni += 1
+            sx += pos[j, 0]
+            sy += pos[j, 1]
+    obs[0] = px
+    obs[1] = py
+    obs[2] = vel[0, 0]
+    obs[3] = vel[0, 1]
+    if no > 0:
+        obs[4] = ax / no
+        obs[5] = ay / no
+        obs[6] = cx / no - px
+        obs[7] = cy / no - py
+    else:
+        obs[4] = 0.0
+        obs[5] = 0.0
+        obs[6] = 0.0
+        obs[7] = 0.0
+    if ni > 0:
+        obs[8] = px - sx / ni
+        obs[9] = py - sy / ni
+    else:
+        obs[8] = 0.0
+        obs[9] = 0.0
+    obs[10] = no
+
+
+@njit(cache=True)
+def _reward(obs, ref, prm, out, k):
+    """Equations 1-3 into out[k, 0:3] = (reward, eps_f, eps_g)."""
+    s = 0.0
+    for t in (4, 5, 8, 9, 6, 7):
+        d = obs[t] - ref[t]
+        s += d * d
+    eps_f = -s / 6.0
+    eps_g = 0.0
+    if obs[10] == 0:
+        half = prm[0] / 2.0
+        dx = obs[0] - half
+        dy = obs[1] - half
+        eps_g = -(prm[10] + math.sqrt(dx * dx + dy * dy))
+    out[k, 0] = prm[8] * eps_f + prm[9] * eps_g
+    out[k, 1] = eps_f
+    out[k, 2] = eps_g
+
+
+@njit(cache=True)
+def transition_kernel(pos, vel, actions, prm, out_pos, out_vel, out_obs, out_rew):
+    """Step E worlds with discrete actions; out_rew (E, 3) = reward, eps_f, eps_g."""
+    e_count, n = pos.shape[0], pos.shape[1]
+    nbr = np.empty((n, n), np.int64)
+    cnt = np.empty(n, np.int64)
+    base = np.empty((n, 4))
+    rv = np.empty((1, 2))
+    ref_pos = np.empty((n, 2))
+    ref_vel = np.empty((n, 2))
+    ref_obs = np.empty(OBS_DIM)
+    for e in range(e_count):
+        p = pos[e]
+        v = vel[e]
+        _prepare(p, prm, nbr, cnt, base)
+        a = actions[e]
+        _advance(p, v, prm, nbr, cnt, base, _ACTIONS[a, 0], _ACTIONS[a, 1], out_pos[e], out_vel[e])
+        _rule_velocity(0, v, v, prm, nbr, cnt, base, rv, 0)
+        _advance(p, v, prm, nbr, cnt, base, rv[0, 0], rv[0, 1], ref_pos, ref_vel)
+        _observe(out_pos[e], out_vel[e], prm, out_obs[e])
+        _observe(ref_pos, ref_vel, prm, ref_obs)
+        _reward(out_obs[e], ref_obs, prm, out_rew, e)
+
+
+@njit(cache=True)
+def label_kernel(pos, vel, prm, cand_pos, cand_vel, cand_obs, cand_rew, rv, astar):
+    """All nine candidate next worlds of E states, their rewards (E, 9, 3), the Reynolds velocity and a*."""
+    e_count, n = pos.shape[0], pos.shape[1]
+    nbr = np.empty((n, n), np.int64)
+    cnt = np.empty(n, np.int64)
+    base = np.empty((n, 4))
+    ref_pos = np.empty((n, 2))
+    ref_vel = np.empty((n, 2))
+    ref_obs = np.empty(OBS_DIM)
+    dist = np.empty(N_ACTIONS)
+    for e in range(e_count):
+        p = pos[e]
+        v = vel[e]
+        _prepare(p, prm, nbr, cnt, base)
+        _rule_velocity(0, v, v, prm, nbr, cnt, base, rv, e)
+        _advance(p, v, prm, nbr, cnt, base, rv[e, 0], rv[e, 1], ref_pos, ref_vel)
+        _observe(ref_pos, ref_vel, prm, ref_obs)
+        best = -np.inf
+        for k in range(N_ACTIONS):
+            _advance(
+                p, v, prm, nbr, cnt, base, _ACTIONS[k, 0], _ACTIONS[k, 1], cand_pos[e, k], cand_vel[e, k]
+            )
+            _observe(cand_pos[e, k], cand_vel[e, k], prm, cand_obs[e, k])
+            _reward(cand_obs[e, k], ref_obs, prm, cand_rew[e], k)
+            best = max(best, cand_rew[e, k, 0])
+        best_dist = np.inf
+        for k in range(N_ACTIONS):
+            dist[k] = np.inf
+            if cand_rew[e, k, 0] >= best - TIE_TOL:
+                dx = _ACTIONS[k, 0] - rv[e, 0]
+                dy = _ACTIONS[k, 1] - rv[e, 1]
+                dist[k] = math.sqrt(dx * dx + dy * dy)
+                best_dist = min(best_dist, dist[k])
+        for k in range(N_ACTIONS):
+            if dist[k] <= best_dist + TIE_TOL:
+                astar[e] = k
+                break

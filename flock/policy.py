@@ -1,0 +1,142 @@
+"""Policies and batched rollouts.
+
+A policy maps a batch of observations ``(E, 11)`` and the env's ``info`` (which
+carries the expert label ``expert_action`` for those observations) to actions
+``(E,)``. :func:`rollout` runs one episode in each of a batch of seeded worlds
+and returns every per-step array that datasets, metrics and recordings need.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from flock import sim
+from flock.config import EnvConfig
+from flock.dynamics import Backend
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """Anything that picks actions for a batch of worlds."""
+
+    name: str
+
+    def __call__(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        """Actions (E,) int64 for observations (E, 11)."""
+        ...
+
+
+class RandomPolicy:
+    """Uniform random actions from its own seeded generator."""
+
+    name = "random"
+
+    def __init__(self, seed: int | None = None) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        return self.rng.integers(0, sim.N_ACTIONS, size=len(obs))
+
+
+class ExpertPolicy:
+    """The Reynolds expert a* (SPEC section 4), read from the env's label."""
+
+    name = "expert"
+
+    def __call__(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        if "expert_action" not in info:
+            raise ValueError("ExpertPolicy needs an env made with label_expert=True")
+        return np.asarray(info["expert_action"], dtype=np.int64)
+
+
+@dataclass
+class Rollout:
+    """One episode in each of E worlds; T = episode steps, index t is the state before step t."""
+
+    seeds: np.ndarray  # (E,)
+    obs: np.ndarray  # (T+1, E, 11) float32
+    actions: np.ndarray  # (T, E) int64, the action taken
+    expert_actions: np.ndarray  # (T, E) int64, a* of obs[t]
+    reynolds_velocity: np.ndarray  # (T, E, 2)
+    rewards: np.ndarray  # (T, E)
+    eps_f: np.ndarray  # (T, E)
+    eps_g: np.ndarray  # (T, E)
+    positions: np.ndarray  # (T+1, E, N, 2)
+    velocities: np.ndarray  # (T+1, E, N, 2)
+
+    @property
+    def num_steps(self) -> int:
+        return self.actions.shape[0]
+
+    @property
+    def num_worlds(self) -> int:
+        return self.actions.shape[1]
+
+    @property
+    def returns(self) -> np.ndarray:
+        """Episodic reward (E,)."""
+        return self.rewards.sum(0)
+
+
+def rollout(
+    policy: Policy,
+    seeds: int | Sequence[int],
+    config: EnvConfig | None = None,
+    *,
+    epsilon: float = 0.0,
+    seed: int | None = None,
+    backend: Backend = "numba",
+) -> Rollout:
+    """Run ``policy`` for one episode in each world; world e starts as ``FlockEnv().reset(seed=seeds[e])``.
+
+    ``seeds`` is a list of per-world seeds, or a count E (seeds 0..E-1).
+    With ``epsilon > 0`` each action is replaced, with that probability, by a
+    uniform random one drawn from a generator seeded with ``seed``.
+    """
+    from flock.env import FlockVectorEnv
+
+    if not 0.0 <= epsilon <= 1.0:
+        raise ValueError(f"epsilon: must lie in [0, 1], got {epsilon}")
+    seed_list = list(range(seeds)) if isinstance(seeds, (int, np.integer)) else [int(s) for s in seeds]
+    if not seed_list:
+        raise ValueError("seeds: need at least one world")
+    cfg = config or EnvConfig()
+    env = FlockVectorEnv(len(seed_list), cfg, backend=backend, label_expert=True)
+    rng = np.random.default_rng(seed)
+    t_max, e, n = cfg.episode_steps, len(seed_list), cfg.population
+    out = Rollout(
+        seeds=np.array(seed_list, dtype=np.int64),
+        obs=np.empty((t_max + 1, e, sim.OBS_DIM), np.float32),
+        actions=np.empty((t_max, e), np.int64),
+        expert_actions=np.empty((t_max, e), np.int64),
+        reynolds_velocity=np.empty((t_max, e, 2)),
+        rewards=np.empty((t_max, e)),
+        eps_f=np.empty((t_max, e)),
+        eps_g=np.empty((t_max, e)),
+        positions=np.empty((t_max + 1, e, n, 2)),
+        velocities=np.empty((t_max + 1, e, n, 2)),
+    )
+    obs, info = env.reset(seed=seed_list)
+    for t in range(t_max):
+        out.obs[t] = obs
+        out.positions[t] = env.positions
+        out.velocities[t] = env.velocities
+        out.expert_actions[t] = info["expert_action"]
+        out.reynolds_velocity[t] = info["reynolds_velocity"]
+        actions = np.asarray(policy(obs, info), dtype=np.int64)
+        if epsilon > 0:
+            explore = rng.random(e) < epsilon
+            actions = np.where(explore, rng.integers(0, sim.N_ACTIONS, size=e), actions)
+        out.actions[t] = actions
+        obs, reward, _, _, info = env.step(actions)
+        out.rewards[t] = reward
+        out.eps_f[t] = info["eps_f"]
+        out.eps_g[t] = info["eps_g"]
+    out.obs[t_max] = obs
+    out.positions[t_max] = env.positions
+    out.velocities[t_max] = env.velocities
+    return out

@@ -1,0 +1,231 @@
+"""The boids world as pure numpy functions: the readable reference.
+
+Every function is batched over worlds: positions and velocities are float64
+arrays ``(E, N, 2)``, member 0 is the learning agent. The rules, the update
+orders, the observation and the reward are those of ``shared/SPEC.md``
+sections 1-4. :mod:`flock.kernels` holds compiled versions of the same maths
+for the hot paths; the tests check both against each other and against AgentPy.
+
+The one loop here is over members in the ``sequential`` order, where each boid's
+alignment sees the velocities already updated in this step; it is the
+reference, not the hot path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from flock.config import EnvConfig
+
+#: Action k = 3*(vx+1) + (vy+1) moves the agent by (vx, vy).
+ACTIONS = np.array([(vx, vy) for vx in (-1, 0, 1) for vy in (-1, 0, 1)], dtype=np.float64)
+N_ACTIONS = len(ACTIONS)
+OBS_DIM = 11
+#: Observation layout: name -> slice into the 11 values.
+OBS_FIELDS = {
+    "p": slice(0, 2),
+    "v": slice(2, 4),
+    "a": slice(4, 6),
+    "c": slice(6, 8),
+    "s": slice(8, 10),
+    "n": slice(10, 11),
+}
+#: Indices of (a_x, a_y, s_x, s_y, c_x, c_y) in the observation, for eps_f.
+FLOCKING_TERMS = np.array([4, 5, 8, 9, 6, 7])
+#: Tolerance within which two rewards (or two distances) count as tied.
+TIE_TOL = 1e-12
+
+
+def normalize(v: np.ndarray) -> np.ndarray:
+    """Unit vectors along the last axis; a zero vector stays zero."""
+    norm = np.sqrt((v * v).sum(-1, keepdims=True))
+    return np.divide(v, norm, out=np.zeros_like(v), where=norm > 0)
+
+
+def initial_state(rng: np.random.Generator, cfg: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
+    """One random world ``(N, 2)``: positions uniform on [0, size)^2, unit velocities.
+
+    Velocities are ``normalize(u)`` with ``u`` uniform on [-0.5, 0.5)^2, as in AgentPy.
+    Positions are drawn first, then velocities, from the same generator.
+    """
+    n = cfg.population
+    positions = rng.random((n, 2)) * cfg.size
+    velocities = normalize(rng.random((n, 2)) - 0.5)
+    return positions, velocities
+
+
+def neighbour_masks(pos: np.ndarray, cfg: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Boolean ``(E, N, N)`` masks: j is an outer / inner neighbour of i (inclusive, j != i)."""
+    diff = pos[:, None, :, :] - pos[:, :, None, :]
+    d2 = (diff * diff).sum(-1)
+    not_self = ~np.eye(pos.shape[1], dtype=bool)
+    outer = (d2 <= cfg.outer_radius**2) & not_self
+    inner = (d2 <= cfg.inner_radius**2) & not_self
+    return outer, inner
+
+
+def _mean_over(mask: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean of ``values`` (E, N, 2) over the members in ``mask`` (E, ..., N); 0 where empty."""
+    count = mask.sum(-1)
+    total = (mask[..., None] * values[:, None] if mask.ndim == 3 else mask[..., None] * values).sum(-2)
+    mean = np.divide(total, count[..., None], out=np.zeros_like(total), where=count[..., None] > 0)
+    return mean, count
+
+
+def rule_terms(pos: np.ndarray, vel: np.ndarray, cfg: EnvConfig) -> dict[str, np.ndarray]:
+    """The position-only parts of the boid rule for every member, from the pre-step state.
+
+    Returns ``outer`` (E, N, N), ``count`` (E, N) and the ``cohesion``,
+    ``separation`` and ``border`` vectors (E, N, 2). Alignment depends on
+    velocities that change during a sequential step, so it is computed in
+    :func:`step_worlds`.
+    """
+    outer, inner = neighbour_masks(pos, cfg)
+    centre, count = _mean_over(outer, pos)
+    cohesion = np.where(count[..., None] > 0, cfg.cohesion_strength * (centre - pos), 0.0)
+    away = (inner[..., None] * (pos[:, :, None, :] - pos[:, None, :, :])).sum(2)
+    separation = cfg.separation_strength * away
+    border = cfg.border_strength * (
+        (pos < cfg.border_distance).astype(np.float64) - (pos > cfg.size - cfg.border_distance)
+    )
+    return {"outer": outer, "count": count, "cohesion": cohesion, "separation": separation, "border": border}
+
+
+def _boid_velocity(
+    vel_i: np.ndarray, terms: dict[str, np.ndarray], i: int, seen: np.ndarray, cfg: EnvConfig
+) -> np.ndarray:
+    """New velocity of member i given the velocities ``seen`` (E, N, 2) by its alignment rule."""
+    mean_v, count = _mean_over(terms["outer"][:, i], seen)
+    alignment = np.where(count[:, None] > 0, cfg.alignment_strength * (mean_v - vel_i), 0.0)
+    return normalize(
+        vel_i + (terms["cohesion"][:, i] + terms["separation"][:, i] + alignment + terms["border"][:, i])
+    )
+
+
+def reynolds_velocity(pos: np.ndarray, vel: np.ndarray, cfg: EnvConfig) -> np.ndarray:
+    """The continuous unit velocity (E, 2) that the boid rule gives the agent from this state."""
+    return _boid_velocity(vel[:, 0], rule_terms(pos, vel, cfg), 0, vel, cfg)
+
+
+def step_worlds(
+    pos: np.ndarray, vel: np.ndarray, agent_vel: np.ndarray, cfg: EnvConfig, terms: dict | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """One step of every world: the agent moves with ``agent_vel`` (E, 2), boids follow the rule.
+
+    ``sequential``: boids update in index order after the agent, each one's alignment
+    seeing the velocities already updated in this step. ``synchronous``: every boid
+    sees the pre-step velocities (the agent's old one included). Positions then move
+    by the new velocities and are clipped to the world.
+    """
+    terms = rule_terms(pos, vel, cfg) if terms is None else terms
+    new_vel = vel.copy()
+    new_vel[:, 0] = agent_vel
+    seen = new_vel if cfg.update == "sequential" else vel
+    for i in range(1, pos.shape[1]):
+        new_vel[:, i] = _boid_velocity(vel[:, i], terms, i, seen, cfg)
+    new_pos = np.clip(pos + new_vel, 0.0, cfg.size)
+    return new_pos, new_vel
+
+
+def observe(pos: np.ndarray, vel: np.ndarray, cfg: EnvConfig) -> np.ndarray:
+    """The agent's observation (E, 11) float64: p, v, a, c, s, n (SPEC section 2)."""
+    p = pos[:, 0]
+    d = pos - p[:, None]
+    d2 = (d * d).sum(-1)
+    others = np.arange(pos.shape[1]) > 0
+    outer = (d2 <= cfg.outer_radius**2) & others
+    inner = (d2 <= cfg.inner_radius**2) & others
+    a, n = _mean_over(outer, vel)
+    c_centre, _ = _mean_over(outer, pos)
+    s_centre, n_inner = _mean_over(inner, pos)
+    c = np.where(n[:, None] > 0, c_centre - p, 0.0)
+    s = np.where(n_inner[:, None] > 0, p - s_centre, 0.0)
+    return np.concatenate([p, vel[:, 0], a, c, s, n[:, None].astype(np.float64)], axis=1)
+
+
+def reward_terms(
+    obs_next: np.ndarray, obs_reynolds: np.ndarray, cfg: EnvConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Equations 1-3: ``(reward, eps_f, eps_g)`` from the two next observations (..., 11)."""
+    diff = obs_next[..., FLOCKING_TERMS] - obs_reynolds[..., FLOCKING_TERMS]
+    eps_f = -(diff * diff).sum(-1) / 6.0
+    to_centre = obs_next[..., 0:2] - cfg.size / 2.0
+    dist = np.sqrt((to_centre * to_centre).sum(-1))
+    eps_g = np.where(obs_next[..., 10] == 0, -(cfg.grouping_offset + dist), 0.0)
+    return cfg.w_f * eps_f + cfg.w_g * eps_g, eps_f, eps_g
+
+
+@dataclass
+class Transition:
+    """The result of stepping a batch of worlds: the action world and its reward."""
+
+    positions: np.ndarray  # (E, N, 2)
+    velocities: np.ndarray  # (E, N, 2)
+    obs: np.ndarray  # (E, 11) float64
+    reward: np.ndarray  # (E,)
+    eps_f: np.ndarray  # (E,)
+    eps_g: np.ndarray  # (E,)
+
+
+def transition(pos: np.ndarray, vel: np.ndarray, actions: np.ndarray, cfg: EnvConfig) -> Transition:
+    """Step with discrete ``actions`` (E,) and score them against the Reynolds world."""
+    terms = rule_terms(pos, vel, cfg)
+    new_pos, new_vel = step_worlds(pos, vel, ACTIONS[np.asarray(actions)], cfg, terms)
+    rv = _boid_velocity(vel[:, 0], terms, 0, vel, cfg)
+    ref_pos, ref_vel = step_worlds(pos, vel, rv, cfg, terms)
+    obs = observe(new_pos, new_vel, cfg)
+    reward, eps_f, eps_g = reward_terms(obs, observe(ref_pos, ref_vel, cfg), cfg)
+    return Transition(new_pos, new_vel, obs, reward, eps_f, eps_g)
+
+
+@dataclass
+class Labels:
+    """The Reynolds expert's view of a batch of states (SPEC section 4)."""
+
+    expert_action: np.ndarray  # (E,) int64, a*
+    reynolds_velocity: np.ndarray  # (E, 2)
+    rewards: np.ndarray  # (E, 9) one-step reward of every action
+    eps_f: np.ndarray  # (E, 9)
+    eps_g: np.ndarray  # (E, 9)
+    positions: np.ndarray  # (E, 9, N, 2) the next world of every action
+    velocities: np.ndarray  # (E, 9, N, 2)
+    obs: np.ndarray  # (E, 9, 11) float64
+
+
+def expert_choice(rewards: np.ndarray, reynolds_vel: np.ndarray) -> np.ndarray:
+    """a* from the 9 one-step rewards: best reward, ties to the action nearest the Reynolds velocity, then lowest index."""
+    best = rewards.max(-1, keepdims=True)
+    tied = rewards >= best - TIE_TOL
+    gap = ACTIONS[None] - reynolds_vel[:, None]
+    dist = np.where(tied, np.sqrt((gap * gap).sum(-1)), np.inf)
+    nearest = dist <= dist.min(-1, keepdims=True) + TIE_TOL
+    return np.argmax(nearest, axis=-1)
+
+
+def label(pos: np.ndarray, vel: np.ndarray, cfg: EnvConfig) -> Labels:
+    """Evaluate all 9 actions from each state and pick a*."""
+    e, n = pos.shape[:2]
+    terms = rule_terms(pos, vel, cfg)
+    rv = _boid_velocity(vel[:, 0], terms, 0, vel, cfg)
+    ref_pos, ref_vel = step_worlds(pos, vel, rv, cfg, terms)
+    obs_ref = observe(ref_pos, ref_vel, cfg)
+
+    def rep(x: np.ndarray) -> np.ndarray:
+        return np.repeat(x, N_ACTIONS, axis=0)
+
+    rep_terms = {k: rep(v) for k, v in terms.items()}
+    cand_pos, cand_vel = step_worlds(rep(pos), rep(vel), np.tile(ACTIONS, (e, 1)), cfg, rep_terms)
+    cand_obs = observe(cand_pos, cand_vel, cfg)
+    rewards, eps_f, eps_g = reward_terms(cand_obs.reshape(e, N_ACTIONS, OBS_DIM), obs_ref[:, None], cfg)
+    return Labels(
+        expert_action=expert_choice(rewards, rv),
+        reynolds_velocity=rv,
+        rewards=rewards,
+        eps_f=eps_f,
+        eps_g=eps_g,
+        positions=cand_pos.reshape(e, N_ACTIONS, n, 2),
+        velocities=cand_vel.reshape(e, N_ACTIONS, n, 2),
+        obs=cand_obs.reshape(e, N_ACTIONS, OBS_DIM),
+    )

@@ -1,0 +1,32 @@
+# flock's parameters: the paper's Tables 1 and 2 (see shared/SPEC.md).
+# Every flock command and DVC stage reads this file; override with --set section.key=value.
+env:
+  size: 50.0
+  population: 10
+  inner_radius: 3.0
+  outer_radius: 10.0
+  border_distance: 10.0
+  alignment_strength: 0.3
+  cohesion_strength: 0.005
+  separation_strength: 0.1
+  border_strength: 0.5
+  update: sequential
+  episode_steps: 50
+  w_f: 1.0
+  w_g: 1.0
+  grouping_offset: 10.0
+dqn:
+  hidden: [64, 32, 16]
+  negative_slope: 0.01
+  gamma: 0.9
+  lr: 0.001
+  buffer_size: 100000
+  batch_size: 34
+  target_update: 20000
+  train_freq: 1
+  eps_start: 0.9
+  eps_end: 0.01
+  eps_decay_steps: 250000
+  total_steps: 500000
+  eval_every: 10000
+  eval_episodes: 20
