@@ -30,3 +30,13 @@ dqn:
   total_steps: 500000
   eval_every: 10000
   eval_episodes: 20
+generate:
+  episodes: 1000
+  seed: 0
+  policy: expert
+  epsilon: 0.0
+  shard_episodes: 250
+  batch_worlds: 1000
+evaluate:
+  episodes: 20
+  seed: 1000000000

@@ -162,11 +162,50 @@ class DQNConfig:
 
 
 @dataclass(frozen=True)
+class GenerateConfig:
+    """``flock generate``: Reynolds-expert trajectories into MCAP datasets."""
+
+    section = "generate"
+
+    episodes: int = _help("episodes to generate (50 transitions each)", 1000)
+    seed: int = _help("episode i starts as FlockEnv().reset(seed=seed + i)", 0)
+    policy: str = _help("behaviour policy: expert, random or a checkpoint path", "expert")
+    epsilon: float = _help("probability of a uniform random action instead of the policy's", 0.0)
+    shard_episodes: int = _help("episodes per MCAP shard", 250)
+    batch_worlds: int = _help("worlds simulated together (memory vs speed)", 1000)
+
+    def __post_init__(self) -> None:
+        _check_int(self, "episodes", 1)
+        _check_int(self, "seed", 0)
+        _check_int(self, "shard_episodes", 1)
+        _check_int(self, "batch_worlds", 1)
+        _check_number(self, "epsilon")
+        _require(0 <= self.epsilon <= 1, "generate.epsilon", f"must lie in [0, 1], got {self.epsilon!r}")
+        _require(isinstance(self.policy, str) and self.policy != "", "generate.policy", "must be a non-empty string")
+
+
+@dataclass(frozen=True)
+class EvaluateConfig:
+    """Evaluation worlds: fixed seeds that no training episode uses (SPEC section 5)."""
+
+    section = "evaluate"
+
+    episodes: int = _help("evaluation episodes (20 x 50 steps = the paper's 1000 steps)", 20)
+    seed: int = _help("evaluation episode i starts from seed + i; far from every training seed", 1_000_000_000)
+
+    def __post_init__(self) -> None:
+        _check_int(self, "episodes", 1)
+        _check_int(self, "seed", 0)
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything flock reads: one section per dataclass, as in ``params.yaml``."""
 
     env: EnvConfig = field(default_factory=EnvConfig)
     dqn: DQNConfig = field(default_factory=DQNConfig)
+    generate: GenerateConfig = field(default_factory=GenerateConfig)
+    evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Plain nested dict (tuples as lists), fit for YAML, JSON and checkpoints."""
