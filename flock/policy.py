@@ -140,3 +140,21 @@ def rollout(
     out.positions[t_max] = env.positions
     out.velocities[t_max] = env.velocities
     return out
+
+
+def make_policy(spec: str, seed: int | None = None, device: str = "cpu") -> Policy:
+    """A policy from its name on the command line: ``expert``, ``random`` or a checkpoint path."""
+    if spec == "expert":
+        return ExpertPolicy()
+    if spec == "random":
+        return RandomPolicy(seed)
+    from pathlib import Path
+
+    from flock.errors import FlockError
+
+    path = Path(spec)
+    if not path.exists():
+        raise FlockError(f"{spec}: not a policy (expert, random) nor an existing checkpoint")
+    from flock.agents import load_policy  # torch: only when a checkpoint is asked for
+
+    return load_policy(path, device=device)
