@@ -42,7 +42,7 @@ def pack_params(cfg: EnvConfig) -> np.ndarray:
     )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _prepare(pos, prm, nbr, cnt, base):
     """Neighbour lists within R_o and the position-only rule terms of every member.
 
@@ -97,7 +97,7 @@ def _prepare(pos, prm, nbr, cnt, base):
         base[i, 3] = bs if yi < bd else (-bs if yi > size - bd else 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rule_velocity(i, vel, seen, prm, nbr, cnt, base, out, k):
     """Boid rule for member i, alignment over ``seen``; writes the unit velocity into out[k]."""
     al = prm[4]
@@ -123,57 +123,68 @@ def _rule_velocity(i, vel, seen, prm, nbr, cnt, base, out, k):
     out[k, 1] = vy
 
 
-@njit(cache=True)
-def _advance(pos, vel, prm, nbr, cnt, base, ux, uy, out_pos, out_vel):
-    """The next world when the agent moves with (ux, uy).
+@njit(cache=True, error_model="numpy")
+def _advance(pos, vel, prm, nbr, cnt, base, us, cand_pos, cand_vel, acc):
+    """The K next worlds in which the agent moves with us[k], computed side by side.
 
-    The boid rule is written out here rather than calling :func:`_rule_velocity`:
-    a call per member passing arrays costs more than the arithmetic.
+    The candidates share the pre-step state, so one pass over members and their
+    neighbours serves all K (the inner loops over k vectorise). ``cand_pos`` and
+    ``cand_vel`` are (N, K, 2); ``acc`` is (K, 2) scratch.
     """
     n = pos.shape[0]
+    n_cand = us.shape[0]
     size = prm[0]
     al = prm[4]
     sequential = prm[11] > 0.5
-    out_vel[0, 0] = ux
-    out_vel[0, 1] = uy
+    for k in range(n_cand):
+        cand_vel[0, k, 0] = us[k, 0]
+        cand_vel[0, k, 1] = us[k, 1]
     for i in range(1, n):
-        out_vel[i, 0] = vel[i, 0]
-        out_vel[i, 1] = vel[i, 1]
-    seen = out_vel if sequential else vel
-    for i in range(1, n):
+        vx0 = vel[i, 0]
+        vy0 = vel[i, 1]
         c = cnt[i]
-        ax = 0.0
-        ay = 0.0
+        for k in range(n_cand):
+            acc[k, 0] = 0.0
+            acc[k, 1] = 0.0
         if c > 0:
-            mx = 0.0
-            my = 0.0
             for q in range(c):
                 j = nbr[i, q]
-                mx += seen[j, 0]
-                my += seen[j, 1]
-            ax = al * (mx / c - vel[i, 0])
-            ay = al * (my / c - vel[i, 1])
-        vx = vel[i, 0] + (base[i, 0] + ax + base[i, 2])
-        vy = vel[i, 1] + (base[i, 1] + ay + base[i, 3])
-        norm = math.sqrt(vx * vx + vy * vy)
-        if norm > 0.0:
-            vx /= norm
-            vy /= norm
-        out_vel[i, 0] = vx
-        out_vel[i, 1] = vy
+                if sequential and j < i:  # updated earlier in this step
+                    for k in range(n_cand):
+                        acc[k, 0] += cand_vel[j, k, 0]
+                        acc[k, 1] += cand_vel[j, k, 1]
+                else:
+                    wx = vel[j, 0]
+                    wy = vel[j, 1]
+                    for k in range(n_cand):
+                        acc[k, 0] += wx
+                        acc[k, 1] += wy
+            for k in range(n_cand):
+                acc[k, 0] = al * (acc[k, 0] / c - vx0)
+                acc[k, 1] = al * (acc[k, 1] / c - vy0)
+        for k in range(n_cand):
+            # v + (cohesion + separation + alignment + border), AgentPy's order of terms
+            vx = vx0 + (base[i, 0] + acc[k, 0] + base[i, 2])
+            vy = vy0 + (base[i, 1] + acc[k, 1] + base[i, 3])
+            norm = math.sqrt(vx * vx + vy * vy)
+            if norm > 0.0:
+                vx /= norm
+                vy /= norm
+            cand_vel[i, k, 0] = vx
+            cand_vel[i, k, 1] = vy
     for i in range(n):
-        for d in range(2):
-            x = pos[i, d] + out_vel[i, d]
-            out_pos[i, d] = min(max(x, 0.0), size)
+        for k in range(n_cand):
+            for d in range(2):
+                cand_pos[i, k, d] = min(max(pos[i, d] + cand_vel[i, k, d], 0.0), size)
 
 
-@njit(cache=True)
-def _observe(pos, vel, prm, obs):
-    """The agent's 11 observation values (float64) into ``obs``."""
-    n = pos.shape[0]
+@njit(cache=True, error_model="numpy")
+def _observe(cand_pos, cand_vel, k, prm, obs):
+    """The agent's 11 observation values (float64) in candidate world k into ``obs``."""
+    n = cand_pos.shape[0]
     ri2, ro2 = prm[1], prm[2]
-    px = pos[0, 0]
-    py = pos[0, 1]
+    px = cand_pos[0, k, 0]
+    py = cand_pos[0, k, 1]
     no = 0
     ni = 0
     ax = 0.0
@@ -183,23 +194,25 @@ def _observe(pos, vel, prm, obs):
     sx = 0.0
     sy = 0.0
     for j in range(1, n):
-        dx = pos[j, 0] - px
-        dy = pos[j, 1] - py
+        xj = cand_pos[j, k, 0]
+        yj = cand_pos[j, k, 1]
+        dx = xj - px
+        dy = yj - py
         d2 = dx * dx + dy * dy
         if d2 <= ro2:
             no += 1
-            ax += vel[j, 0]
-            ay += vel[j, 1]
-            cx += pos[j, 0]
-            cy += pos[j, 1]
-        if d2 <= ri2:
-            ni += 1
-            sx += pos[j, 0]
-            sy += pos[j, 1]
+            ax += cand_vel[j, k, 0]
+            ay += cand_vel[j, k, 1]
+            cx += xj
+            cy += yj
+            if d2 <= ri2:
+                ni += 1
+                sx += xj
+                sy += yj
     obs[0] = px
     obs[1] = py
-    obs[2] = vel[0, 0]
-    obs[3] = vel[0, 1]
+    obs[2] = cand_vel[0, k, 0]
+    obs[3] = cand_vel[0, k, 1]
     if no > 0:
         obs[4] = ax / no
         obs[5] = ay / no
@@ -219,7 +232,7 @@ def _observe(pos, vel, prm, obs):
     obs[10] = no
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _reward(obs, ref, prm, out, k):
     """Equations 1-3 into out[k, 0:3] = (reward, eps_f, eps_g)."""
     s = 0.0
@@ -238,39 +251,49 @@ def _reward(obs, ref, prm, out, k):
     out[k, 2] = eps_g
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def transition_kernel(pos, vel, actions, prm, out_pos, out_vel, out_obs, out_rew):
     """Step E worlds with discrete actions; out_rew (E, 3) = reward, eps_f, eps_g."""
     e_count, n = pos.shape[0], pos.shape[1]
     nbr = np.empty((n, n), np.int64)
     cnt = np.empty(n, np.int64)
     base = np.empty((n, 4))
-    rv = np.empty((1, 2))
-    ref_pos = np.empty((n, 2))
-    ref_vel = np.empty((n, 2))
+    us = np.empty((2, 2))  # candidate 0: the action, candidate 1: the Reynolds velocity
+    cand_pos = np.empty((n, 2, 2))
+    cand_vel = np.empty((n, 2, 2))
+    acc = np.empty((2, 2))
     ref_obs = np.empty(OBS_DIM)
     for e in range(e_count):
         p = pos[e]
         v = vel[e]
         _prepare(p, prm, nbr, cnt, base)
         a = actions[e]
-        _advance(p, v, prm, nbr, cnt, base, _ACTIONS[a, 0], _ACTIONS[a, 1], out_pos[e], out_vel[e])
-        _rule_velocity(0, v, v, prm, nbr, cnt, base, rv, 0)
-        _advance(p, v, prm, nbr, cnt, base, rv[0, 0], rv[0, 1], ref_pos, ref_vel)
-        _observe(out_pos[e], out_vel[e], prm, out_obs[e])
-        _observe(ref_pos, ref_vel, prm, ref_obs)
+        us[0, 0] = _ACTIONS[a, 0]
+        us[0, 1] = _ACTIONS[a, 1]
+        _rule_velocity(0, v, v, prm, nbr, cnt, base, us, 1)
+        _advance(p, v, prm, nbr, cnt, base, us, cand_pos, cand_vel, acc)
+        for i in range(n):
+            for d in range(2):
+                out_pos[e, i, d] = cand_pos[i, 0, d]
+                out_vel[e, i, d] = cand_vel[i, 0, d]
+        _observe(cand_pos, cand_vel, 0, prm, out_obs[e])
+        _observe(cand_pos, cand_vel, 1, prm, ref_obs)
         _reward(out_obs[e], ref_obs, prm, out_rew, e)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def label_kernel(pos, vel, prm, cand_pos, cand_vel, cand_obs, cand_rew, rv, astar):
     """All nine candidate next worlds of E states, their rewards (E, 9, 3), the Reynolds velocity and a*."""
     e_count, n = pos.shape[0], pos.shape[1]
     nbr = np.empty((n, n), np.int64)
     cnt = np.empty(n, np.int64)
     base = np.empty((n, 4))
-    ref_pos = np.empty((n, 2))
-    ref_vel = np.empty((n, 2))
+    n_cand = N_ACTIONS + 1  # the nine actions, then the Reynolds velocity
+    us = np.empty((n_cand, 2))
+    us[:N_ACTIONS] = _ACTIONS
+    work_pos = np.empty((n, n_cand, 2))
+    work_vel = np.empty((n, n_cand, 2))
+    acc = np.empty((n_cand, 2))
     ref_obs = np.empty(OBS_DIM)
     dist = np.empty(N_ACTIONS)
     for e in range(e_count):
@@ -278,14 +301,17 @@ def label_kernel(pos, vel, prm, cand_pos, cand_vel, cand_obs, cand_rew, rv, asta
         v = vel[e]
         _prepare(p, prm, nbr, cnt, base)
         _rule_velocity(0, v, v, prm, nbr, cnt, base, rv, e)
-        _advance(p, v, prm, nbr, cnt, base, rv[e, 0], rv[e, 1], ref_pos, ref_vel)
-        _observe(ref_pos, ref_vel, prm, ref_obs)
+        us[N_ACTIONS, 0] = rv[e, 0]
+        us[N_ACTIONS, 1] = rv[e, 1]
+        _advance(p, v, prm, nbr, cnt, base, us, work_pos, work_vel, acc)
+        _observe(work_pos, work_vel, N_ACTIONS, prm, ref_obs)
         best = -np.inf
         for k in range(N_ACTIONS):
-            _advance(
-                p, v, prm, nbr, cnt, base, _ACTIONS[k, 0], _ACTIONS[k, 1], cand_pos[e, k], cand_vel[e, k]
-            )
-            _observe(cand_pos[e, k], cand_vel[e, k], prm, cand_obs[e, k])
+            for i in range(n):
+                for d in range(2):
+                    cand_pos[e, k, i, d] = work_pos[i, k, d]
+                    cand_vel[e, k, i, d] = work_vel[i, k, d]
+            _observe(work_pos, work_vel, k, prm, cand_obs[e, k])
             _reward(cand_obs[e, k], ref_obs, prm, cand_rew[e], k)
             best = max(best, cand_rew[e, k, 0])
         best_dist = np.inf
