@@ -27,7 +27,6 @@ dqn:
   eps_start: 0.9
   eps_end: 0.01
   eps_decay_steps: 250000
-  total_steps: 500000
   eval_every: 10000
   eval_episodes: 20
 generate:
@@ -40,3 +39,25 @@ generate:
 evaluate:
   episodes: 20
   seed: 1000000000
+bc:
+  epochs: 40
+  batch_size: 256
+  lr: 0.001
+  val_fraction: 0.1
+  patience: 6
+  seed: 0
+offline:
+  steps: 30000
+  batch_size: 256
+  lr: 0.0003
+  target_update: 1000
+  cql_alpha: 1.0
+  eval_every: 5000
+  seed: 0
+online:
+  steps: 500000
+  num_envs: 1
+  learning_starts: 1000
+  finetune_eps_start: 0.05
+  checkpoint_every: 50000
+  seed: 0

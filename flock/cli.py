@@ -6,22 +6,15 @@ that need them, so ``flock --help`` starts fast.
 
 from __future__ import annotations
 
-import functools
 import json
 import sys
-from collections.abc import Callable
-from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from typing import Annotated
 
 import typer
 
-from flock.config import Config, ConfigError, load_config
-from flock.errors import FlockError
+from flock.pipeline.common import USER_ERRORS, ParamsOpt, SetOpt, guarded, resolve_config
 
-F = TypeVar("F", bound=Callable[..., Any])
-
-#: Errors that bad input can cause: one line on stderr and exit 1, never a traceback.
-USER_ERRORS = (FlockError, ConfigError, ValueError, OSError)
+__all__ = ["USER_ERRORS", "ParamsOpt", "SetOpt", "app", "guarded", "main", "resolve_config"]
 
 app = typer.Typer(
     name="flock",
@@ -32,41 +25,6 @@ app = typer.Typer(
 )
 env_app = typer.Typer(help="The flocking environment.", no_args_is_help=True)
 app.add_typer(env_app, name="env")
-
-ParamsOpt = Annotated[
-    Path | None,
-    typer.Option(
-        "--params", help="parameters file (default: ./params.yaml if present, else the paper's defaults)"
-    ),
-]
-SetOpt = Annotated[
-    list[str] | None,
-    typer.Option("--set", help="override a parameter, e.g. --set env.update=synchronous (repeatable)"),
-]
-
-
-def guarded(fn: F) -> F:
-    """Turn user errors raised by a command into one clear line and exit code 1."""
-
-    @functools.wraps(fn)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        try:
-            return fn(*args, **kwargs)
-        except USER_ERRORS as exc:
-            typer.echo(f"flock: error: {exc}", err=True)
-            raise typer.Exit(1) from None
-        except KeyboardInterrupt:
-            typer.echo("flock: interrupted", err=True)
-            raise typer.Exit(130) from None
-
-    return wrapper  # type: ignore[return-value]
-
-
-def resolve_config(params: Path | None, overrides: list[str] | None) -> Config:
-    """The config in effect: ``--params`` (or ./params.yaml when present), then ``--set`` overrides."""
-    if params is None and Path("params.yaml").is_file():
-        params = Path("params.yaml")
-    return load_config(params, overrides or [])
 
 
 def _version(value: bool) -> None:
@@ -111,6 +69,12 @@ def env_info(
         for key, value in values.items():
             table.add_row(f"{section}.{key}", str(value))
     Console().print(table)
+
+
+# Stage commands live beside their library code, one module per stage.
+from flock.pipeline import train as _train  # noqa: E402
+
+_train.register(app)
 
 
 def main() -> None:

@@ -128,7 +128,6 @@ class DQNConfig:
     eps_start: float = _help("initial exploration epsilon", 0.9)
     eps_end: float = _help("final exploration epsilon", 0.01)
     eps_decay_steps: int = _help("steps of linear epsilon decay", 250_000)
-    total_steps: int = _help("online training steps", 500_000)
     eval_every: int = _help("environment steps between evaluations", 10_000)
     eval_episodes: int = _help("evaluation episodes (50 steps each: 20 = 1000 steps)", 20)
 
@@ -154,7 +153,6 @@ class DQNConfig:
             "target_update",
             "train_freq",
             "eps_decay_steps",
-            "total_steps",
             "eval_every",
             "eval_episodes",
         ):
@@ -181,7 +179,11 @@ class GenerateConfig:
         _check_int(self, "batch_worlds", 1)
         _check_number(self, "epsilon")
         _require(0 <= self.epsilon <= 1, "generate.epsilon", f"must lie in [0, 1], got {self.epsilon!r}")
-        _require(isinstance(self.policy, str) and self.policy != "", "generate.policy", "must be a non-empty string")
+        _require(
+            isinstance(self.policy, str) and self.policy != "",
+            "generate.policy",
+            "must be a non-empty string",
+        )
 
 
 @dataclass(frozen=True)
@@ -191,11 +193,81 @@ class EvaluateConfig:
     section = "evaluate"
 
     episodes: int = _help("evaluation episodes (20 x 50 steps = the paper's 1000 steps)", 20)
-    seed: int = _help("evaluation episode i starts from seed + i; far from every training seed", 1_000_000_000)
+    seed: int = _help(
+        "evaluation episode i starts from seed + i; far from every training seed", 1_000_000_000
+    )
 
     def __post_init__(self) -> None:
         _check_int(self, "episodes", 1)
         _check_int(self, "seed", 0)
+
+
+@dataclass(frozen=True)
+class BCConfig:
+    """``flock train --stage bc``: cross-entropy on a* from the dataset's observations."""
+
+    section = "bc"
+
+    epochs: int = _help("maximum passes over the training episodes", 40)
+    batch_size: int = _help("minibatch size", 256)
+    lr: float = _help("Adam learning rate", 1e-3)
+    val_fraction: float = _help("fraction of episodes held out for validation (split by episode)", 0.1)
+    patience: int = _help("epochs without a better validation agreement before stopping", 6)
+    seed: int = _help("seed of the split, the initial weights and the minibatch order", 0)
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size", "patience"):
+            _check_int(self, name, 1)
+        _check_int(self, "seed", 0)
+        _check_number(self, "lr", positive=True)
+        _check_number(self, "val_fraction")
+        _require(
+            0 < self.val_fraction < 1, "bc.val_fraction", f"must lie in (0, 1), got {self.val_fraction!r}"
+        )
+
+
+@dataclass(frozen=True)
+class OfflineConfig:
+    """``flock train --stage offline``: Double DQN (optionally conservative) on the dataset."""
+
+    section = "offline"
+
+    steps: int = _help("gradient updates", 30_000)
+    batch_size: int = _help("minibatch size", 256)
+    lr: float = _help("Adam learning rate", 3e-4)
+    target_update: int = _help("updates between target-network syncs", 1000)
+    cql_alpha: float = _help("weight of the discrete CQL penalty; 0 = plain Double DQN", 1.0)
+    eval_every: int = _help("updates between evaluations", 5000)
+    seed: int = _help("seed of the initial weights and the minibatch order", 0)
+
+    def __post_init__(self) -> None:
+        for name in ("steps", "batch_size", "target_update", "eval_every"):
+            _check_int(self, name, 1)
+        _check_int(self, "seed", 0)
+        _check_number(self, "lr", positive=True)
+        _check_number(self, "cql_alpha", nonneg=True)
+
+
+@dataclass(frozen=True)
+class OnlineConfig:
+    """``flock train --stage online``: Double DQN in FlockVectorEnv with the dqn section's settings."""
+
+    section = "online"
+
+    steps: int = _help("environment steps (one gradient update each); the paper's 500,000", 500_000)
+    num_envs: int = _help("worlds stepped together; each world step is one environment step", 1)
+    learning_starts: int = _help("environment steps before the first update", 1000)
+    finetune_eps_start: float = _help("initial epsilon when starting from a checkpoint (--init)", 0.05)
+    checkpoint_every: int = _help("environment steps between checkpoints", 50_000)
+    seed: int = _help("seed of the training worlds, the weights and the exploration", 0)
+
+    def __post_init__(self) -> None:
+        for name in ("steps", "num_envs", "checkpoint_every"):
+            _check_int(self, name, 1)
+        _check_int(self, "learning_starts", 0)
+        _check_int(self, "seed", 0)
+        _check_number(self, "finetune_eps_start")
+        _require(0 <= self.finetune_eps_start <= 1, "online.finetune_eps_start", "must lie in [0, 1]")
 
 
 @dataclass(frozen=True)
@@ -206,6 +278,9 @@ class Config:
     dqn: DQNConfig = field(default_factory=DQNConfig)
     generate: GenerateConfig = field(default_factory=GenerateConfig)
     evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
+    bc: BCConfig = field(default_factory=BCConfig)
+    offline: OfflineConfig = field(default_factory=OfflineConfig)
+    online: OnlineConfig = field(default_factory=OnlineConfig)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Plain nested dict (tuples as lists), fit for YAML, JSON and checkpoints."""

@@ -22,7 +22,7 @@ def test_defaults_are_the_papers_tables():
         0.01,
         250_000,
     )
-    assert dqn.total_steps == 500_000
+    assert Config().online.steps == 500_000
 
 
 def test_params_yaml_holds_the_defaults():

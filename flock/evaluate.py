@@ -1,0 +1,71 @@
+"""Evaluation on fixed worlds: mean episodic reward, expert-normalised score and flocking metrics.
+
+Every policy is scored on the same evaluation worlds (seeds ``evaluate.seed + i``,
+far from every training seed), beside a random policy and the Reynolds expert on
+those same worlds, so that the normalised score ``(R - R_random) / (R_expert -
+R_random)`` compares like with like (SPEC sections 5 and 6).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from flock.config import Config, EnvConfig
+from flock.metrics import flocking_metrics, normalized_score
+from flock.policy import ExpertPolicy, Policy, RandomPolicy, Rollout, rollout
+
+#: Keys of :func:`evaluate`'s result, in table order.
+RESULT_KEYS = (
+    "mean_reward",
+    "std_reward",
+    "normalized_score",
+    "expert_agreement",
+    "neighbour_fraction",
+    "alignment",
+    "centre_distance",
+    "separation_violations",
+    "polarization",
+)
+
+
+def evaluation_seeds(cfg: Config, episodes: int | None = None, seed: int | None = None) -> list[int]:
+    """The evaluation worlds' seeds: ``seed + i`` for i < episodes (defaults from ``cfg.evaluate``)."""
+    n = cfg.evaluate.episodes if episodes is None else episodes
+    s = cfg.evaluate.seed if seed is None else seed
+    if n < 1:
+        raise ValueError(f"episodes: must be >= 1, got {n}")
+    return [s + i for i in range(n)]
+
+
+@lru_cache(maxsize=16)
+def _reference_returns(env: EnvConfig, seeds: tuple[int, ...]) -> tuple[float, float]:
+    random_r = rollout(RandomPolicy(seeds[0]), list(seeds), env).returns.mean()
+    expert_r = rollout(ExpertPolicy(), list(seeds), env).returns.mean()
+    return float(random_r), float(expert_r)
+
+
+def reference_returns(cfg: Config, seeds: list[int]) -> tuple[float, float]:
+    """Mean episodic reward of the random policy and of a* on these worlds (cached)."""
+    return _reference_returns(cfg.env, tuple(seeds))
+
+
+def evaluate(
+    policy: Policy, cfg: Config, episodes: int | None = None, seed: int | None = None
+) -> tuple[dict[str, float], Rollout]:
+    """Roll ``policy`` out greedily on the evaluation worlds; returns (metrics, rollout)."""
+    seeds = evaluation_seeds(cfg, episodes, seed)
+    r = rollout(policy, seeds, cfg.env)
+    m = flocking_metrics(r, cfg.env)
+    random_r, expert_r = reference_returns(cfg, seeds)
+    result = {
+        "mean_reward": m["mean_reward"],
+        "std_reward": float(np.std(r.returns)),
+        "normalized_score": normalized_score(m["mean_reward"], random_r, expert_r),
+        **{k: v for k, v in m.items() if k != "mean_reward"},
+        "random_reward": random_r,
+        "expert_reward": expert_r,
+        "episodes": len(seeds),
+    }
+    return result, r

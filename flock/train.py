@@ -1,0 +1,624 @@
+"""Training loops: behaviour cloning, offline Double DQN, online Double DQN.
+
+One readable loop per algorithm; the torch maths (network, losses) lives in
+:mod:`flock.agents`. Every stage writes into its output folder:
+
+- ``model.pt``: the policy (weights, the whole config, the step), loadable with
+  ``torch.load(..., weights_only=True)``;
+- ``checkpoint.pt``: the latest resumable state (optimizer, RNG states, replay
+  buffer for online), written atomically every so often; ``resume=True`` continues
+  from it;
+- ``config.yaml``: the config the run used;
+- ``metrics.json``, ``curve.csv`` and ``curve.png`` (with the random and expert
+  levels drawn in).
+
+Hooks: a :class:`Logger` receives every logged row, an ``on_eval`` callback every
+evaluation rollout (the recorder uses it).
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import io
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from contextlib import nullcontext
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+
+from flock.agents import (
+    QNetwork,
+    QPolicy,
+    bc_loss,
+    build_network,
+    cql_penalty,
+    double_dqn_target,
+    init_from,
+    load_checkpoint,
+    save_checkpoint,
+    td_loss,
+)
+from flock.config import Config
+from flock.env import observation_space
+from flock.errors import FlockError
+from flock.evaluate import evaluate, evaluation_seeds, reference_returns
+from flock.policy import Rollout
+from flock.sim import N_ACTIONS, OBS_DIM
+
+STAGES = ("bc", "offline", "online")
+
+
+class Logger(Protocol):
+    """Receives every row a training loop logs (a curve point)."""
+
+    def log(self, stage: str, step: int, values: dict[str, float]) -> None: ...
+
+
+OnEval = Callable[[str, int, Rollout], None]
+
+
+# -- shared plumbing -------------------------------------------------------------
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+class RunDir:
+    """A stage's output folder: curve rows, metrics, config and plots, all written atomically."""
+
+    def __init__(self, out: str | Path, stage: str, cfg: Config, logger: Logger | None = None) -> None:
+        self.path = Path(out)
+        self.path.mkdir(parents=True, exist_ok=True)
+        self.stage = stage
+        self.cfg = cfg
+        self.logger = logger
+        self.rows: list[dict[str, float]] = []
+        self.started = time.perf_counter()
+
+    @property
+    def checkpoint(self) -> Path:
+        return self.path / "checkpoint.pt"
+
+    @property
+    def model(self) -> Path:
+        return self.path / "model.pt"
+
+    def log(self, step: int, **values: float) -> None:
+        row = {"step": step, **{k: float(v) for k, v in values.items()}}
+        self.rows.append(row)
+        if self.logger is not None:
+            self.logger.log(self.stage, step, values)
+
+    def write_config(self) -> None:
+        import yaml
+
+        _atomic_write(self.path / "config.yaml", yaml.safe_dump(self.cfg.to_dict(), sort_keys=False).encode())
+
+    def write_curve(self, levels: tuple[float, float] | None) -> None:
+        keys: list[str] = []
+        for row in self.rows:
+            keys += [k for k in row if k not in keys]
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=keys, restval="")
+        writer.writeheader()
+        writer.writerows(self.rows)
+        _atomic_write(self.path / "curve.csv", buf.getvalue().encode())
+        plot_curve(self.rows, self.path / "curve.png", f"flock {self.stage}", levels)
+
+    def write_metrics(self, metrics: dict[str, Any]) -> None:
+        metrics = {**metrics, "stage": self.stage, "wall_seconds": time.perf_counter() - self.started}
+        _atomic_write(
+            self.path / "metrics.json", (json.dumps(metrics, indent=2, allow_nan=True) + "\n").encode()
+        )
+
+
+def plot_curve(
+    rows: list[dict[str, float]], path: Path, title: str, levels: tuple[float, float] | None
+) -> None:
+    """Evaluation reward over steps as a PNG, with the random and expert levels as dashed lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pts = [(r["step"], r["eval_reward"]) for r in rows if "eval_reward" in r]
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
+    if pts:
+        x, y = zip(*pts)
+        ax.plot(x, y, marker="o", ms=3, label="greedy policy")
+    if levels is not None:
+        ax.axhline(levels[1], color="tab:green", ls="--", label=f"expert a* ({levels[1]:.0f})")
+        ax.axhline(levels[0], color="tab:red", ls="--", label=f"random ({levels[0]:.0f})")
+    ax.set_xlabel("step")
+    ax.set_ylabel("mean episodic reward")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    tmp = path.with_name(path.name + ".tmp")
+    fig.savefig(tmp, format="png")
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def _check_finite(loss: torch.Tensor, step: int, run: RunDir) -> None:
+    if not torch.isfinite(loss):
+        kept = f"; last good checkpoint kept at {run.checkpoint}" if run.checkpoint.exists() else ""
+        raise FlockError(f"{run.stage}: loss became {loss.item()} at step {step}, stopping{kept}")
+
+
+def _rng_state(rng: np.random.Generator) -> dict[str, Any]:
+    return {"numpy": rng.bit_generator.state, "torch": torch.get_rng_state()}
+
+
+def _set_rng_state(rng: np.random.Generator, state: dict[str, Any]) -> None:
+    rng.bit_generator.state = state["numpy"]
+    torch.set_rng_state(state["torch"])
+
+
+def _resume_state(run: RunDir, stage: str) -> dict[str, Any] | None:
+    if not run.checkpoint.exists():
+        return None
+    ckpt = load_checkpoint(run.checkpoint)
+    if ckpt["stage"] != stage:
+        raise FlockError(f"{run.checkpoint}: a {ckpt['stage']} checkpoint, cannot resume stage {stage}")
+    if ckpt["config"] != run.cfg.to_dict():
+        raise FlockError(
+            f"{run.checkpoint}: was written with another config; resume needs the same parameters"
+        )
+    return ckpt
+
+
+def space_normalization(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
+    """Input scaling from the observation bounds (centre and half-width): for runs without data."""
+    box = observation_space(cfg.env)
+    return (box.low + box.high) / 2, (box.high - box.low) / 2
+
+
+def _evaluate(
+    net: QNetwork, cfg: Config, stage: str, step: int, on_eval: OnEval | None, device: torch.device
+) -> dict[str, float]:
+    was = net.training
+    net.eval()
+    metrics, roll = evaluate(QPolicy(net, stage, device), cfg)
+    net.train(was)
+    if on_eval is not None:
+        on_eval(stage, step, roll)
+    return metrics
+
+
+def _summary(rows: list[dict[str, float]], final: dict[str, float]) -> dict[str, Any]:
+    """Final evaluation, best and mean of the last five evaluations (stability counts)."""
+    evals = [r for r in rows if "eval_reward" in r]
+    out: dict[str, Any] = {"final": final}
+    if evals:
+        best = max(evals, key=lambda r: r["eval_reward"])
+        last = evals[-5:]
+        out["best"] = {
+            "step": best["step"],
+            "mean_reward": best["eval_reward"],
+            "normalized_score": best["eval_score"],
+        }
+        out["last5"] = {
+            "mean_reward": float(np.mean([r["eval_reward"] for r in last])),
+            "normalized_score": float(np.mean([r["eval_score"] for r in last])),
+        }
+    return out
+
+
+def _progress(enabled: bool, total: int, description: str) -> Any:
+    if not enabled:
+        return nullcontext(None)
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    return Progress(
+        TextColumn(description),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[info]}"),
+        TimeRemainingColumn(),
+        console=Console(stderr=True),
+        transient=False,
+    )
+
+
+def _advance(bar: Any, task: Any, n: int = 1, info: str = "") -> None:
+    if bar is not None:
+        bar.update(task, advance=n, info=info)
+
+
+# -- behaviour cloning -----------------------------------------------------------
+
+
+def train_bc(
+    cfg: Config,
+    train: Any,
+    val: Any,
+    out: str | Path,
+    *,
+    device: str = "cpu",
+    progress: bool = False,
+    logger: Logger | None = None,
+    on_eval: OnEval | None = None,
+) -> dict[str, Any]:
+    """Cross-entropy on a* with early stopping on validation agreement; returns metrics.
+
+    ``train`` and ``val`` are :class:`flock.data.Transitions` (split by episode).
+    """
+    bc = cfg.bc
+    if len(train.obs) == 0 or len(val.obs) == 0:
+        raise FlockError("bc: the dataset has no transitions to train or validate on")
+    run = RunDir(out, "bc", cfg, logger)
+    run.write_config()
+    dev = torch.device(device)
+    torch.manual_seed(bc.seed)
+    rng = np.random.default_rng(bc.seed)
+    net = build_network(cfg.dqn)
+    net.set_normalization(train.obs.mean(0), train.obs.std(0))
+    net.to(dev).train()
+    opt = torch.optim.Adam(net.parameters(), lr=bc.lr)
+    x = torch.as_tensor(train.obs, dtype=torch.float32, device=dev)
+    y = torch.as_tensor(train.expert_actions, dtype=torch.int64, device=dev)
+    xv = torch.as_tensor(val.obs, dtype=torch.float32, device=dev)
+    yv = torch.as_tensor(val.expert_actions, dtype=torch.int64, device=dev)
+    levels = reference_returns(cfg, evaluation_seeds(cfg))
+    best_acc, best_state, best_epoch, stale = -1.0, None, 0, 0
+    with _progress(progress, bc.epochs, "bc") as bar:
+        task = bar.add_task("bc", total=bc.epochs, info="") if bar else None
+        for epoch in range(1, bc.epochs + 1):
+            order = torch.as_tensor(rng.permutation(len(x)), device=dev)
+            losses = []
+            for start in range(0, len(x) - bc.batch_size + 1, bc.batch_size):
+                idx = order[start : start + bc.batch_size]
+                loss = bc_loss(net(x[idx], train_bn=True), y[idx])
+                _check_finite(loss, epoch, run)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                losses.append(loss.item())
+            with torch.no_grad():
+                acc = float((net(xv).argmax(1) == yv).float().mean())
+            ev = _evaluate(net, cfg, "bc", epoch, on_eval, dev)
+            run.log(
+                epoch,
+                loss=float(np.mean(losses)) if losses else math.nan,
+                val_agreement=acc,
+                eval_reward=ev["mean_reward"],
+                eval_score=ev["normalized_score"],
+            )
+            _advance(bar, task, info=f"val agreement {acc:.3f}  score {ev['normalized_score']:.3f}")
+            if acc > best_acc:
+                best_acc, best_epoch, stale = acc, epoch, 0
+                best_state = copy.deepcopy(net.state_dict())
+            else:
+                stale += 1
+                if stale >= bc.patience:
+                    break
+    net.load_state_dict(best_state)
+    save_checkpoint(run.model, net=net, config=cfg, stage="bc", step=best_epoch, val_agreement=best_acc)
+    final = _evaluate(net, cfg, "bc", best_epoch, None, dev)
+    metrics = {**_summary(run.rows, final), "best_epoch": best_epoch, "val_agreement": best_acc}
+    metrics.update({k: final[k] for k in ("mean_reward", "normalized_score")})
+    run.write_curve(levels)
+    run.write_metrics(metrics)
+    return metrics
+
+
+# -- offline Double DQN -------------------------------------------------------------
+
+
+def _dqn_update(
+    online: torch.nn.Module,
+    target: torch.nn.Module,
+    opt: torch.optim.Optimizer,
+    batch: tuple[torch.Tensor, ...],
+    gamma: float,
+    cql_alpha: float = 0.0,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """One Double DQN gradient step (plus the CQL penalty when alpha > 0); returns (loss, td)."""
+    obs, actions, rewards, next_obs, terminated = batch
+    with torch.no_grad():
+        y = double_dqn_target(online(next_obs, False), target(next_obs, False), rewards, terminated, gamma)
+    q_all = online(obs, True)
+    td = td_loss(q_all, actions, y)
+    loss = td + cql_alpha * cql_penalty(q_all, actions) if cql_alpha > 0 else td
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+    return loss.detach(), td.detach()
+
+
+def _new_q(
+    cfg: Config, init: str | Path | None, mean: np.ndarray, std: np.ndarray
+) -> tuple[QNetwork, dict | None]:
+    net = build_network(cfg.dqn)
+    net.set_normalization(mean, std)
+    ckpt = init_from(net, init) if init is not None else None
+    return net, ckpt
+
+
+def train_offline(
+    cfg: Config,
+    data: Any,
+    out: str | Path,
+    *,
+    init: str | Path | None = None,
+    device: str = "cpu",
+    resume: bool = False,
+    progress: bool = False,
+    logger: Logger | None = None,
+    on_eval: OnEval | None = None,
+) -> dict[str, Any]:
+    """Double DQN on the dataset's transitions and rewards, with a discrete CQL penalty."""
+    off = cfg.offline
+    if len(data.obs) == 0:
+        raise FlockError("offline: the dataset has no transitions")
+    run = RunDir(out, "offline", cfg, logger)
+    run.write_config()
+    dev = torch.device(device)
+    torch.manual_seed(off.seed)
+    rng = np.random.default_rng(off.seed)
+    net, _ = _new_q(cfg, init, data.obs.mean(0), data.obs.std(0))
+    net.to(dev).train()
+    target = copy.deepcopy(net)
+    opt = torch.optim.Adam(net.parameters(), lr=off.lr)
+    start = 0
+    state = _resume_state(run, "offline") if resume else None
+    if state is not None:
+        net.load_state_dict(state["model"])
+        target.load_state_dict(state["target"])
+        opt.load_state_dict(state["optimizer"])
+        _set_rng_state(rng, state["rng"])
+        run.rows = state["rows"]
+        start = state["step"]
+    arrays = (
+        torch.as_tensor(data.obs, dtype=torch.float32, device=dev),
+        torch.as_tensor(data.actions, dtype=torch.int64, device=dev),
+        torch.as_tensor(data.rewards, dtype=torch.float32, device=dev),
+        torch.as_tensor(data.next_obs, dtype=torch.float32, device=dev),
+        torch.as_tensor(data.terminated, dtype=torch.bool, device=dev),
+    )
+    levels = reference_returns(cfg, evaluation_seeds(cfg))
+    fast, fast_target = net.compiled(), target.compiled()
+    n = len(data.obs)
+    losses: list[float] = []
+    with _progress(progress, off.steps, "offline") as bar:
+        task = bar.add_task("offline", total=off.steps, completed=start, info="") if bar else None
+        for step in range(start + 1, off.steps + 1):
+            idx = torch.as_tensor(rng.integers(0, n, off.batch_size), device=dev)
+            loss, _ = _dqn_update(
+                fast, fast_target, opt, tuple(a[idx] for a in arrays), cfg.dqn.gamma, off.cql_alpha
+            )
+            losses.append(loss.item())
+            _check_finite(loss, step, run)
+            if step % off.target_update == 0:
+                target.load_state_dict(net.state_dict())
+            if step % off.eval_every == 0 or step == off.steps:
+                ev = _evaluate(net, cfg, "offline", step, on_eval, dev)
+                run.log(
+                    step,
+                    loss=float(np.mean(losses)),
+                    eval_reward=ev["mean_reward"],
+                    eval_score=ev["normalized_score"],
+                )
+                losses = []
+                save_checkpoint(
+                    run.checkpoint, net=net, config=cfg, stage="offline", step=step,
+                    target=target.state_dict(), optimizer=opt.state_dict(), rng=_rng_state(rng), rows=run.rows,
+                )  # fmt: skip
+                _advance(bar, task, 0, info=f"score {ev['normalized_score']:.3f}")
+            _advance(bar, task)
+    save_checkpoint(run.model, net=net, config=cfg, stage="offline", step=off.steps)
+    final = _evaluate(net, cfg, "offline", off.steps, None, dev)
+    metrics = {**_summary(run.rows, final), **{k: final[k] for k in ("mean_reward", "normalized_score")}}
+    run.write_curve(levels)
+    run.write_metrics(metrics)
+    return metrics
+
+
+# -- online Double DQN ----------------------------------------------------------------
+
+
+class ReplayBuffer:
+    """A ring buffer of transitions in preallocated numpy arrays."""
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self.obs = np.zeros((capacity, OBS_DIM), np.float32)
+        self.next_obs = np.zeros((capacity, OBS_DIM), np.float32)
+        self.actions = np.zeros(capacity, np.int64)
+        self.rewards = np.zeros(capacity, np.float32)
+        self.terminated = np.zeros(capacity, bool)
+        self.size = 0
+        self.pos = 0
+
+    def add(
+        self,
+        obs: np.ndarray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        next_obs: np.ndarray,
+        terminated: np.ndarray,
+    ) -> None:
+        """Append a batch of transitions (overwriting the oldest when full)."""
+        k = len(obs)
+        idx = (self.pos + np.arange(k)) % self.capacity
+        self.obs[idx], self.actions[idx], self.rewards[idx] = obs, actions, rewards
+        self.next_obs[idx], self.terminated[idx] = next_obs, terminated
+        self.pos = int((self.pos + k) % self.capacity)
+        self.size = min(self.size + k, self.capacity)
+
+    def sample(self, rng: np.random.Generator, batch: int) -> tuple[torch.Tensor, ...]:
+        idx = rng.integers(0, self.size, batch)
+        return (
+            torch.from_numpy(self.obs[idx]),
+            torch.from_numpy(self.actions[idx]),
+            torch.from_numpy(self.rewards[idx]),
+            torch.from_numpy(self.next_obs[idx]),
+            torch.from_numpy(self.terminated[idx]),
+        )
+
+    def state(self) -> dict[str, Any]:
+        n = self.size
+        return {
+            "obs": torch.from_numpy(self.obs[:n].copy()),
+            "next_obs": torch.from_numpy(self.next_obs[:n].copy()),
+            "actions": torch.from_numpy(self.actions[:n].copy()),
+            "rewards": torch.from_numpy(self.rewards[:n].copy()),
+            "terminated": torch.from_numpy(self.terminated[:n].copy()),
+            "pos": self.pos,
+        }
+
+    def load(self, state: dict[str, Any]) -> None:
+        n = len(state["obs"])
+        for name in ("obs", "next_obs", "actions", "rewards", "terminated"):
+            getattr(self, name)[:n] = state[name].numpy()
+        self.size, self.pos = n, int(state["pos"])
+
+
+def epsilon_at(step: int, start: float, end: float, decay_steps: int) -> float:
+    """Linear decay from ``start`` to ``end`` over ``decay_steps``, then constant."""
+    return end + (start - end) * max(0.0, 1.0 - step / decay_steps)
+
+
+def train_online(
+    cfg: Config,
+    out: str | Path,
+    *,
+    init: str | Path | None = None,
+    dataset: Any = None,
+    device: str = "cpu",
+    resume: bool = False,
+    progress: bool = False,
+    logger: Logger | None = None,
+    on_eval: OnEval | None = None,
+) -> dict[str, Any]:
+    """Double DQN in FlockVectorEnv with Table 2 settings, from scratch or from ``init``.
+
+    One gradient update per environment step; truncation bootstraps (the final
+    observation is stored, ``terminated`` stays False). ``dataset`` (Transitions)
+    optionally seeds the replay buffer.
+    """
+    from gymnasium.vector import AutoresetMode
+
+    from flock.env import FlockVectorEnv
+
+    dq, on = cfg.dqn, cfg.online
+    run = RunDir(out, "online", cfg, logger)
+    run.write_config()
+    dev = torch.device(device)
+    torch.manual_seed(on.seed)
+    rng = np.random.default_rng(on.seed)
+    if dataset is not None and len(dataset.obs):
+        mean, std = dataset.obs.mean(0), dataset.obs.std(0)
+    else:
+        mean, std = space_normalization(cfg)
+    net, _ = _new_q(cfg, init, mean, std)
+    net.to(dev).train()
+    target = copy.deepcopy(net)
+    opt = torch.optim.Adam(net.parameters(), lr=dq.lr, fused=dev.type == "cpu")
+    buffer = ReplayBuffer(dq.buffer_size)
+    if dataset is not None and len(dataset.obs):
+        keep = slice(-dq.buffer_size, None)
+        buffer.add(
+            dataset.obs[keep],
+            dataset.actions[keep],
+            dataset.rewards[keep],
+            dataset.next_obs[keep],
+            dataset.terminated[keep],
+        )
+    eps_start = on.finetune_eps_start if init is not None else dq.eps_start
+    env = FlockVectorEnv(on.num_envs, cfg.env, autoreset_mode=AutoresetMode.SAME_STEP)
+    obs, _ = env.reset(seed=on.seed)
+    step = 0
+    state = _resume_state(run, "online") if resume else None
+    if state is not None:
+        net.load_state_dict(state["model"])
+        target.load_state_dict(state["target"])
+        opt.load_state_dict(state["optimizer"])
+        _set_rng_state(rng, state["rng"])
+        buffer.load(state["buffer"])
+        env.positions, env.velocities = state["env"]["positions"].numpy(), state["env"]["velocities"].numpy()
+        env.steps = state["env"]["steps"].numpy().copy()
+        for g, s in zip(env._rngs, state["env"]["rngs"]):
+            g.bit_generator.state = s
+        obs = state["env"]["obs"].numpy()
+        run.rows = state["rows"]
+        step = state["step"]
+    levels = reference_returns(cfg, evaluation_seeds(cfg))
+    fast, fast_target = net.compiled(), target.compiled()
+    policy = QPolicy(net, "online", dev)
+    losses: list[float] = []
+    episode_returns: list[float] = []
+    running = np.zeros(on.num_envs)
+
+    def save_state() -> None:
+        save_checkpoint(
+            run.checkpoint, net=net, config=cfg, stage="online", step=step,
+            target=target.state_dict(), optimizer=opt.state_dict(), rng=_rng_state(rng), rows=run.rows,
+            buffer=buffer.state(),
+            env={
+                "positions": torch.from_numpy(env.positions.copy()), "velocities": torch.from_numpy(env.velocities.copy()),
+                "steps": torch.from_numpy(env.steps.copy()), "obs": torch.from_numpy(obs.copy()),
+                "rngs": [g.bit_generator.state for g in env._rngs],
+            },
+        )  # fmt: skip
+
+    with _progress(progress, on.steps, "online") as bar:
+        task = bar.add_task("online", total=on.steps, completed=step, info="") if bar else None
+        while step < on.steps:
+            eps = epsilon_at(step, eps_start, dq.eps_end, dq.eps_decay_steps)
+            actions = policy(obs)
+            explore = rng.random(on.num_envs) < eps
+            actions = np.where(explore, rng.integers(0, N_ACTIONS, on.num_envs), actions)
+            next_obs, rewards, terminated, truncated, info = env.step(actions)
+            stored_next = np.where(truncated[:, None], info.get("final_obs", next_obs), next_obs)
+            buffer.add(obs, actions, rewards, stored_next, terminated)
+            running += rewards
+            for e in np.flatnonzero(truncated | terminated):
+                episode_returns.append(float(running[e]))
+                running[e] = 0.0
+            obs = next_obs
+            for _ in range(on.num_envs):
+                if step >= on.steps:
+                    break
+                step += 1
+                if step > on.learning_starts and step % dq.train_freq == 0:
+                    loss, _ = _dqn_update(fast, fast_target, opt, buffer.sample(rng, dq.batch_size), dq.gamma)
+                    losses.append(float(loss))
+                    _check_finite(loss, step, run)
+                if step % dq.target_update == 0:
+                    target.load_state_dict(net.state_dict())
+                if step % dq.eval_every == 0 or step == on.steps:
+                    ev = _evaluate(net, cfg, "online", step, on_eval, dev)
+                    run.log(
+                        step,
+                        loss=float(np.mean(losses)) if losses else math.nan,
+                        epsilon=eps,
+                        train_return=float(np.mean(episode_returns[-20:])) if episode_returns else math.nan,
+                        eval_reward=ev["mean_reward"],
+                        eval_score=ev["normalized_score"],
+                    )
+                    losses = []
+                    _advance(bar, task, 0, info=f"eps {eps:.2f}  score {ev['normalized_score']:.3f}")
+                if step % on.checkpoint_every == 0 or step == on.steps:
+                    save_state()
+            _advance(bar, task, on.num_envs)
+    save_checkpoint(run.model, net=net, config=cfg, stage="online", step=step)
+    final = _evaluate(net, cfg, "online", step, None, dev)
+    metrics = {**_summary(run.rows, final), **{k: final[k] for k in ("mean_reward", "normalized_score")}}
+    metrics["steps"] = step
+    run.write_curve(levels)
+    run.write_metrics(metrics)
+    return metrics
