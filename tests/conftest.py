@@ -27,3 +27,29 @@ def dense_worlds(n_worlds: int, cfg: EnvConfig, seed: int = 0) -> tuple[np.ndarr
 @pytest.fixture(params=["sequential", "synchronous"])
 def cfg(request: pytest.FixtureRequest) -> EnvConfig:
     return EnvConfig(update=request.param)
+
+
+def transitions_from_rollout(r):
+    """A rollout's steps as flock.data.Transitions, episode-major (as the loader returns them)."""
+    from flock.data import Transitions
+
+    t_max, e = r.actions.shape
+
+    def flat(x):
+        return np.swapaxes(x, 0, 1).reshape(e * t_max, *x.shape[2:])
+
+    last = np.tile((np.arange(t_max) == t_max - 1)[:, None], (1, e))
+    return Transitions(
+        obs=flat(r.obs[:-1]),
+        actions=flat(r.actions),
+        expert_actions=flat(r.expert_actions),
+        reynolds_velocity=flat(r.reynolds_velocity),
+        rewards=flat(r.rewards),
+        eps_f=flat(r.eps_f),
+        eps_g=flat(r.eps_g),
+        terminated=np.zeros(e * t_max, bool),
+        truncated=flat(last),
+        next_obs=flat(r.obs[1:]),
+        episode=np.repeat(np.arange(e), t_max),
+        step=np.tile(np.arange(t_max), e),
+    )

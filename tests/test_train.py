@@ -1,0 +1,177 @@
+"""Losses against hand computations, checkpoints, resume, NaN handling and tiny runs of each stage."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from conftest import transitions_from_rollout
+
+from flock import agents, train
+from flock.agents import cql_penalty, double_dqn_target, load_checkpoint, load_policy, td_loss
+from flock.config import load_config
+from flock.errors import FlockError
+from flock.policy import ExpertPolicy, rollout
+
+torch.set_num_threads(1)
+
+
+def test_double_dqn_target_uses_online_argmax_and_target_value():
+    online_next = torch.tensor([[1.0, 5.0, 2.0], [3.0, 0.0, -1.0]])
+    target_next = torch.tensor([[10.0, 20.0, 30.0], [7.0, 8.0, 9.0]])
+    rewards = torch.tensor([1.0, -2.0])
+    # online picks action 1 (row 0) and 0 (row 1); the target net values them 20 and 7
+    y = double_dqn_target(online_next, target_next, rewards, torch.tensor([False, False]), gamma=0.9)
+    torch.testing.assert_close(y, torch.tensor([1 + 0.9 * 20, -2 + 0.9 * 7]))
+    # a terminal step does not bootstrap; a truncated one (terminated False) does, as above
+    y = double_dqn_target(online_next, target_next, rewards, torch.tensor([True, False]), gamma=0.9)
+    torch.testing.assert_close(y, torch.tensor([1.0, -2 + 0.9 * 7]))
+
+
+def test_td_loss_is_huber_on_the_taken_action():
+    q = torch.tensor([[0.0, 2.0], [1.0, -1.0]])
+    loss = td_loss(q, torch.tensor([1, 0]), torch.tensor([2.5, 4.0]))
+    # |2 - 2.5| = 0.5 -> 0.5 * 0.25 ; |1 - 4| = 3 -> 3 - 0.5
+    assert loss.item() == pytest.approx((0.125 + 2.5) / 2)
+
+
+def test_cql_penalty_by_hand():
+    q = torch.tensor([[0.0, 1.0, 2.0], [1.0, 1.0, 1.0]])
+    expected = ((np.log(np.exp([0, 1, 2]).sum()) - 1.0) + (np.log(3 * np.e) - 1.0)) / 2
+    assert cql_penalty(q, torch.tensor([1, 2])).item() == pytest.approx(expected, rel=1e-6)
+
+
+def test_bc_loss_is_cross_entropy():
+    logits = torch.tensor([[2.0, 0.0, 0.0]])
+    expected = -np.log(np.exp(2) / (np.exp(2) + 2))
+    assert agents.bc_loss(logits, torch.tensor([0])).item() == pytest.approx(expected, rel=1e-6)
+
+
+def test_network_is_table_2_and_normalization_travels(tmp_path):
+    cfg = load_config(None, [])
+    net = agents.build_network(cfg.dqn)
+    widths = [b.linear.out_features for b in net.blocks] + [net.head.out_features]
+    assert widths == [64, 32, 16, 9]
+    assert all(b.negative_slope == 0.01 for b in net.blocks)
+    net.set_normalization(np.full(11, 3.0), np.full(11, 2.0))
+    agents.save_checkpoint(tmp_path / "m.pt", net=net, config=cfg, stage="bc", step=3)
+    raw = torch.load(tmp_path / "m.pt", weights_only=True)
+    assert raw["step"] == 3 and raw["config"] == cfg.to_dict()
+    pol = load_policy(tmp_path / "m.pt")
+    assert torch.equal(pol.net.obs_mean, torch.full((11,), 3.0))
+    obs = np.random.default_rng(0).random((5, 11)).astype(np.float32)
+    net.eval()
+    np.testing.assert_array_equal(pol(obs), net(torch.as_tensor(obs)).argmax(1).numpy())
+
+
+def test_bad_checkpoints_get_clear_errors(tmp_path):
+    cfg = load_config(None, [])
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(FlockError, match="not a readable checkpoint"):
+        load_checkpoint(tmp_path / "junk.pt")
+    torch.save({"format": "flock-checkpoint", "version": 99}, tmp_path / "v99.pt")
+    with pytest.raises(FlockError, match="version 99"):
+        load_checkpoint(tmp_path / "v99.pt")
+    small = load_config(None, ["dqn.hidden=[8, 8]"])
+    agents.save_checkpoint(
+        tmp_path / "small.pt", net=agents.build_network(small.dqn), config=small, stage="bc", step=1
+    )
+    with pytest.raises(FlockError, match="another architecture"):
+        agents.init_from(agents.build_network(cfg.dqn), tmp_path / "small.pt")
+    with pytest.raises(FlockError, match="no such checkpoint"):
+        load_checkpoint(tmp_path / "none.pt")
+
+
+@pytest.fixture(scope="module")
+def tiny_data():
+    return transitions_from_rollout(rollout(ExpertPolicy(), 30, epsilon=0.3, seed=0))
+
+
+def tiny_cfg(*extra):
+    return load_config(
+        None,
+        [
+            "evaluate.episodes=4",
+            "bc.epochs=3",
+            "offline.steps=60",
+            "offline.eval_every=30",
+            "offline.batch_size=32",
+            "online.steps=240",
+            "online.learning_starts=40",
+            "online.checkpoint_every=120",
+            "dqn.eval_every=120",
+            "dqn.target_update=50",
+            "dqn.eps_decay_steps=200",
+            *extra,
+        ],
+    )
+
+
+def test_tiny_runs_of_each_stage_write_their_outputs(tmp_path, tiny_data):
+    cfg = tiny_cfg()
+    idx = tiny_data.episode < 25
+    m_bc = train.train_bc(cfg, tiny_data.select(idx), tiny_data.select(~idx), tmp_path / "bc")
+    m_off = train.train_offline(cfg, tiny_data, tmp_path / "off", init=tmp_path / "bc" / "model.pt")
+    m_on = train.train_online(cfg, tmp_path / "on", init=tmp_path / "off" / "model.pt")
+    for stage, m in [("bc", m_bc), ("off", m_off), ("on", m_on)]:
+        out = tmp_path / stage
+        for name in ("model.pt", "metrics.json", "curve.csv", "curve.png", "config.yaml"):
+            assert (out / name).is_file(), (stage, name)
+        assert (
+            json.loads((out / "metrics.json").read_text())["final"]["mean_reward"]
+            == m["final"]["mean_reward"]
+        )
+        assert (out / "curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert {"normalized_score", "mean_reward"} <= set(m["final"])
+    assert m_on["steps"] == 240 and "last5" in m_on and "best" in m_on
+    rows = (tmp_path / "on" / "curve.csv").read_text().splitlines()
+    assert rows[0].startswith("step,") and len(rows) == 3  # header + evaluations at 120 and 240
+
+
+def test_online_resume_continues_exactly(tmp_path):
+    cfg = tiny_cfg()
+    train.train_online(cfg, tmp_path / "straight")
+    short = tiny_cfg("online.steps=120")
+    train.train_online(short, tmp_path / "resumed")
+    # the interrupted run's checkpoint is continued by a run with the full budget
+    ckpt = torch.load(tmp_path / "resumed" / "checkpoint.pt", weights_only=True)
+    assert ckpt["step"] == 120
+    ckpt["config"] = cfg.to_dict()  # same run, longer budget
+    torch.save(ckpt, tmp_path / "resumed" / "checkpoint.pt")
+    train.train_online(cfg, tmp_path / "resumed", resume=True)
+    a = torch.load(tmp_path / "straight" / "model.pt", weights_only=True)["model"]
+    b = torch.load(tmp_path / "resumed" / "model.pt", weights_only=True)["model"]
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0, msg=k)
+
+
+def test_resume_refuses_another_config(tmp_path):
+    train.train_online(tiny_cfg("online.steps=120"), tmp_path / "r")
+    with pytest.raises(FlockError, match="another config"):
+        train.train_online(tiny_cfg("online.steps=120", "dqn.lr=0.01"), tmp_path / "r", resume=True)
+
+
+def test_non_finite_loss_stops_and_keeps_the_checkpoint(tmp_path, tiny_data, monkeypatch):
+    cfg = tiny_cfg()
+    train.train_offline(cfg, tiny_data, tmp_path / "off")  # leaves a good checkpoint
+    good = (tmp_path / "off" / "checkpoint.pt").read_bytes()
+    monkeypatch.setattr(train, "td_loss", lambda q, a, y: q.sum() * float("nan"))
+    with pytest.raises(FlockError, match="loss became nan at step 1.*last good checkpoint kept"):
+        train.train_offline(cfg, tiny_data, tmp_path / "off")
+    assert (tmp_path / "off" / "checkpoint.pt").read_bytes() == good
+
+
+def test_epsilon_schedule():
+    assert train.epsilon_at(0, 0.9, 0.01, 100) == pytest.approx(0.9)
+    assert train.epsilon_at(50, 0.9, 0.01, 100) == pytest.approx(0.455)
+    assert train.epsilon_at(1000, 0.9, 0.01, 100) == pytest.approx(0.01)
+
+
+def test_replay_buffer_wraps_around():
+    buf = train.ReplayBuffer(5)
+    for k in range(7):
+        buf.add(np.full((1, 11), k, np.float32), np.array([k]), np.array([k], np.float32),
+                np.full((1, 11), k + 1, np.float32), np.array([False]))  # fmt: skip
+    assert buf.size == 5 and sorted(buf.actions.tolist()) == [2, 3, 4, 5, 6]
+    obs, act, rew, nxt, term = buf.sample(np.random.default_rng(0), 64)
+    assert torch.equal(obs[:, 0], act.float()) and torch.equal(nxt[:, 0], act.float() + 1)
