@@ -1,0 +1,441 @@
+"""``flock generate`` and ``flock data``: behaviour-policy rollouts into MCAP datasets, and their tools.
+
+Episode i of a dataset (over all shards) starts from seed ``generate.seed + i``;
+shard k holds episodes ``[k*K, (k+1)*K)``. Each shard is rolled out in batches
+of up to ``generate.batch_worlds`` worlds; the random choices of batch b of
+shard k (epsilon exploration, the random policy) come from a generator seeded
+with ``(seed, k, b)``. So a shard's bytes depend only on the config and the
+code, and ``--resume`` regenerates exactly the shards that are missing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import functools
+import json
+import math
+import re
+import subprocess
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from flock.config import Config
+from flock.errors import FlockError
+from flock.pipeline.common import ParamsOpt, SetOpt, guarded, resolve_config
+
+BUILTIN_POLICIES = ("expert", "random")
+
+
+@functools.lru_cache(maxsize=1)
+def git_commit() -> str:
+    """The commit of the flock source tree, or "" when unknown (not a git checkout, no git)."""
+    here = Path(__file__).resolve().parent
+    try:
+        res = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5, check=False
+        )
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    commit = res.stdout.strip()
+    return commit if res.returncode == 0 and re.fullmatch(r"[0-9a-f]{40}", commit) else ""
+
+
+def default_dataset_id(policy: str, epsilon: float) -> str:
+    """``flock-expert-v0``, ``flock-random-v0``, ``flock-<checkpoint stem>-v0``; ``-eps0.1`` when exploring."""
+    name = (
+        policy if policy in BUILTIN_POLICIES else re.sub(r"[^A-Za-z0-9.]+", "-", Path(policy).stem).strip("-")
+    )
+    name = name or "policy"
+    if epsilon > 0:
+        name += f"-eps{epsilon:g}"
+    return f"flock-{name}-v0"
+
+
+def plan(cfg: Config) -> list[tuple[int, int, int]]:
+    """The shards of a dataset: ``(index, first episode, episodes)``."""
+    g = cfg.generate
+    k = g.shard_episodes
+    return [(s, s * k, min(k, g.episodes - s * k)) for s in range(math.ceil(g.episodes / k))]
+
+
+def dataset_metadata(cfg: Config, dataset_id: str) -> dict[str, Any]:
+    """The dataset-level metadata keys of :data:`flock.data.DATASET_KEYS`, as written into each shard."""
+    from flock import __version__
+    from flock import data as fd
+
+    g = cfg.generate
+    sha = "" if g.policy in BUILTIN_POLICIES else fd.file_sha256(g.policy)
+    full = cfg.to_dict()
+    meta = {
+        "schema_version": fd.SCHEMA_VERSION,
+        "dataset_id": fd.check_dataset_id(dataset_id),
+        "flock_version": __version__,
+        "git_commit": git_commit(),
+        # What the data depends on: the world and the generation settings (not the learning sections).
+        "config": {"env": full["env"], "generate": full["generate"]},
+        "behaviour_policy": g.policy,
+        "behaviour_policy_sha256": sha,
+        "epsilon": float(g.epsilon),
+        "seed": g.seed,
+        "episode_seeds": "episode i starts as FlockEnv().reset(seed=seed + i)",
+        "episodes_total": g.episodes,
+        "shard_episodes": g.shard_episodes,
+        "num_shards": len(plan(cfg)),
+        "episode_steps": cfg.env.episode_steps,
+        "num_members": cfg.env.population,
+        "topics": [fd.TOPIC, fd.WORLD_TOPIC],
+        "log_time": fd.LOG_TIME_DOC,
+    }
+    return {k: meta[k] for k in fd.DATASET_KEYS}
+
+
+def _rollout_shard(
+    cfg: Config, shard: int, first: int, count: int, policy: Any, advance: Callable[[int], None]
+) -> list:
+    import numpy as np
+
+    from flock.policy import make_policy, rollout
+
+    g = cfg.generate
+    seeds = np.arange(g.seed + first, g.seed + first + count)
+    batches = []
+    for b, lo in enumerate(range(0, count, g.batch_worlds)):
+        policy_seed, eps_seed = (int(x) for x in np.random.SeedSequence([g.seed, shard, b]).generate_state(2))
+        pol = make_policy("random", seed=policy_seed) if g.policy == "random" else policy
+        part = seeds[lo : lo + g.batch_worlds]
+        batches.append((first + lo, rollout(pol, part, cfg.env, epsilon=g.epsilon, seed=eps_seed)))
+        advance(len(part))
+    return batches
+
+
+def _verify_existing(path: Path, expected: dict[str, Any], shard: tuple[int, int, int]) -> str | None:
+    """None if ``path`` is a complete, valid shard of this dataset; else why it must be regenerated.
+
+    Raises :class:`FlockError` if it is a valid shard of another dataset (never overwritten silently).
+    """
+    from flock import data as fd
+
+    try:
+        info = fd.read_shard_info(path)
+    except FlockError as exc:
+        return str(exc).removeprefix(f"{path}: ")
+    meta = info.metadata
+    for key, value in expected.items():
+        if meta.get(key) != fd.meta_str(value):
+            raise FlockError(
+                f"{path}: belongs to another dataset ({key} differs: {meta.get(key)!r} here, "
+                f"{fd.meta_str(value)!r} now); use --force to overwrite or another --out"
+            )
+    index, first, count = shard
+    if (info.shard_index, info.first_episode, info.num_episodes) != (index, first, count):
+        return f"holds episodes {info.first_episode}.. ({info.num_episodes}), expected {first}.. ({count})"
+    try:
+        for _ in fd.iter_shard(path):
+            pass
+    except FlockError as exc:
+        return str(exc).removeprefix(f"{path}: ")
+    return None
+
+
+def _is_ours(p: Path) -> bool:
+    from flock import data as fd
+
+    name = p.name
+    return name.startswith(fd.SHARD_PREFIX) and (
+        name.endswith(fd.SHARD_SUFFIX) or name.endswith(fd.SHARD_SUFFIX + fd.TMP_SUFFIX)
+    )
+
+
+def generate(
+    cfg: Config,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    force: bool = False,
+    progress: bool = True,
+    dataset_id: str | None = None,
+    log: Callable[[str], None] | None = None,
+) -> list[Path]:
+    """Roll out ``cfg.generate.policy`` and write the dataset's shards into folder ``out``; returns their paths.
+
+    Without ``resume`` the folder must be empty or absent (``force`` deletes the
+    shards already there first). With ``resume``, complete valid shards of the same
+    dataset are kept, leftover ``.tmp`` files removed and missing or damaged
+    shards regenerated: the result is byte-identical to an uninterrupted run.
+    """
+    from flock import data as fd
+    from flock.policy import make_policy
+
+    note = log or (lambda _msg: None)
+    out = Path(out)
+    g = cfg.generate
+    dataset_id = dataset_id or default_dataset_id(g.policy, g.epsilon)
+    fd.check_dataset_id(dataset_id)
+    if resume and force:
+        raise FlockError("--resume and --force exclude each other")
+    if out.exists() and not out.is_dir():
+        raise FlockError(f"{out}: exists and is not a folder")
+    policy = None if g.policy == "random" else make_policy(g.policy)
+    expected = dataset_metadata(cfg, dataset_id)
+    shards = plan(cfg)
+    out.mkdir(parents=True, exist_ok=True)
+    present = sorted(out.iterdir())
+    if not resume and present:
+        if not force:
+            raise FlockError(
+                f"{out}: not empty ({len(present)} entries); use --resume to continue this dataset "
+                "or --force to overwrite it"
+            )
+        for p in present:
+            if p.is_file() and _is_ours(p):
+                p.unlink()
+    todo = []
+    if resume:
+        for tmp in out.glob(f"*{fd.SHARD_SUFFIX}{fd.TMP_SUFFIX}"):
+            note(f"removed {tmp.name}, left by an interrupted run")
+            tmp.unlink()
+        names = {fd.shard_name(s[0]) for s in shards}
+        strays = [p for p in out.glob(f"{fd.SHARD_PREFIX}*{fd.SHARD_SUFFIX}") if p.name not in names]
+        if strays:
+            raise FlockError(
+                f"{strays[0]}: not a shard of this dataset ({len(shards)} shards); "
+                "use --force to overwrite or another --out"
+            )
+        for s in shards:
+            path = out / fd.shard_name(s[0])
+            if not path.exists():
+                todo.append(s)
+                continue
+            why = _verify_existing(path, expected, s)
+            if why is not None:
+                note(f"regenerating {path.name}: {why}")
+                path.unlink()
+                todo.append(s)
+        kept = len(shards) - len(todo)
+        if kept:
+            note(f"kept {kept} complete shard{'s' * (kept != 1)}")
+    else:
+        todo = shards
+    with _progress(progress, g.episodes, dataset_id) as advance:
+        advance(sum(c for _, _, c in shards) - sum(c for _, _, c in todo))
+        for index, first, count in todo:
+            batches = _rollout_shard(cfg, index, first, count, policy, advance)
+            fd.write_shard(out / fd.shard_name(index), batches, {**expected, "shard_index": index})
+    return [out / fd.shard_name(s[0]) for s in shards]
+
+
+@contextlib.contextmanager
+def _progress(enabled: bool, total: int, title: str) -> Any:
+    """A callable ``advance(episodes)``: a rich progress bar on stderr with episodes/s, or nothing."""
+    if not enabled:
+        yield lambda _n: None
+        return
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    columns = (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("episodes"),
+        TextColumn("{task.fields[rate]}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+    )
+    with Progress(*columns, console=Console(stderr=True), transient=False) as bar:
+        task = bar.add_task(title, total=total, rate="")
+        start, done0 = time.perf_counter(), None
+
+        def advance(n: int) -> None:
+            nonlocal done0
+            bar.advance(task, n)
+            done = bar.tasks[0].completed
+            if done0 is None:  # episodes kept by --resume do not count towards the rate
+                done0 = done
+                return
+            dt = time.perf_counter() - start
+            bar.update(task, rate=f"{(done - done0) / dt:,.0f} episodes/s" if dt > 0 else "")
+
+        yield advance
+
+
+# -- the command line ---------------------------------------------------------------
+
+
+def _override(cfg: Config, **values: Any) -> Config:
+    given = {k: v for k, v in values.items() if v is not None}
+    return dataclasses.replace(cfg, generate=dataclasses.replace(cfg.generate, **given)) if given else cfg
+
+
+def _print_info(summary: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    table = Table(title="dataset summary")
+    table.add_column("statistic")
+    table.add_column("value", justify="right")
+    for key in ("files", "episodes", "steps"):
+        table.add_row(key, f"{summary[key]:,}")
+    for key in ("return_mean", "return_std", "return_min", "return_max", "reward_per_step", "eps_f_per_step",
+                "eps_g_per_step"):  # fmt: skip
+        table.add_row(key, f"{summary[key]:.3f}")
+    table.add_row("expert_agreement", f"{summary['expert_agreement']:.1%}")
+    steps = max(summary["steps"], 1)
+    for key in ("action_histogram", "expert_action_histogram"):
+        table.add_row(key, " ".join(f"{a}:{c / steps:.1%}" for a, c in enumerate(summary[key])))
+    console.print(table)
+    for ds in summary["datasets"]:
+        meta = Table(title=f"metadata of {ds['dataset_id']}")
+        meta.add_column("key")
+        meta.add_column("value", overflow="fold")
+        for key, value in ds.items():
+            meta.add_row(key, json.dumps(value, sort_keys=True) if isinstance(value, dict) else str(value))
+        console.print(meta)
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``generate`` and the ``data`` group (``info``, ``export``, ``check``) to the CLI."""
+
+    @app.command("generate")
+    @guarded
+    def generate_cmd(
+        episodes: Annotated[
+            int | None, typer.Option("--episodes", min=1, help="episodes to generate")
+        ] = None,
+        seed: Annotated[
+            int | None, typer.Option("--seed", min=0, help="episode i starts from seed + i")
+        ] = None,
+        out: Annotated[
+            Path | None, typer.Option("--out", help="dataset folder (default: data/<dataset id>)")
+        ] = None,
+        policy: Annotated[
+            str | None, typer.Option("--policy", help="behaviour policy: expert, random or a checkpoint path")
+        ] = None,
+        epsilon: Annotated[
+            float | None,
+            typer.Option(
+                "--epsilon", min=0.0, max=1.0, help="probability of a uniform random action instead"
+            ),
+        ] = None,
+        shard_episodes: Annotated[
+            int | None, typer.Option("--shard-episodes", min=1, help="episodes per MCAP shard")
+        ] = None,
+        dataset_id: Annotated[
+            str | None, typer.Option("--dataset-id", help="name-vN (default: flock-<policy>-v0)")
+        ] = None,
+        resume: Annotated[
+            bool, typer.Option("--resume", help="keep complete shards in OUT, write the missing ones")
+        ] = False,
+        force: Annotated[
+            bool, typer.Option("--force", help="delete the shards already in OUT first")
+        ] = False,
+        progress: Annotated[
+            bool, typer.Option("--progress/--no-progress", help="progress bar on stderr")
+        ] = True,
+        params: ParamsOpt = None,
+        set_: SetOpt = None,
+    ) -> None:
+        """Roll out a behaviour policy and write expert-labelled episodes as MCAP shards."""
+        cfg = _override(
+            resolve_config(params, set_),
+            episodes=episodes,
+            seed=seed,
+            policy=policy,
+            epsilon=epsilon,
+            shard_episodes=shard_episodes,
+        )
+        ds_id = dataset_id or default_dataset_id(cfg.generate.policy, cfg.generate.epsilon)
+        folder = out if out is not None else Path("data") / ds_id
+        start = time.perf_counter()
+        paths = generate(
+            cfg,
+            folder,
+            resume=resume,
+            force=force,
+            progress=progress,
+            dataset_id=ds_id,
+            log=lambda msg: typer.echo(f"flock: {msg}", err=True),
+        )
+        size = sum(p.stat().st_size for p in paths)
+        steps = cfg.generate.episodes * cfg.env.episode_steps
+        typer.echo(
+            f"{folder}: {len(paths)} shards, {cfg.generate.episodes} episodes, {steps} transitions, "
+            f"{size / 1e6:.1f} MB ({size / steps:.0f} B/transition) in {time.perf_counter() - start:.1f} s",
+            err=True,
+        )
+
+    data_app = typer.Typer(
+        help="Datasets written by flock generate: summary, export, check.", no_args_is_help=True
+    )
+    app.add_typer(data_app, name="data")
+
+    @data_app.command("info")
+    @guarded
+    def info_cmd(
+        paths: Annotated[list[Path], typer.Argument(help="dataset files or folders")],
+        as_json: Annotated[bool, typer.Option("--json", help="print JSON instead of tables")] = False,
+    ) -> None:
+        """Episodes, steps, returns, action histograms, agreement with a*, metadata."""
+        from flock import data as fd
+
+        summary = fd.summarize(paths)
+        if as_json:
+            typer.echo(json.dumps(summary, indent=2))
+        else:
+            _print_info(summary)
+
+    @data_app.command("export")
+    @guarded
+    def export_cmd(
+        path: Annotated[Path, typer.Argument(help="dataset file or folder")],
+        to: Annotated[str, typer.Option("--to", help="parquet or csv")] = "parquet",
+        out: Annotated[
+            Path | None, typer.Option("--out", help="output file (default: PATH.<format>)")
+        ] = None,
+        world: Annotated[
+            bool, typer.Option("--world", help="add every member's position and velocity")
+        ] = False,
+    ) -> None:
+        """Write the transitions as one table for analysis elsewhere."""
+        from flock import data as fd
+
+        if to not in fd.EXPORT_FORMATS:
+            raise FlockError(f"--to {to}: choose one of {', '.join(fd.EXPORT_FORMATS)}")
+        target = out if out is not None else path.with_name(f"{path.name.removesuffix(fd.SHARD_SUFFIX)}.{to}")
+        written = fd.export(path, target, to, world=world)
+        typer.echo(f"{written}", err=True)
+
+    @data_app.command("check")
+    @guarded
+    def check_cmd(paths: Annotated[list[Path], typer.Argument(help="dataset files or folders")]) -> None:
+        """Verify every file (and that folders hold complete datasets); exit 1 if anything is damaged."""
+        from flock import data as fd
+
+        results = fd.check(paths)
+        for r in results:
+            typer.echo(f"{'ok' if r.ok else 'DAMAGED':8} {r.path}: {r.message}")
+        bad = [r for r in results if not r.ok]
+        files = len(fd.resolve_paths(paths))
+        if bad:
+            typer.echo(
+                f"flock: error: {len(bad)} problem{'s' * (len(bad) != 1)} found checking {files} "
+                f"file{'s' * (files != 1)}",
+                err=True,
+            )
+            raise typer.Exit(1)
+        typer.echo(
+            f"{files} file{'s' * (files != 1)} ok, {sum(r.episodes for r in results)} episodes", err=True
+        )

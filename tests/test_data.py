@@ -1,0 +1,363 @@
+"""The MCAP dataset format: round trip, generic decoding, the loader, and every kind of bad input."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flock import data as fd
+from flock.config import Config, GenerateConfig
+from flock.errors import FlockError
+from flock.pipeline.generate import generate
+from flock.policy import ExpertPolicy, rollout
+
+EPISODES, SHARD, BATCH, SEED = 7, 3, 2, 11
+
+
+def small_config(**generate_kw: object) -> Config:
+    kw = dict(episodes=EPISODES, shard_episodes=SHARD, batch_worlds=BATCH, seed=SEED)
+    kw.update(generate_kw)
+    return Config(generate=GenerateConfig(**kw))  # type: ignore[arg-type]
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("ds") / "expert"
+    generate(small_config(), out, progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def reference() -> object:
+    """The same episodes rolled out directly, in one batch."""
+    return rollout(ExpertPolicy(), list(range(SEED, SEED + EPISODES)), Config().env)
+
+
+def copy_dataset(src: Path, dst: Path) -> Path:
+    shutil.copytree(src, dst)
+    return dst
+
+
+# -- round trip ------------------------------------------------------------------
+
+
+def test_shards_hold_the_planned_episodes(dataset: Path) -> None:
+    files = sorted(dataset.glob("*.mcap"))
+    assert [f.name for f in files] == ["shard-00000.mcap", "shard-00001.mcap", "shard-00002.mcap"]
+    infos = [fd.read_shard_info(f) for f in files]
+    assert [(i.first_episode, i.num_episodes) for i in infos] == [(0, 3), (3, 3), (6, 1)]
+    meta = infos[0].metadata
+    assert meta["dataset_id"] == "flock-expert-v0"
+    assert meta["schema_version"] == str(fd.SCHEMA_VERSION)
+    assert json.loads(meta["config"])["generate"]["seed"] == SEED
+    assert set(json.loads(meta["config"])) == {"env", "generate"}
+    assert set(fd.DATASET_KEYS + fd.SHARD_KEYS) <= set(meta)
+    assert "time" not in " ".join(k for k in meta if k != "log_time")  # no wall clock anywhere
+
+
+def test_load_matches_the_rollout(dataset: Path, reference) -> None:
+    r = reference
+    tr = fd.load(dataset)
+    t = r.num_steps
+    assert len(tr) == EPISODES * t and tr.num_episodes == EPISODES
+
+    def flat(x: np.ndarray) -> np.ndarray:  # (T, E, ...) -> (E*T, ...) episode-major
+        return np.swapaxes(x, 0, 1).reshape(-1, *x.shape[2:])
+
+    np.testing.assert_array_equal(tr.obs, flat(r.obs[:-1]))
+    np.testing.assert_array_equal(tr.next_obs, flat(r.obs[1:]))
+    np.testing.assert_array_equal(tr.actions, flat(r.actions))
+    np.testing.assert_array_equal(tr.expert_actions, flat(r.expert_actions))
+    np.testing.assert_array_equal(tr.reynolds_velocity, flat(r.reynolds_velocity))
+    np.testing.assert_array_equal(tr.rewards, flat(r.rewards))
+    np.testing.assert_array_equal(tr.eps_f, flat(r.eps_f))
+    np.testing.assert_array_equal(tr.eps_g, flat(r.eps_g))
+    np.testing.assert_array_equal(tr.episode, np.repeat(np.arange(EPISODES), t))
+    np.testing.assert_array_equal(tr.step, np.tile(np.arange(t), EPISODES))
+    assert not tr.terminated.any()
+    np.testing.assert_array_equal(tr.truncated, tr.step == t - 1)
+    assert tr.obs.dtype == np.float32 and tr.actions.dtype == np.int64 and tr.rewards.dtype == np.float64
+
+
+def test_load_rollout_is_the_rollout(dataset: Path, reference) -> None:
+    back = fd.load_rollout(dataset)
+    for name in ("seeds", "obs", "actions", "expert_actions", "reynolds_velocity", "rewards", "eps_f", "eps_g",
+                 "positions", "velocities"):  # fmt: skip
+        np.testing.assert_array_equal(getattr(back, name), getattr(reference, name), err_msg=name)
+    some = fd.load_rollout(dataset, episodes=[5, 1])
+    np.testing.assert_array_equal(some.positions, reference.positions[:, [5, 1]])
+    np.testing.assert_array_equal(some.seeds, [SEED + 5, SEED + 1])
+    with pytest.raises(FlockError, match="episode 99 is not in"):
+        fd.load_rollout(dataset, episodes=[1, 99])
+
+
+def test_iter_episodes_carries_world_and_seed(dataset: Path, reference) -> None:
+    eps = list(fd.iter_episodes(dataset))
+    assert [e.episode for e in eps] == list(range(EPISODES))
+    e = eps[4]
+    assert e.seed == SEED + 4
+    assert e.positions.shape == (51, 10, 2) and e.velocities.shape == (51, 10, 2)
+    np.testing.assert_array_equal(e.velocities, reference.velocities[:, 4])
+    assert e.episode_return == pytest.approx(e.rewards.sum(), abs=1e-9)
+    light = next(fd.iter_episodes(dataset, world=False))
+    assert light.positions.size == 0 and light.obs.shape == (51, 11)
+
+
+def test_to_torch(dataset: Path) -> None:
+    import torch
+
+    tr = fd.load(dataset)
+    tt = tr.to_torch()
+    assert tt["obs"].dtype == torch.float32 and tt["obs"].shape == (len(tr), 11)
+    assert tt["rewards"].dtype == torch.float32 and tt["actions"].dtype == torch.int64
+    assert tt["truncated"].dtype == torch.bool
+    np.testing.assert_array_equal(tt["expert_actions"].numpy(), tr.expert_actions)
+    assert fd.load(dataset).to_torch(float_dtype=torch.float64)["rewards"].dtype == torch.float64
+
+
+def test_split_by_episode(dataset: Path) -> None:
+    train, val = fd.load(dataset, val_fraction=0.3, seed=1)
+    assert len(train) + len(val) == EPISODES * 50
+    tr_eps, va_eps = set(train.episode.tolist()), set(val.episode.tolist())
+    assert not tr_eps & va_eps and tr_eps | va_eps == set(range(EPISODES))
+    assert len(va_eps) == 2  # round(0.3 * 7)
+    again = fd.load(dataset, val_fraction=0.3, seed=1)[1]
+    np.testing.assert_array_equal(again.episode, val.episode)
+    others = {
+        tuple(sorted(set(fd.load(dataset, val_fraction=0.3, seed=s)[1].episode.tolist()))) for s in range(6)
+    }
+    assert len(others) > 1
+    with pytest.raises(ValueError, match="val_fraction"):
+        fd.load(dataset, val_fraction=1.0)
+    with pytest.raises(FlockError, match="no training episode"):
+        fd.load(dataset / "shard-00002.mcap", val_fraction=0.5)
+
+
+# -- the wire format -------------------------------------------------------------------
+
+
+def test_varints_round_trip() -> None:
+    rng = np.random.default_rng(0)
+    for values in (
+        np.arange(9),
+        rng.integers(0, 2**32, 50),
+        np.array([0, 127, 128, 300, 2**31]),
+        np.zeros(0),
+    ):
+        np.testing.assert_array_equal(
+            fd._decode_varints(fd._encode_varints(values)), values.astype(np.uint64)
+        )
+    with pytest.raises(ValueError):
+        fd._decode_varints(b"\x80")
+
+
+def test_encoding_is_what_protobuf_writes(reference) -> None:
+    """Our column-wise encoder produces exactly the bytes of protobuf's own serializer."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    pool = descriptor_pool.DescriptorPool()
+    pool.Add(descriptor_pb2.FileDescriptorSet.FromString(fd.schema_data()).file[0])
+    episode_cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(fd.SCHEMA_NAME))
+    world_cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(fd.WORLD_SCHEMA_NAME))
+    r = reference
+    ours = fd._episode_messages(3, r)[2]
+    t = r.num_steps
+    theirs = episode_cls(
+        episode=5,
+        seed=int(r.seeds[2]),
+        num_steps=t,
+        obs_dim=11,
+        obs=r.obs[:, 2].ravel().tolist(),
+        action=r.actions[:, 2].tolist(),
+        expert_action=r.expert_actions[:, 2].tolist(),
+        reynolds_velocity=r.reynolds_velocity[:, 2].ravel().tolist(),
+        reward=r.rewards[:, 2].tolist(),
+        eps_f=r.eps_f[:, 2].tolist(),
+        eps_g=r.eps_g[:, 2].tolist(),
+        terminated=[False] * t,
+        truncated=[False] * (t - 1) + [True],
+        step=list(range(t)),
+        episode_return=float(r.returns[2]),
+    ).SerializeToString(deterministic=True)
+    assert ours == theirs
+    world = world_cls(
+        episode=5,
+        seed=int(r.seeds[2]),
+        num_steps=t,
+        num_members=10,
+        positions=r.positions[:, 2].ravel().tolist(),
+        velocities=r.velocities[:, 2].ravel().tolist(),
+    ).SerializeToString(deterministic=True)
+    assert fd._world_messages(3, r)[2] == world
+
+
+GENERIC_READER = textwrap.dedent(
+    """
+    import json, sys
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+    from google.protobuf.descriptor_pb2 import FileDescriptorSet
+
+    out = {"topics": {}, "rewards": [], "positions0": None, "meta": None, "docs": []}
+    for path in sys.argv[1:]:
+        with open(path, "rb") as f:
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=True):
+                out["topics"][channel.topic] = out["topics"].get(channel.topic, 0) + 1
+                if channel.topic == "/flock/episodes":
+                    out["rewards"].append(list(decoded.reward))
+                    assert len(decoded.obs) == (decoded.num_steps + 1) * 11
+                    assert message.log_time == decoded.episode * decoded.num_steps * 10**9
+                elif out["positions0"] is None:
+                    out["positions0"] = list(decoded.positions)
+                if not out["docs"]:
+                    fds = FileDescriptorSet.FromString(schema.data)
+                    out["docs"] = [loc.leading_comments for loc in fds.file[0].source_code_info.location]
+            out["meta"] = [dict(m.metadata) for m in reader.iter_metadata()][0]
+    out["flock_imported"] = any(m == "flock" or m.startswith("flock.") for m in sys.modules)
+    print(json.dumps(out))
+    """
+)
+
+
+def test_a_generic_mcap_reader_decodes_everything_without_flock(dataset: Path, reference) -> None:
+    files = sorted(str(p) for p in dataset.glob("*.mcap"))
+    res = subprocess.run(
+        [sys.executable, "-c", GENERIC_READER, *files], capture_output=True, text=True, check=True, cwd="/"
+    )
+    out = json.loads(res.stdout)
+    assert out["flock_imported"] is False
+    assert out["topics"] == {"/flock/episodes": EPISODES, "/flock/world": EPISODES}
+    np.testing.assert_array_equal(np.array(out["rewards"]), reference.rewards.T)
+    np.testing.assert_array_equal(np.array(out["positions0"]), reference.positions[:, 0].ravel())
+    assert out["meta"]["dataset_id"] == "flock-expert-v0"
+    docs = " ".join(out["docs"])
+    assert "world units/step" in docs and "(T+1, N, 2)" in docs and "log_time" in docs
+    assert len(out["docs"]) == 2 + len(fd._EPISODE_FIELDS) + len(fd._WORLD_FIELDS)
+
+
+# -- bad input ---------------------------------------------------------------------------
+
+
+def test_missing_path_and_empty_folder(tmp_path: Path) -> None:
+    with pytest.raises(FlockError, match=r"nope: no such file or folder"):
+        fd.load(tmp_path / "nope")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FlockError, match=r"empty: no \*\.mcap shards"):
+        fd.load(tmp_path / "empty")
+    with pytest.raises(FlockError, match="no dataset path"):
+        fd.load([])
+
+
+def test_truncated_file_says_how_much_is_readable(dataset: Path, tmp_path: Path) -> None:
+    ds = copy_dataset(dataset, tmp_path / "ds")
+    shard = ds / "shard-00001.mcap"
+    raw = shard.read_bytes()
+    shard.write_bytes(raw[: len(raw) * 2 // 3])
+    with pytest.raises(FlockError) as err:
+        fd.load(ds)
+    msg = str(err.value)
+    assert msg.startswith(f"{shard}: damaged (truncated") and "of 3 episodes readable" in msg
+    readable = int(msg.split("): ")[1].split(" of")[0])
+    assert 0 <= readable <= 3
+    ep, world, expected = fd.recover_count(shard)
+    assert (ep, expected) == (readable, 3) and world <= ep
+
+
+def test_corrupt_chunk_is_found(dataset: Path, tmp_path: Path) -> None:
+    ds = copy_dataset(dataset, tmp_path / "ds")
+    shard = ds / "shard-00000.mcap"
+    raw = bytearray(shard.read_bytes())
+    start = raw.index(b"(\xb5/\xfd")  # the first zstd frame: the episode messages
+    for k in range(40, 60):
+        raw[start + k] ^= 0xFF
+    shard.write_bytes(bytes(raw))
+    with pytest.raises(FlockError, match=r"shard-00000\.mcap: damaged \(.*\): 0 of 3 episodes readable"):
+        fd.load(ds)
+    results = fd.check(ds)
+    assert [r.ok for r in results] == [False, True, True]
+    assert "episodes readable" in results[0].message
+
+
+def test_not_mcap_and_not_flock(tmp_path: Path) -> None:
+    junk = tmp_path / "junk.mcap"
+    junk.write_text("hello, this is not an MCAP file at all")
+    with pytest.raises(FlockError, match=r"junk\.mcap: not an MCAP file"):
+        fd.load(junk)
+    tiny = tmp_path / "tiny.mcap"
+    tiny.write_bytes(b"\x89M")
+    with pytest.raises(FlockError, match=r"tiny\.mcap: not an MCAP file"):
+        fd.load(tiny)
+    from mcap.writer import Writer
+
+    other = tmp_path / "other.mcap"
+    with open(other, "wb") as f:
+        w = Writer(f)
+        w.start()
+        w.finish()
+    with pytest.raises(FlockError, match=r"other\.mcap: not a flock dataset"):
+        fd.load(other)
+
+
+def test_other_schema_version(reference, tmp_path: Path) -> None:
+    meta = {k: "1" for k in fd.DATASET_KEYS} | {"schema_version": 2, "config": "{}", "shard_index": 0}
+    path = fd.write_shard(tmp_path / "v2.mcap", [(0, reference)], meta)
+    with pytest.raises(FlockError, match=r"v2\.mcap: dataset schema version 2; this flock reads version 1"):
+        fd.load(path)
+
+
+def test_bad_values_are_damage_not_data(reference, tmp_path: Path) -> None:
+    import copy
+
+    meta = {k: "1" for k in fd.DATASET_KEYS} | {"config": "{}", "shard_index": 0, "num_members": 10}
+    bad = copy.deepcopy(reference)
+    bad.actions[7, 2] = 12
+    path = fd.write_shard(tmp_path / "bad.mcap", [(0, bad)], meta)
+    with pytest.raises(
+        FlockError, match=r"bad\.mcap: damaged \(.*action has a value out of range.*\): 2 of 7 episodes"
+    ):
+        fd.load(path)
+    bad = copy.deepcopy(reference)
+    bad.rewards[0, 4] = np.nan
+    path = fd.write_shard(tmp_path / "nan.mcap", [(0, bad)], meta)
+    with pytest.raises(FlockError, match=r"reward has a value that is not finite.*: 4 of 7 episodes"):
+        fd.load(path)
+    with pytest.raises(FlockError, match=r"episode 4: field reward has a value that is not finite"):
+        list(fd.iter_episodes(path))
+
+
+def test_incomplete_folder_and_duplicates(dataset: Path, tmp_path: Path) -> None:
+    ds = copy_dataset(dataset, tmp_path / "ds")
+    (ds / "shard-00001.mcap").unlink()
+    with pytest.raises(
+        FlockError, match=r"incomplete dataset flock-expert-v0: shard-00001\.mcap \(episodes 3-5\)"
+    ):
+        fd.load(ds)
+    fd.load([ds / "shard-00000.mcap", ds / "shard-00002.mcap"])  # files named one by one: the user's choice
+    with pytest.raises(FlockError, match="given twice"):
+        fd.load([dataset, dataset / "shard-00000.mcap"])
+    twin = copy_dataset(dataset, tmp_path / "twin")
+    with pytest.raises(FlockError, match="the same dataset twice"):
+        fd.load([dataset, twin])
+
+
+def test_check_reports_every_problem(dataset: Path, tmp_path: Path) -> None:
+    ds = copy_dataset(dataset, tmp_path / "ds")
+    assert all(r.ok for r in fd.check(ds))
+    (ds / "shard-00002.mcap").unlink()
+    (ds / "shard-00002.mcap.tmp").write_bytes(b"partial")
+    raw = (ds / "shard-00000.mcap").read_bytes()
+    (ds / "shard-00000.mcap").write_bytes(raw[:-100])
+    results = fd.check(ds)
+    text = "\n".join(f"{r.ok} {r.path.name}: {r.message}" for r in results)
+    assert "False shard-00000.mcap: damaged" in text
+    assert "True shard-00001.mcap: 3 episodes" in text
+    assert "False shard-00002.mcap.tmp: unfinished shard" in text
+    assert "incomplete dataset" in text
