@@ -600,17 +600,8 @@ def write_shard(path: str | Path, rollouts: Sequence[tuple[int, Rollout]], metad
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise
-    _fsync_dir(path.parent)
+    # The folder is not fsynced: a rename lost to a power cut only means --resume writes that shard again.
     return path
-
-
-def _fsync_dir(folder: Path) -> None:
-    with contextlib.suppress(OSError, AttributeError):
-        fd = os.open(folder, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
 
 
 def _per_world(x: np.ndarray) -> np.ndarray:
