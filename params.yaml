@@ -59,5 +59,7 @@ online:
   num_envs: 1
   learning_starts: 1000
   finetune_eps_start: 0.05
+  finetune_lr: 0.0001
+  finetune_cql_alpha: 1.0
   checkpoint_every: 50000
   seed: 0

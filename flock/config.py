@@ -258,6 +258,14 @@ class OnlineConfig:
     num_envs: int = _help("worlds stepped together; each world step is one environment step", 1)
     learning_starts: int = _help("environment steps before the first update", 1000)
     finetune_eps_start: float = _help("initial epsilon when starting from a checkpoint (--init)", 0.05)
+    finetune_lr: float = _help("Adam learning rate when starting from a checkpoint (--init)", 1e-4)
+    finetune_cql_alpha: float = _help(
+        "CQL weight kept during fine-tuning from a checkpoint (0 = plain DDQN)", 1.0
+    )
+    finetune_batch_size: int = _help("minibatch size when fine-tuning from a checkpoint", 34)
+    finetune_freeze_bn: bool = _help(
+        "keep BatchNorm on the checkpoint's running statistics when fine-tuning", False
+    )
     checkpoint_every: int = _help("environment steps between checkpoints", 50_000)
     seed: int = _help("seed of the training worlds, the weights and the exploration", 0)
 
@@ -268,6 +276,12 @@ class OnlineConfig:
         _check_int(self, "seed", 0)
         _check_number(self, "finetune_eps_start")
         _require(0 <= self.finetune_eps_start <= 1, "online.finetune_eps_start", "must lie in [0, 1]")
+        _check_number(self, "finetune_lr", positive=True)
+        _check_int(self, "finetune_batch_size", 1)
+        _require(
+            isinstance(self.finetune_freeze_bn, bool), "online.finetune_freeze_bn", "must be true or false"
+        )
+        _check_number(self, "finetune_cql_alpha", nonneg=True)
 
 
 @dataclass(frozen=True)

@@ -325,12 +325,16 @@ def _dqn_update(
     batch: tuple[torch.Tensor, ...],
     gamma: float,
     cql_alpha: float = 0.0,
+    train_bn: bool = True,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """One Double DQN gradient step (plus the CQL penalty when alpha > 0); returns (loss, td)."""
+    """One Double DQN gradient step (plus the CQL penalty when alpha > 0); returns (loss, td).
+
+    ``train_bn=False`` keeps BatchNorm on its running statistics (fine-tuning).
+    """
     obs, actions, rewards, next_obs, terminated = batch
     with torch.no_grad():
         y = double_dqn_target(online(next_obs, False), target(next_obs, False), rewards, terminated, gamma)
-    q_all = online(obs, True)
+    q_all = online(obs, train_bn)
     td = td_loss(q_all, actions, y)
     loss = td + cql_alpha * cql_penalty(q_all, actions) if cql_alpha > 0 else td
     opt.zero_grad(set_to_none=True)
@@ -508,7 +512,9 @@ def train_online(
 
     One gradient update per environment step; truncation bootstraps (the final
     observation is stored, ``terminated`` stays False). ``dataset`` (Transitions)
-    optionally seeds the replay buffer.
+    optionally seeds the replay buffer. Fine-tuning from a checkpoint uses the
+    ``online.finetune_*`` epsilon, learning rate and CQL weight: a pre-trained Q
+    collapses under the from-scratch settings.
     """
     from gymnasium.vector import AutoresetMode
 
@@ -527,7 +533,12 @@ def train_online(
     net, _ = _new_q(cfg, init, mean, std)
     net.to(dev).train()
     target = copy.deepcopy(net)
-    opt = torch.optim.Adam(net.parameters(), lr=dq.lr, fused=dev.type == "cpu")
+    finetune = init is not None
+    lr = on.finetune_lr if finetune else dq.lr
+    cql_alpha = on.finetune_cql_alpha if finetune else 0.0
+    train_bn = not (finetune and on.finetune_freeze_bn)
+    batch_size = on.finetune_batch_size if finetune else dq.batch_size
+    opt = torch.optim.Adam(net.parameters(), lr=lr, fused=dev.type == "cpu")
     buffer = ReplayBuffer(dq.buffer_size)
     if dataset is not None and len(dataset.obs):
         keep = slice(-dq.buffer_size, None)
@@ -538,7 +549,7 @@ def train_online(
             dataset.next_obs[keep],
             dataset.terminated[keep],
         )
-    eps_start = on.finetune_eps_start if init is not None else dq.eps_start
+    eps_start = on.finetune_eps_start if finetune else dq.eps_start
     env = FlockVectorEnv(on.num_envs, cfg.env, autoreset_mode=AutoresetMode.SAME_STEP)
     obs, _ = env.reset(seed=on.seed)
     step = 0
@@ -595,7 +606,8 @@ def train_online(
                     break
                 step += 1
                 if step > on.learning_starts and step % dq.train_freq == 0:
-                    loss, _ = _dqn_update(fast, fast_target, opt, buffer.sample(rng, dq.batch_size), dq.gamma)
+                    batch = buffer.sample(rng, batch_size)
+                    loss, _ = _dqn_update(fast, fast_target, opt, batch, dq.gamma, cql_alpha, train_bn)
                     losses.append(float(loss))
                     _check_finite(loss, step, run)
                 if step % dq.target_update == 0:
