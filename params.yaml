@@ -58,8 +58,11 @@ online:
   steps: 500000
   num_envs: 1
   learning_starts: 1000
+  finetune_steps: 100000
   finetune_eps_start: 0.05
   finetune_lr: 0.0001
-  finetune_cql_alpha: 1.0
+  finetune_cql_alpha: 0.1
+  finetune_batch_size: 34
+  finetune_freeze_bn: true
   checkpoint_every: 50000
   seed: 0

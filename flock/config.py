@@ -257,20 +257,21 @@ class OnlineConfig:
     steps: int = _help("environment steps (one gradient update each); the paper's 500,000", 500_000)
     num_envs: int = _help("worlds stepped together; each world step is one environment step", 1)
     learning_starts: int = _help("environment steps before the first update", 1000)
+    finetune_steps: int = _help("environment steps when starting from a checkpoint (--init)", 100_000)
     finetune_eps_start: float = _help("initial epsilon when starting from a checkpoint (--init)", 0.05)
     finetune_lr: float = _help("Adam learning rate when starting from a checkpoint (--init)", 1e-4)
     finetune_cql_alpha: float = _help(
-        "CQL weight kept during fine-tuning from a checkpoint (0 = plain DDQN)", 1.0
+        "CQL weight kept during fine-tuning from a checkpoint (0 = plain DDQN)", 0.1
     )
     finetune_batch_size: int = _help("minibatch size when fine-tuning from a checkpoint", 34)
     finetune_freeze_bn: bool = _help(
-        "keep BatchNorm on the checkpoint's running statistics when fine-tuning", False
+        "keep BatchNorm on the checkpoint's running statistics when fine-tuning", True
     )
     checkpoint_every: int = _help("environment steps between checkpoints", 50_000)
     seed: int = _help("seed of the training worlds, the weights and the exploration", 0)
 
     def __post_init__(self) -> None:
-        for name in ("steps", "num_envs", "checkpoint_every"):
+        for name in ("steps", "finetune_steps", "num_envs", "checkpoint_every"):
             _check_int(self, name, 1)
         _check_int(self, "learning_starts", 0)
         _check_int(self, "seed", 0)

@@ -151,10 +151,10 @@ def plot_curve(
     os.replace(tmp, path)
 
 
-def _check_finite(loss: torch.Tensor, step: int, run: RunDir) -> None:
-    if not torch.isfinite(loss):
+def _check_finite(loss: float, step: int, run: RunDir) -> None:
+    if not math.isfinite(loss):
         kept = f"; last good checkpoint kept at {run.checkpoint}" if run.checkpoint.exists() else ""
-        raise FlockError(f"{run.stage}: loss became {loss.item()} at step {step}, stopping{kept}")
+        raise FlockError(f"{run.stage}: loss became {loss} at step {step}, stopping{kept}")
 
 
 def _rng_state(rng: np.random.Generator) -> dict[str, Any]:
@@ -282,11 +282,11 @@ def train_bc(
             for start in range(0, len(x) - bc.batch_size + 1, bc.batch_size):
                 idx = order[start : start + bc.batch_size]
                 loss = bc_loss(net(x[idx], train_bn=True), y[idx])
-                _check_finite(loss, epoch, run)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
                 losses.append(loss.item())
+                _check_finite(losses[-1], epoch, run)
             with torch.no_grad():
                 acc = float((net(xv).argmax(1) == yv).float().mean())
             ev = _evaluate(net, cfg, "bc", epoch, on_eval, dev)
@@ -318,29 +318,78 @@ def train_bc(
 # -- offline Double DQN -------------------------------------------------------------
 
 
+class LeanAdam:
+    """torch's fused Adam kernel, called without the per-step Python of ``Optimizer.step``.
+
+    At a few hundred microseconds per update the optimizer's bookkeeping (hooks,
+    profiler records, state lookups) is a fifth of the time. This keeps a real
+    ``torch.optim.Adam`` for its state and hyperparameters (so checkpoints save
+    and load it as usual) and hands the cached state lists to
+    ``torch.optim.adam.adam`` directly. Falls back to ``opt.step()`` when the
+    fused kernel is not available.
+    """
+
+    def __init__(self, opt: torch.optim.Adam) -> None:
+        self.opt = opt
+        self.params = [p for g in opt.param_groups for p in g["params"]]
+        self._state: tuple[list[torch.Tensor], ...] | None = None
+
+    def zero_grad(self) -> None:
+        for p in self.params:
+            p.grad = None
+
+    def step(self) -> None:
+        group = self.opt.param_groups[0]
+        if self._state is None or not group.get("fused"):
+            self.opt.step()
+            if group.get("fused") and all(p in self.opt.state for p in self.params):
+                st = [self.opt.state[p] for p in self.params]
+                self._state = (
+                    [s["exp_avg"] for s in st],
+                    [s["exp_avg_sq"] for s in st],
+                    [s["step"] for s in st],
+                )
+            return
+        from torch.optim.adam import adam
+
+        exp_avg, exp_avg_sq, steps = self._state
+        beta1, beta2 = group["betas"]
+        adam(
+            self.params, [p.grad for p in self.params], exp_avg, exp_avg_sq, [], steps,
+            fused=True, amsgrad=False, beta1=beta1, beta2=beta2, lr=group["lr"],
+            weight_decay=group["weight_decay"], eps=group["eps"], maximize=False,
+            capturable=False, differentiable=False, grad_scale=None, found_inf=None, has_complex=False,
+        )  # fmt: skip
+
+
 def _dqn_update(
     online: torch.nn.Module,
     target: torch.nn.Module,
-    opt: torch.optim.Optimizer,
+    opt: LeanAdam,
     batch: tuple[torch.Tensor, ...],
     gamma: float,
     cql_alpha: float = 0.0,
     train_bn: bool = True,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """One Double DQN gradient step (plus the CQL penalty when alpha > 0); returns (loss, td).
+    online_next: torch.Tensor | None = None,
+) -> float:
+    """One Double DQN gradient step (plus the CQL penalty when alpha > 0); returns the loss.
 
-    ``train_bn=False`` keeps BatchNorm on its running statistics (fine-tuning).
+    ``train_bn=False`` keeps BatchNorm on its running statistics (fine-tuning);
+    ``online_next`` are the online net's values of the next states when already computed.
     """
     obs, actions, rewards, next_obs, terminated = batch
     with torch.no_grad():
-        y = double_dqn_target(online(next_obs, False), target(next_obs, False), rewards, terminated, gamma)
+        if online_next is None:
+            online_next = online(next_obs, False)
+        y = double_dqn_target(online_next, target(next_obs, False), rewards, terminated, gamma)
     q_all = online(obs, train_bn)
-    td = td_loss(q_all, actions, y)
-    loss = td + cql_alpha * cql_penalty(q_all, actions) if cql_alpha > 0 else td
-    opt.zero_grad(set_to_none=True)
+    loss = td_loss(q_all, actions, y)
+    if cql_alpha > 0:
+        loss = loss + cql_alpha * cql_penalty(q_all, actions)
+    opt.zero_grad()
     loss.backward()
     opt.step()
-    return loss.detach(), td.detach()
+    return loss.item()
 
 
 def _new_q(
@@ -376,7 +425,7 @@ def train_offline(
     net, _ = _new_q(cfg, init, data.obs.mean(0), data.obs.std(0))
     net.to(dev).train()
     target = copy.deepcopy(net)
-    opt = torch.optim.Adam(net.parameters(), lr=off.lr)
+    opt = torch.optim.Adam(net.parameters(), lr=off.lr, fused=dev.type in ("cpu", "cuda"))
     start = 0
     state = _resume_state(run, "offline") if resume else None
     if state is not None:
@@ -395,16 +444,17 @@ def train_offline(
     )
     levels = reference_returns(cfg, evaluation_seeds(cfg))
     fast, fast_target = net.compiled(), target.compiled()
+    lean = LeanAdam(opt)
     n = len(data.obs)
     losses: list[float] = []
     with _progress(progress, off.steps, "offline") as bar:
         task = bar.add_task("offline", total=off.steps, completed=start, info="") if bar else None
         for step in range(start + 1, off.steps + 1):
             idx = torch.as_tensor(rng.integers(0, n, off.batch_size), device=dev)
-            loss, _ = _dqn_update(
-                fast, fast_target, opt, tuple(a[idx] for a in arrays), cfg.dqn.gamma, off.cql_alpha
+            loss = _dqn_update(
+                fast, fast_target, lean, tuple(a[idx] for a in arrays), cfg.dqn.gamma, off.cql_alpha
             )
-            losses.append(loss.item())
+            losses.append(loss)
             _check_finite(loss, step, run)
             if step % off.target_update == 0:
                 target.load_state_dict(net.state_dict())
@@ -534,11 +584,12 @@ def train_online(
     net.to(dev).train()
     target = copy.deepcopy(net)
     finetune = init is not None
+    total = on.finetune_steps if finetune else on.steps
     lr = on.finetune_lr if finetune else dq.lr
     cql_alpha = on.finetune_cql_alpha if finetune else 0.0
     train_bn = not (finetune and on.finetune_freeze_bn)
     batch_size = on.finetune_batch_size if finetune else dq.batch_size
-    opt = torch.optim.Adam(net.parameters(), lr=lr, fused=dev.type == "cpu")
+    opt = torch.optim.Adam(net.parameters(), lr=lr, fused=dev.type in ("cpu", "cuda"))
     buffer = ReplayBuffer(dq.buffer_size)
     if dataset is not None and len(dataset.obs):
         keep = slice(-dq.buffer_size, None)
@@ -569,7 +620,8 @@ def train_online(
         step = state["step"]
     levels = reference_returns(cfg, evaluation_seeds(cfg))
     fast, fast_target = net.compiled(), target.compiled()
-    policy = QPolicy(net, "online", dev)
+    lean = LeanAdam(opt)
+    policy = QPolicy(fast, "online", dev)
     losses: list[float] = []
     episode_returns: list[float] = []
     running = np.zeros(on.num_envs)
@@ -586,11 +638,22 @@ def train_online(
             },
         )  # fmt: skip
 
-    with _progress(progress, on.steps, "online") as bar:
-        task = bar.add_task("online", total=on.steps, completed=step, info="") if bar else None
-        while step < on.steps:
+    with _progress(progress, total, "online") as bar:
+        task = bar.add_task("online", total=total, completed=step, info="") if bar else None
+        while step < total:
             eps = epsilon_at(step, eps_start, dq.eps_end, dq.eps_decay_steps)
-            actions = policy(obs)
+            pending = None
+            if step + 1 > on.learning_starts and (step + 1) % dq.train_freq == 0:
+                # The next update's batch is drawn now, so that one forward pass of the online
+                # net (BatchNorm on running statistics: rows independent) gives both its
+                # next-state values and this step's greedy actions.
+                batch = buffer.sample(rng, batch_size)
+                with torch.no_grad():
+                    q = fast(torch.cat([batch[3], torch.from_numpy(obs)]), False)
+                pending = (batch, q[:batch_size])
+                actions = q[batch_size:].argmax(1).numpy()
+            else:
+                actions = policy(obs)
             explore = rng.random(on.num_envs) < eps
             actions = np.where(explore, rng.integers(0, N_ACTIONS, on.num_envs), actions)
             next_obs, rewards, terminated, truncated, info = env.step(actions)
@@ -602,17 +665,22 @@ def train_online(
                 running[e] = 0.0
             obs = next_obs
             for _ in range(on.num_envs):
-                if step >= on.steps:
+                if step >= total:
                     break
                 step += 1
                 if step > on.learning_starts and step % dq.train_freq == 0:
-                    batch = buffer.sample(rng, batch_size)
-                    loss, _ = _dqn_update(fast, fast_target, opt, batch, dq.gamma, cql_alpha, train_bn)
-                    losses.append(float(loss))
+                    batch, online_next = (
+                        pending if pending is not None else (buffer.sample(rng, batch_size), None)
+                    )
+                    pending = None
+                    loss = _dqn_update(
+                        fast, fast_target, lean, batch, dq.gamma, cql_alpha, train_bn, online_next
+                    )
+                    losses.append(loss)
                     _check_finite(loss, step, run)
                 if step % dq.target_update == 0:
                     target.load_state_dict(net.state_dict())
-                if step % dq.eval_every == 0 or step == on.steps:
+                if step % dq.eval_every == 0 or step == total:
                     ev = _evaluate(net, cfg, "online", step, on_eval, dev)
                     run.log(
                         step,
@@ -624,7 +692,7 @@ def train_online(
                     )
                     losses = []
                     _advance(bar, task, 0, info=f"eps {eps:.2f}  score {ev['normalized_score']:.3f}")
-                if step % on.checkpoint_every == 0 or step == on.steps:
+                if step % on.checkpoint_every == 0 or step == total:
                     save_state()
             _advance(bar, task, on.num_envs)
     save_checkpoint(run.model, net=net, config=cfg, stage="online", step=step)

@@ -97,6 +97,7 @@ def tiny_cfg(*extra):
             "offline.eval_every=30",
             "offline.batch_size=32",
             "online.steps=240",
+            "online.finetune_steps=240",
             "online.learning_starts=40",
             "online.checkpoint_every=120",
             "dqn.eval_every=120",

@@ -131,7 +131,8 @@ def register(app: typer.Typer) -> None:
         if steps is not None:
             if stage is Stage.bc:
                 raise FlockError("--steps is for offline and online; bc runs for bc.epochs")
-            overrides.append(f"{stage.value}.steps={steps}")
+            key = "finetune_steps" if stage is Stage.online and init is not None else "steps"
+            overrides.append(f"{stage.value}.{key}={steps}")
         if cql_alpha is not None:
             overrides.append(f"offline.cql_alpha={cql_alpha}")
         cfg = resolve_config(params, overrides)

@@ -1,0 +1,197 @@
+"""The pipeline's report: results table, learning curves (paper Figure 3) and a frame strip (Figure 4).
+
+:func:`build_report` reads the evaluation JSONs and the stages' ``curve.csv``
+files and writes ``report.md`` with its PNGs beside it. Everything is written
+atomically; nothing here trains or evaluates.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from flock.config import Config
+from flock.errors import FlockError
+from flock.policy import Policy, rollout
+
+#: Order and labels of the policies in the table and plots.
+POLICY_LABELS = {
+    "random": "random",
+    "expert": "Reynolds expert a*",
+    "bc": "behaviour cloning",
+    "offline": "offline Double DQN + CQL",
+    "online": "online fine-tuning (from offline)",
+    "online_scratch": "online Double DQN from scratch (paper)",
+}
+
+
+def _save(fig: Any, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    tmp = path.with_name(path.name + ".tmp")
+    fig.savefig(tmp, format="png")
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def _mpl() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def read_curve(path: Path) -> dict[str, np.ndarray]:
+    """A stage's curve.csv as float columns (empty cells are NaN)."""
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return {}
+    return {k: np.array([float(r[k]) if r[k] != "" else np.nan for r in rows]) for k in rows[0]}
+
+
+def plot_learning_curves(curves: dict[str, Path], levels: tuple[float, float], path: Path) -> None:
+    """Figure 3 (online from scratch) beside the BC, offline and fine-tuning curves."""
+    plt = _mpl()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), dpi=110)
+    for ax, names, xlabel in (
+        (axes[0], ["online_scratch", "online"], "environment steps"),
+        (axes[1], ["bc", "offline"], "epoch (bc) / update (offline)"),
+    ):
+        for name in names:
+            if name in curves:
+                c = read_curve(curves[name])
+                if "eval_reward" in c:
+                    ax.plot(c["step"], c["eval_reward"], marker="o", ms=3, label=POLICY_LABELS[name])
+        ax.axhline(levels[1], color="tab:green", ls="--", label="expert a*")
+        ax.axhline(levels[0], color="tab:red", ls="--", label="random")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("mean episodic reward (20 evaluation episodes)")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right", fontsize=8)
+    axes[0].set_title("online Double DQN (paper Figure 3) and fine-tuning")
+    axes[1].set_title("behaviour cloning and offline Double DQN")
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def plot_frame_strip(
+    policy: Policy, cfg: Config, path: Path, steps: int = 200, frames: int = 6, seed: int | None = None
+) -> None:
+    """Figure 4: the agent (red) among the boids (black) over ``steps`` steps, ``frames`` snapshots."""
+    from dataclasses import replace
+
+    from matplotlib.patches import Circle, Rectangle
+
+    plt = _mpl()
+    env_cfg = replace(cfg.env, episode_steps=steps)
+    r = rollout(policy, [cfg.evaluate.seed if seed is None else seed], env_cfg)
+    times = np.linspace(0, steps, frames).round().astype(int)
+    fig, axes = plt.subplots(1, frames, figsize=(3 * frames, 3.2), dpi=100)
+    size = env_cfg.size
+    for ax, t in zip(axes, times):
+        pos, vel = r.positions[t, 0], r.velocities[t, 0]
+        ax.add_patch(Rectangle((0, 0), size, size, fill=False, ec="red", lw=1.5))
+        trail = r.positions[: t + 1, 0, 0]
+        ax.plot(trail[:, 0], trail[:, 1], color="red", alpha=0.35, lw=1)
+        ax.scatter(pos[1:, 0], pos[1:, 1], c="black", s=14)
+        ax.quiver(pos[:, 0], pos[:, 1], vel[:, 0], vel[:, 1], color=["red"] + ["black"] * (len(pos) - 1),
+                  angles="xy", scale_units="xy", scale=0.4, width=0.006)  # fmt: skip
+        ax.scatter(pos[:1, 0], pos[:1, 1], c="red", s=30, zorder=3)
+        ax.add_patch(Circle(pos[0], env_cfg.inner_radius, fill=False, ec="red", lw=1))
+        ax.add_patch(Circle(pos[0], env_cfg.outer_radius, fill=False, ec="green", lw=1))
+        ax.set_xlim(-1, size + 1)
+        ax.set_ylim(-1, size + 1)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_title(f"step {t}", fontsize=9)
+    fig.suptitle(f"{policy.name}: agent (red) among the boids over {steps} steps", fontsize=10)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def results_table(results: dict[str, dict[str, float]]) -> str:
+    """Markdown table of reward and normalized score for every evaluated policy."""
+    lines = [
+        "| policy | mean episodic reward | std | normalized score | expert agreement | neighbour fraction | alignment |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name in POLICY_LABELS:
+        if name in results:
+            m = results[name]
+            lines.append(
+                f"| {POLICY_LABELS[name]} | {m['mean_reward']:.1f} | {m['std_reward']:.1f} | {m['normalized_score']:.3f}"
+                f" | {m['expert_agreement']:.3f} | {m['neighbour_fraction']:.3f} | {m['alignment']:.3f} |"
+            )
+    return "\n".join(lines)
+
+
+def build_report(
+    cfg: Config,
+    evaluations: dict[str, Path],
+    curves: dict[str, Path],
+    out: Path,
+    *,
+    strip_policy: Policy | None = None,
+    recordings: dict[str, Path] | None = None,
+    stage_metrics: dict[str, Path] | None = None,
+) -> Path:
+    """Write ``out/report.md`` with its figures; returns the report's path."""
+    out.mkdir(parents=True, exist_ok=True)
+    results: dict[str, dict[str, float]] = {}
+    for name, path in evaluations.items():
+        if not Path(path).is_file():
+            raise FlockError(f"{path}: evaluation result of {name} is missing")
+        results[name] = json.loads(Path(path).read_text())
+    if not results:
+        raise FlockError("report: no evaluation results given")
+    any_result = next(iter(results.values()))
+    levels = (any_result["random_reward"], any_result["expert_reward"])
+    plot_learning_curves(
+        {k: Path(v) for k, v in curves.items() if Path(v).is_file()}, levels, out / "learning_curves.png"
+    )
+    parts = [
+        "# flock report",
+        "",
+        f"Evaluation: {any_result['episodes']} episodes of {cfg.env.episode_steps} steps on fixed worlds "
+        f"(seeds {cfg.evaluate.seed}..{cfg.evaluate.seed + any_result['episodes'] - 1}), greedy policies. "
+        "Normalized score = (R - R_random) / (R_expert - R_random) on the same worlds.",
+        "",
+        results_table(results),
+        "",
+    ]
+    if stage_metrics:
+        parts += ["Stability of the training runs (evaluations during training):", ""]
+        parts += ["| stage | best score (step) | mean of last five evaluations |", "|---|---:|---:|"]
+        for name, path in stage_metrics.items():
+            if Path(path).is_file():
+                m = json.loads(Path(path).read_text())
+                if "best" in m and "last5" in m:
+                    parts.append(
+                        f"| {POLICY_LABELS.get(name, name)} | {m['best']['normalized_score']:.3f} ({int(m['best']['step'])})"
+                        f" | {m['last5']['normalized_score']:.3f} |"
+                    )
+        parts.append("")
+    parts += ["## Learning curves", "", "![learning curves](learning_curves.png)", ""]
+    if strip_policy is not None:
+        plot_frame_strip(strip_policy, cfg, out / "frame_strip.png")
+        parts += ["## The agent among the boids (paper Figure 4)", "", "![frame strip](frame_strip.png)", ""]
+    if recordings:
+        parts += ["## Recordings", "", "Open any of these with `flock view FILE.rrd`:", ""]
+        for name, path in recordings.items():
+            rel = os.path.relpath(Path(path), out)
+            parts.append(f"- {POLICY_LABELS.get(name, name)}: [{Path(path).name}]({rel})")
+        parts.append("")
+    report = out / "report.md"
+    tmp = report.with_name(report.name + ".tmp")
+    tmp.write_text("\n".join(parts))
+    os.replace(tmp, report)
+    return report
