@@ -8,6 +8,7 @@ from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any
 
+import numpy as np
 import typer
 
 from flock.config import Config
@@ -137,6 +138,7 @@ def register(app: typer.Typer) -> None:
             overrides.append(f"offline.cql_alpha={cql_alpha}")
         cfg = resolve_config(params, overrides)
         recorder = _open_recorder(record, rrd or out / "run.rrd", cfg, f"train-{stage.value}")
+        ok = False
         try:
             metrics = run_train(
                 stage, cfg, out, data=data, init=init, device=device, resume=resume, progress=progress,
@@ -144,9 +146,10 @@ def register(app: typer.Typer) -> None:
             )  # fmt: skip
             if recorder:
                 recorder.add_curve(out / "curve.csv")
+            ok = True
         finally:
             if recorder:
-                recorder.close()
+                recorder.close(ok)
         final = metrics["final"]
         typer.echo(
             f"{stage.value}: mean reward {final['mean_reward']:.1f}, normalized score {final['normalized_score']:.3f}"
@@ -188,9 +191,10 @@ def register(app: typer.Typer) -> None:
         if json_out is not None:
             _write_json(json_out, result)
         if rrd is not None:
-            recorder = _open_recorder(True, rrd, cfg, f"evaluate-{Path(policy).stem}")
-            recorder.on_eval("evaluate", 0, roll)
-            recorder.close()
+            from flock.viz import record_rollout
+
+            rrd.parent.mkdir(parents=True, exist_ok=True)
+            record_rollout(roll, rrd, cfg, name=f"evaluate-{Path(policy).stem}", label=f"evaluate {policy}")
         table = Table(title=f"evaluation of {policy} on {result['episodes']} worlds")
         table.add_column("metric")
         table.add_column("value", justify="right")
@@ -206,10 +210,37 @@ def _write_json(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
-def _open_recorder(enabled: bool, path: Path, cfg: Config, name: str) -> Any:
-    """The Rerun recorder for a stage's evaluation rollouts, or None when recording is off."""
-    if not enabled:
-        return None
-    from flock.viz import StageRecorder
+class StageRecording:
+    """A stage's Rerun recording: every evaluation rollout, then the training curves."""
 
-    return StageRecorder(path, cfg, name)
+    def __init__(self, path: Path, cfg: Config, name: str) -> None:
+        from flock.viz import Recorder
+
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        self.recorder = Recorder(path, cfg, name=name)
+
+    def on_eval(self, stage: str, step: int, roll: Any) -> None:
+        self.recorder.add_rollout(roll, label=f"{stage} eval @ {step}", times={"train_step": int(step)})
+
+    def add_curve(self, curve_csv: Path) -> None:
+        """Every column of a stage's curve.csv as a scalar series on the ``train_step`` timeline."""
+        from flock.report import read_curve
+
+        curve = read_curve(curve_csv)
+        steps = curve.pop("step", None)
+        if steps is None:
+            return
+        for name, values in curve.items():
+            ok = ~np.isnan(values)
+            self.recorder.add_scalars(f"train/{name}", steps[ok].astype(np.int64), values[ok])
+
+    def close(self, ok: bool = True) -> None:
+        if ok:
+            self.recorder.close()
+        else:
+            self.recorder.discard()
+
+
+def _open_recorder(enabled: bool, path: Path, cfg: Config, name: str) -> StageRecording | None:
+    """The Rerun recording of a stage's evaluation rollouts, or None when recording is off."""
+    return StageRecording(path, cfg, name) if enabled else None

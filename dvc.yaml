@@ -1,0 +1,219 @@
+# flock's pipeline: `dvc repro` rebuilds exactly what a change in params.yaml or the code touches.
+# Every number lives in params.yaml; `dvc dag` shows the stages in this order.
+stages:
+  generate:
+    desc: Reynolds-expert episodes (with generate.epsilon random actions, all labelled with a*) into MCAP
+    cmd: flock generate --out data/dataset --no-progress
+    deps:
+      - flock/sim.py
+      - flock/kernels.py
+      - flock/dynamics.py
+      - flock/env.py
+      - flock/policy.py
+      - flock/data.py
+      - flock/pipeline/generate.py
+    params:
+      - env
+      - generate
+    outs:
+      - data/dataset
+
+  bc:
+    desc: behaviour cloning of a* (cross-entropy, early stopping on validation agreement)
+    cmd: flock train --stage bc --data data/dataset --out data/bc --no-progress
+    deps:
+      - data/dataset
+      - flock/agents.py
+      - flock/train.py
+      - flock/evaluate.py
+      - flock/metrics.py
+      - flock/pipeline/train.py
+    params:
+      - env
+      - dqn
+      - bc
+      - evaluate
+    outs:
+      - data/bc/model.pt
+      - data/bc/config.yaml
+      - data/bc/curve.png
+      - data/bc/run.rrd
+    metrics:
+      - data/bc/metrics.json:
+          cache: false
+    plots:
+      - data/bc/curve.csv:
+          cache: false
+          x: step
+          y: eval_reward
+
+  offline:
+    desc: offline Double DQN with a discrete CQL penalty, from the BC checkpoint
+    cmd: flock train --stage offline --data data/dataset --init data/bc/model.pt --out data/offline --no-progress
+    deps:
+      - data/dataset
+      - data/bc/model.pt
+      - flock/agents.py
+      - flock/train.py
+      - flock/evaluate.py
+      - flock/metrics.py
+      - flock/pipeline/train.py
+    params:
+      - env
+      - dqn
+      - offline
+      - evaluate
+    outs:
+      - data/offline/model.pt
+      - data/offline/checkpoint.pt
+      - data/offline/config.yaml
+      - data/offline/curve.png
+      - data/offline/run.rrd
+    metrics:
+      - data/offline/metrics.json:
+          cache: false
+    plots:
+      - data/offline/curve.csv:
+          cache: false
+          x: step
+          y: eval_reward
+
+  online:
+    desc: online Double DQN fine-tuning from the offline checkpoint, replay seeded with the dataset
+    cmd: flock train --stage online --init data/offline/model.pt --data data/dataset --out data/online --no-progress
+    deps:
+      - data/dataset
+      - data/offline/model.pt
+      - flock/agents.py
+      - flock/train.py
+      - flock/env.py
+      - flock/evaluate.py
+      - flock/metrics.py
+      - flock/pipeline/train.py
+    params:
+      - env
+      - dqn
+      - evaluate
+      - online.num_envs
+      - online.learning_starts
+      - online.checkpoint_every
+      - online.seed
+      - online.finetune_steps
+      - online.finetune_eps_start
+      - online.finetune_lr
+      - online.finetune_cql_alpha
+      - online.finetune_batch_size
+      - online.finetune_freeze_bn
+    outs:
+      - data/online/model.pt
+      - data/online/checkpoint.pt
+      - data/online/config.yaml
+      - data/online/curve.png
+      - data/online/run.rrd
+    metrics:
+      - data/online/metrics.json:
+          cache: false
+    plots:
+      - data/online/curve.csv:
+          cache: false
+          x: step
+          y: eval_reward
+
+  online_scratch:
+    desc: the paper's setting, Double DQN from scratch with Table 2 (500,000 steps)
+    cmd: flock train --stage online --out data/online_scratch --no-progress
+    deps:
+      - flock/agents.py
+      - flock/train.py
+      - flock/env.py
+      - flock/kernels.py
+      - flock/evaluate.py
+      - flock/metrics.py
+      - flock/pipeline/train.py
+    params:
+      - env
+      - dqn
+      - evaluate
+      - online.steps
+      - online.num_envs
+      - online.learning_starts
+      - online.checkpoint_every
+      - online.seed
+    outs:
+      - data/online_scratch/model.pt
+      - data/online_scratch/checkpoint.pt
+      - data/online_scratch/config.yaml
+      - data/online_scratch/curve.png
+      - data/online_scratch/run.rrd
+    metrics:
+      - data/online_scratch/metrics.json:
+          cache: false
+    plots:
+      - data/online_scratch/curve.csv:
+          cache: false
+          x: step
+          y: eval_reward
+
+  evaluate:
+    desc: every policy, plus random and the expert, on the same evaluation worlds
+    cmd:
+      - flock evaluate --policy random --json data/evaluate/random.json --rrd data/evaluate/random.rrd
+      - flock evaluate --policy expert --json data/evaluate/expert.json --rrd data/evaluate/expert.rrd
+      - flock evaluate --policy data/bc/model.pt --json data/evaluate/bc.json --rrd data/evaluate/bc.rrd
+      - flock evaluate --policy data/offline/model.pt --json data/evaluate/offline.json --rrd data/evaluate/offline.rrd
+      - flock evaluate --policy data/online/model.pt --json data/evaluate/online.json --rrd data/evaluate/online.rrd
+      - flock evaluate --policy data/online_scratch/model.pt --json data/evaluate/online_scratch.json --rrd data/evaluate/online_scratch.rrd
+    deps:
+      - data/bc/model.pt
+      - data/offline/model.pt
+      - data/online/model.pt
+      - data/online_scratch/model.pt
+      - flock/evaluate.py
+      - flock/metrics.py
+      - flock/pipeline/train.py
+    params:
+      - env
+      - evaluate
+    outs:
+      - data/evaluate/random.rrd
+      - data/evaluate/expert.rrd
+      - data/evaluate/bc.rrd
+      - data/evaluate/offline.rrd
+      - data/evaluate/online.rrd
+      - data/evaluate/online_scratch.rrd
+    metrics:
+      - data/evaluate/random.json:
+          cache: false
+      - data/evaluate/expert.json:
+          cache: false
+      - data/evaluate/bc.json:
+          cache: false
+      - data/evaluate/offline.json:
+          cache: false
+      - data/evaluate/online.json:
+          cache: false
+      - data/evaluate/online_scratch.json:
+          cache: false
+
+  report:
+    desc: results table, learning curves (paper Figure 3) and a 200-step frame strip (Figure 4)
+    cmd: flock report --data data --out data/report
+    deps:
+      - data/evaluate/random.json
+      - data/evaluate/expert.json
+      - data/evaluate/bc.json
+      - data/evaluate/offline.json
+      - data/evaluate/online.json
+      - data/evaluate/online_scratch.json
+      - data/bc/curve.csv
+      - data/offline/curve.csv
+      - data/online/curve.csv
+      - data/online_scratch/curve.csv
+      - data/online/model.pt
+      - flock/report.py
+      - flock/pipeline/report.py
+    params:
+      - env
+      - evaluate
+    outs:
+      - data/report

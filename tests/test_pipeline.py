@@ -1,0 +1,99 @@
+"""The DVC pipeline end to end on a tiny profile: outputs, metrics, and rebuilding only what changed."""
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+STAGES = ["generate", "bc", "offline", "online", "online_scratch", "evaluate", "report"]
+POLICIES = ["random", "expert", "bc", "offline", "online", "online_scratch"]
+
+pytestmark = pytest.mark.slow
+
+
+def tiny_profile(params: dict) -> dict:
+    params["generate"].update(episodes=40, shard_episodes=20, batch_worlds=40)
+    params["bc"].update(epochs=2)
+    params["offline"].update(steps=200, eval_every=100, batch_size=64)
+    params["online"].update(steps=400, finetune_steps=300, learning_starts=100, checkpoint_every=200)
+    params["dqn"].update(eval_every=200, target_update=100, eps_decay_steps=300, buffer_size=5000)
+    params["evaluate"].update(episodes=4)
+    return params
+
+
+def git(cwd: Path, *args: str) -> None:
+    subprocess.run(
+        ["git", "-c", "user.name=t", "-c", "user.email=t@t", *args], cwd=cwd, check=True, capture_output=True
+    )
+
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory):
+    pytest.importorskip("dvc")
+    work = tmp_path_factory.mktemp("pipeline")
+    for name in ("flock", "dvc.yaml", ".dvcignore", ".gitignore", ".dvc"):
+        src = ROOT / name
+        if src.is_dir():
+            shutil.copytree(src, work / name, ignore=shutil.ignore_patterns("__pycache__", "tmp", "cache"))
+        else:
+            shutil.copy(src, work / name)
+    params = tiny_profile(yaml.safe_load((ROOT / "params.yaml").read_text()))
+    (work / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    git(work, "init", "-q")
+    git(work, "add", "-A")
+    git(work, "commit", "-qm", "tiny pipeline")
+    return work
+
+
+def reproduce(work: Path) -> list[str]:
+    from dvc.repo import Repo
+
+    with Repo(str(work)) as repo:
+        return [stage.addressing for stage in repo.reproduce()]
+
+
+def test_pipeline_builds_then_rebuilds_only_what_changed(project, monkeypatch):
+    monkeypatch.chdir(project)
+    monkeypatch.setenv("DVC_NO_ANALYTICS", "1")
+    ran = reproduce(project)
+    assert sorted(ran) == sorted(STAGES)
+    data = project / "data"
+    assert len(list((data / "dataset").glob("shard-*.mcap"))) == 2
+    for stage in ("bc", "offline", "online", "online_scratch"):
+        for name in ("model.pt", "metrics.json", "curve.csv", "curve.png", "run.rrd"):
+            assert (data / stage / name).is_file(), (stage, name)
+    for policy in POLICIES:
+        result = json.loads((data / "evaluate" / f"{policy}.json").read_text())
+        assert result["episodes"] == 4 and "mean_reward" in result and "normalized_score" in result
+    assert json.loads((data / "evaluate" / "expert.json").read_text())["normalized_score"] == 1.0
+    report = (data / "report" / "report.md").read_text()
+    assert "| Reynolds expert a* |" in report and "frame_strip.png" in report
+    assert (data / "report" / "learning_curves.png").read_bytes()[:4] == b"\x89PNG"
+
+    shown = subprocess.run(
+        ["dvc", "metrics", "show", "--json"], cwd=project, capture_output=True, text=True, check=True
+    )
+    metrics = json.loads(shown.stdout)
+    files = next(iter(metrics.values()))["data"]
+    for policy in POLICIES:
+        assert "mean_reward" in files[f"data/evaluate/{policy}.json"]["data"]
+
+    assert reproduce(project) == []  # nothing changed, nothing runs
+
+    params = yaml.safe_load((project / "params.yaml").read_text())
+    params["offline"]["steps"] = 150
+    (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    assert sorted(reproduce(project)) == sorted(["offline", "online", "evaluate", "report"])
+
+
+def test_dag_lists_the_stages_in_order(project):
+    out = subprocess.run(
+        ["dvc", "dag", "--md"], cwd=project, capture_output=True, text=True, check=True
+    ).stdout
+    stages = yaml.safe_load((project / "dvc.yaml").read_text())["stages"]
+    assert list(stages) == STAGES
+    assert all(s in out for s in STAGES)
