@@ -73,12 +73,14 @@ def env_info(
 
 # Stage commands live beside their library code, one module per stage.
 from flock.pipeline import generate as _generate  # noqa: E402
+from flock.pipeline import report as _report  # noqa: E402
 from flock.pipeline import train as _train  # noqa: E402
 from flock.pipeline import view as _view  # noqa: E402
 
 _generate.register(app)
 _train.register(app)
 _view.register(app)
+_report.register(app)
 
 
 def main() -> None:
