@@ -30,14 +30,19 @@ dqn:
   eval_every: 10000
   eval_episodes: 20
 generate:
+  # 1000 episodes = the 50,000 expert transitions of the results table. epsilon: the pipeline's
+  # dataset takes a uniformly random action 30% of the time (every step still labelled with a*),
+  # which gives BC recovery examples and offline RL action coverage; `flock generate` outside
+  # this project defaults to 0.
   episodes: 1000
   seed: 0
   policy: expert
-  epsilon: 0.0
+  epsilon: 0.3
   shard_episodes: 250
   batch_worlds: 1000
 evaluate:
-  episodes: 20
+  # the results table averages 100 episodes (evaluations during training: dqn.eval_episodes = 20)
+  episodes: 100
   seed: 1000000000
 bc:
   epochs: 40

@@ -129,7 +129,9 @@ class DQNConfig:
     eps_end: float = _help("final exploration epsilon", 0.01)
     eps_decay_steps: int = _help("steps of linear epsilon decay", 250_000)
     eval_every: int = _help("environment steps between evaluations", 10_000)
-    eval_episodes: int = _help("evaluation episodes (50 steps each: 20 = 1000 steps)", 20)
+    eval_episodes: int = _help(
+        "episodes of each evaluation during training (20 x 50 = the paper's 1000 steps)", 20
+    )
 
     def __post_init__(self) -> None:
         _require(
@@ -192,7 +194,9 @@ class EvaluateConfig:
 
     section = "evaluate"
 
-    episodes: int = _help("evaluation episodes (20 x 50 steps = the paper's 1000 steps)", 20)
+    episodes: int = _help(
+        "episodes of `flock evaluate` and the results table (training evaluations use dqn.eval_episodes)", 100
+    )
     seed: int = _help(
         "evaluation episode i starts from seed + i; far from every training seed", 1_000_000_000
     )

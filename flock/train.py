@@ -190,7 +190,7 @@ def _evaluate(
 ) -> dict[str, float]:
     was = net.training
     net.eval()
-    metrics, roll = evaluate(QPolicy(net, stage, device), cfg)
+    metrics, roll = evaluate(QPolicy(net, stage, device), cfg, episodes=cfg.dqn.eval_episodes)
     net.train(was)
     if on_eval is not None:
         on_eval(stage, step, roll)
@@ -272,7 +272,7 @@ def train_bc(
     y = torch.as_tensor(train.expert_actions, dtype=torch.int64, device=dev)
     xv = torch.as_tensor(val.obs, dtype=torch.float32, device=dev)
     yv = torch.as_tensor(val.expert_actions, dtype=torch.int64, device=dev)
-    levels = reference_returns(cfg, evaluation_seeds(cfg))
+    levels = reference_returns(cfg, evaluation_seeds(cfg, cfg.dqn.eval_episodes))
     best_acc, best_state, best_epoch, stale = -1.0, None, 0, 0
     with _progress(progress, bc.epochs, "bc") as bar:
         task = bar.add_task("bc", total=bc.epochs, info="") if bar else None
@@ -442,7 +442,7 @@ def train_offline(
         torch.as_tensor(data.next_obs, dtype=torch.float32, device=dev),
         torch.as_tensor(data.terminated, dtype=torch.bool, device=dev),
     )
-    levels = reference_returns(cfg, evaluation_seeds(cfg))
+    levels = reference_returns(cfg, evaluation_seeds(cfg, cfg.dqn.eval_episodes))
     fast, fast_target = net.compiled(), target.compiled()
     lean = LeanAdam(opt)
     n = len(data.obs)
@@ -618,7 +618,7 @@ def train_online(
         obs = state["env"]["obs"].numpy()
         run.rows = state["rows"]
         step = state["step"]
-    levels = reference_returns(cfg, evaluation_seeds(cfg))
+    levels = reference_returns(cfg, evaluation_seeds(cfg, cfg.dqn.eval_episodes))
     fast, fast_target = net.compiled(), target.compiled()
     lean = LeanAdam(opt)
     policy = QPolicy(fast, "online", dev)

@@ -26,7 +26,9 @@ def test_defaults_are_the_papers_tables():
 
 
 def test_params_yaml_holds_the_defaults():
-    assert load_config(ROOT / "params.yaml") == Config()
+    # one documented difference: the pipeline's dataset explores with 30% random actions
+    assert load_config(ROOT / "params.yaml") == apply_overrides(Config(), ["generate.epsilon=0.3"])
+    assert Config().generate.epsilon == 0.0
 
 
 @pytest.mark.parametrize(

@@ -92,6 +92,7 @@ def tiny_cfg(*extra):
         None,
         [
             "evaluate.episodes=4",
+            "dqn.eval_episodes=4",
             "bc.epochs=3",
             "offline.steps=60",
             "offline.eval_every=30",

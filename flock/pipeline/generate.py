@@ -95,7 +95,13 @@ def dataset_metadata(cfg: Config, dataset_id: str) -> dict[str, Any]:
 
 
 def _rollout_shard(
-    cfg: Config, shard: int, first: int, count: int, policy: Any, advance: Callable[[int], None]
+    cfg: Config,
+    shard: int,
+    first: int,
+    count: int,
+    policy: Any,
+    advance: Callable[[int], None],
+    on_rollout: Callable[[int, Any], None] | None = None,
 ) -> list:
     import numpy as np
 
@@ -109,6 +115,8 @@ def _rollout_shard(
         pol = make_policy("random", seed=policy_seed) if g.policy == "random" else policy
         part = seeds[lo : lo + g.batch_worlds]
         batches.append((first + lo, rollout(pol, part, cfg.env, epsilon=g.epsilon, seed=eps_seed)))
+        if on_rollout is not None:
+            on_rollout(*batches[-1])
         advance(len(part))
     return batches
 
@@ -160,8 +168,11 @@ def generate(
     progress: bool = True,
     dataset_id: str | None = None,
     log: Callable[[str], None] | None = None,
+    on_rollout: Callable[[int, Any], None] | None = None,
 ) -> list[Path]:
     """Roll out ``cfg.generate.policy`` and write the dataset's shards into folder ``out``; returns their paths.
+
+    ``on_rollout(first_episode, rollout)`` sees every generated batch (the recorder uses it).
 
     Without ``resume`` the folder must be empty or absent (``force`` deletes the
     shards already there first). With ``resume``, complete valid shards of the same
@@ -224,7 +235,7 @@ def generate(
     with _progress(progress, g.episodes, dataset_id) as advance:
         advance(sum(c for _, _, c in shards) - sum(c for _, _, c in todo))
         for index, first, count in todo:
-            batches = _rollout_shard(cfg, index, first, count, policy, advance)
+            batches = _rollout_shard(cfg, index, first, count, policy, advance, on_rollout)
             fd.write_shard(out / fd.shard_name(index), batches, {**expected, "shard_index": index})
     return [out / fd.shard_name(s[0]) for s in shards]
 
@@ -306,6 +317,16 @@ def _print_info(summary: dict[str, Any]) -> None:
         console.print(meta)
 
 
+def _record(recorder: Any, first: int, r: Any, every: int, label: str) -> None:
+    """Record the episodes of a generated batch whose index is a multiple of ``every``."""
+    import numpy as np
+
+    ids = first + np.arange(r.num_worlds)
+    keep = np.flatnonzero(ids % every == 0)
+    if len(keep):
+        recorder.add_rollout(r, label=label, episode_ids=ids[keep], worlds=keep)
+
+
 def register(app: typer.Typer) -> None:
     """Add ``generate`` and the ``data`` group (``info``, ``export``, ``check``) to the CLI."""
 
@@ -345,6 +366,15 @@ def register(app: typer.Typer) -> None:
         progress: Annotated[
             bool, typer.Option("--progress/--no-progress", help="progress bar on stderr")
         ] = True,
+        rrd: Annotated[
+            Path | None, typer.Option("--rrd", help="Rerun recording of the episodes (default: OUT.rrd)")
+        ] = None,
+        record_every: Annotated[
+            int, typer.Option("--record-every", min=1, help="record every K-th episode")
+        ] = 1,
+        record: Annotated[
+            bool, typer.Option("--record/--no-record", help="write the Rerun recording")
+        ] = True,
         params: ParamsOpt = None,
         set_: SetOpt = None,
     ) -> None:
@@ -360,15 +390,26 @@ def register(app: typer.Typer) -> None:
         ds_id = dataset_id or default_dataset_id(cfg.generate.policy, cfg.generate.epsilon)
         folder = out if out is not None else Path("data") / ds_id
         start = time.perf_counter()
-        paths = generate(
-            cfg,
-            folder,
-            resume=resume,
-            force=force,
-            progress=progress,
-            dataset_id=ds_id,
-            log=lambda msg: typer.echo(f"flock: {msg}", err=True),
-        )
+        recorder = None
+        if record:
+            from flock.viz import Recorder
+
+            rrd_path = rrd if rrd is not None else folder.with_name(folder.name + ".rrd")
+            rrd_path.parent.mkdir(parents=True, exist_ok=True)
+            recorder = Recorder(rrd_path, cfg, name=f"generate-{ds_id}")
+        with recorder if recorder is not None else contextlib.nullcontext():
+            paths = generate(
+                cfg,
+                folder,
+                resume=resume,
+                force=force,
+                progress=progress,
+                dataset_id=ds_id,
+                log=lambda msg: typer.echo(f"flock: {msg}", err=True),
+                on_rollout=(lambda first, r: _record(recorder, first, r, record_every, ds_id))
+                if recorder
+                else None,
+            )
         size = sum(p.stat().st_size for p in paths)
         steps = cfg.generate.episodes * cfg.env.episode_steps
         typer.echo(
