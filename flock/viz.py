@@ -10,11 +10,14 @@ Entities, under an optional stream prefix (``/<stream>/world/...``):
 =======================  ==============  ====================================================================
 ``world/border``         Boxes2D         static: the world ``[0, size]^2``, red
 ``world/boids``          Points2D        the N-1 boids, black, N-1 points a frame
-``world/boids``          Arrows2D        their velocities (grey), N-1 a frame
+``world/boids``          Arrows2D        their velocities (grey), N-1 a frame, from the boids' positions
+                                         (the blueprint maps the arrows' origins to ``Points2D:positions``)
 ``world/agent``          Points2D        the agent, red, 1 point a frame
 ``world/agent``          Ellipses2D      its inner radius R_i (red) and outer radius R_o (green), 2 a frame
+                                         (one centre a frame, which Rerun repeats for both)
 ``world/agent``          Arrows2D        its velocity (red), the action taken (blue, ``action``) and a*
-                                         (orange, ``a*``): 3 a frame, the velocity alone on the final frame
+                                         (orange, ``a*``): 3 a frame, the velocity alone on the final
+                                         frame (one origin a frame, repeated for all three)
 ``world/agent``          LineStrips2D    its trail, its last ``trail`` positions: 1 strip a frame
 ``metrics``              Scalars         4 series a frame, :data:`SERIES`: reward, eps_f, eps_g of the step
                                          that led to the frame, and neighbours n of its observation
@@ -28,7 +31,8 @@ Entities, under an optional stream prefix (``/<stream>/world/...``):
 Arrows are drawn ``arrow_scale`` (3) times their length so that a unit velocity
 shows in a 50-unit world. Each entity is one Rerun chunk per rollout, with its
 own row ids and time columns (about 2 MB per 1000 episodes), which is why the
-agent's pieces share one entity and the five per-frame series share another.
+agent's pieces share one entity and four per-frame series another, and why a
+value that holds for several instances is written once.
 
 An episode of T steps is T+1 frames: frame t shows the state before step t
 (and the action taken from it), frame T the final state. The scalars describe
@@ -65,6 +69,7 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
+from rerun.blueprint.encodings import VisualizerComponentMapping
 from rerun.components import LineStrip2DBatch, Position2DBatch, ScalarBatch, TextBatch
 
 from flock import sim
@@ -343,7 +348,10 @@ class Recorder:
         send = self._rec.send_columns
         w = f"{root}/world"
         unit = np.arange(rows + 1, dtype=np.int32)  # offsets of one value a row
-        if with_boids:  # the boids and their velocity arrows, one chunk (the largest: sent first)
+        # The boids and their velocity arrows, one chunk (the largest: sent first). The arrows start
+        # at the boids: the blueprint maps their origins to the points' positions, which are not
+        # written twice (a quarter of the chunk).
+        if with_boids:
             boids = _vec2(episode_major(positions[:, :, 1:]))
             boid_vel = episode_major(velocities[:, :, 1:])
             boid_vel *= self.arrow_scale
@@ -353,12 +361,13 @@ class Recorder:
                 frame_idx,
                 [
                     _column(rr.Points2D.descriptor_positions(), boids, per),
-                    _column(rr.Arrows2D.descriptor_origins(), boids, per),
                     _column(rr.Arrows2D.descriptor_vectors(), _vec2(boid_vel), per),
                 ],
             )
         # The agent, one chunk: its point; its inner and outer radii; arrows of its velocity, the
         # action taken and a* (three a frame, the velocity alone on the final frame); its trail.
+        # The circles' centre and the arrows' origin are its position, once a frame: Rerun repeats
+        # a component's last value over the remaining instances (the two circles, three arrows).
         t3 = 3 * t_steps
         vectors = np.empty((n_ep, t3 + 1, 2), np.float32)
         vectors[:, 0:t3:3] = agent_vel[:, :t_steps]
@@ -366,28 +375,26 @@ class Recorder:
         vectors[:, 2:t3:3] = _ACTIONS32[np.asarray(rollout.expert_actions)[:, sel].T]
         vectors[:, t3] = agent_vel[:, t_steps]
         vectors *= self.arrow_scale
-        origins = np.empty_like(vectors)
-        for k in range(3):
-            origins[:, k:t3:3] = agent[:, :t_steps]
-        origins[:, t3] = agent[:, t_steps]
         arrow_offsets = np.zeros(rows + 1, np.int32)
         np.cumsum(np.tile(np.r_[np.full(t_steps, 3), 1].astype(np.int32), n_ep), out=arrow_offsets[1:])
+        where = _vec2(agent)
         send(
             f"{w}/agent",
             frame_idx,
             [
-                _column(rr.Points2D.descriptor_positions(), _vec2(agent), unit),
-                _column(rr.Ellipses2D.descriptor_centers(), _vec2(np.repeat(agent, 2, axis=1)), unit * 2),
-                _column(rr.Arrows2D.descriptor_origins(), _vec2(origins), arrow_offsets),
+                _column(rr.Points2D.descriptor_positions(), where, unit),
+                _column(rr.Ellipses2D.descriptor_centers(), where, unit),
+                _column(rr.Arrows2D.descriptor_origins(), where, unit),
                 _column(rr.Arrows2D.descriptor_vectors(), _vec2(vectors), arrow_offsets),
                 rr.ComponentColumn(rr.LineStrips2D.descriptor_strips(), self._trail(agent)),
             ],
         )
 
-        # Per-frame scalars on frames 1..T, all of the observation o' the step led to: reward,
-        # eps_f, eps_g (from o') and neighbours n' in one chunk; alignment in another, a row with
-        # no value where it is undefined (no neighbour), which draws a gap and keeps NaN out of
-        # the file (``rerun rrd compare`` takes NaN for a difference).
+        # Per-frame scalars on frames 1..T, all of the observation o' a step led to: reward,
+        # eps_f, eps_g (computed from o') and neighbours n' in one chunk; alignment in another, with
+        # a row of no value where it is undefined (no neighbour, or a standing agent): a gap in its
+        # plot, and no NaN in the file (``rerun rrd compare`` takes NaN for a difference). (Rows of
+        # four or five values in one chunk would do the same, but the viewer flags them.)
         after = t_in_ep > 0
         after_idx = self._times(steps[after], ep_of_row[after], t_in_ep[after], extra)
         obs_next = obs[1:].swapaxes(0, 1)  # (E, T, 11)
@@ -400,17 +407,10 @@ class Recorder:
         defined = ~np.isnan(cosine)
         align_offsets = np.zeros(len(cosine) + 1, np.int32)
         np.cumsum(defined, out=align_offsets[1:])
-        send(
-            f"{root}/metrics/alignment",
-            after_idx,
-            [
-                rr.ComponentColumn(
-                    rr.Scalars.descriptor_scalars(),
-                    ScalarBatch(pa.array(cosine[defined])),
-                    offsets=align_offsets,
-                )
-            ],
+        column = rr.ComponentColumn(
+            rr.Scalars.descriptor_scalars(), ScalarBatch(pa.array(cosine[defined])), offsets=align_offsets
         )
+        send(f"{root}/metrics/alignment", after_idx, [column])
         returns = np.asarray(rollout.rewards, dtype=np.float64)[:, sel].sum(0)
         send(f"{root}/metrics/return", last_idx, [_scalars(returns, 1)])
 
@@ -618,18 +618,28 @@ class Recorder:
     def _stream_layout(self, root: str) -> rrb.Horizontal:
         size = self.env.size
         m = f"{root}/metrics"
+        from_positions = VisualizerComponentMapping(
+            target=rr.Arrows2D.descriptor_origins().component,
+            source_kind="SourceComponent",
+            source_component=rr.Points2D.descriptor_positions().component,
+        )
         world = rrb.Spatial2DView(
             origin=f"{root}/world",
             name=f"{root.strip('/') or 'flock'}",
             background=[255, 255, 255],
             visual_bounds=rrb.VisualBounds2D(x_range=[0, size], y_range=[0, size]),
+            overrides={
+                f"{root}/world/boids": [
+                    rr.Points2D.from_fields().visualizer(),
+                    rr.Arrows2D.from_fields().visualizer(mappings=[from_positions]),
+                ]
+            },
         )
         plots: list[Any] = []
         for title, shown in (
             ("reward, eps_f, eps_g", ("reward", "eps_f", "eps_g")),
             ("neighbours", ("neighbours",)),
         ):
-            visible = [name in shown for name in SERIES]
             plots.append(
                 rrb.TimeSeriesView(
                     origin=m,
@@ -637,7 +647,9 @@ class Recorder:
                     name=title,
                     overrides={
                         m: rr.SeriesLines(
-                            names=list(SERIES), colors=list(SERIES_COLORS), visible_series=visible
+                            names=list(SERIES),
+                            colors=list(SERIES_COLORS),
+                            visible_series=[name in shown for name in SERIES],
                         )
                     },
                     plot_legend=rrb.PlotLegend(visible=len(shown) > 1),

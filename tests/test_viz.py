@@ -137,7 +137,9 @@ def test_points_per_frame_and_timelines(tmp_path, expert):
     assert (rec.lengths("/world/boids", "Points2D:positions") == N - 1).all()
     assert (rec.lengths("/world/boids", "Arrows2D:vectors") == N - 1).all()
     assert (rec.lengths("/world/agent", "Points2D:positions") == 1).all()
-    assert (rec.lengths("/world/agent", "Ellipses2D:centers") == 2).all()
+    # One centre for both circles, one origin for the three arrows: Rerun repeats the last value.
+    assert (rec.lengths("/world/agent", "Ellipses2D:centers") == 1).all()
+    assert (rec.lengths("/world/agent", "Arrows2D:origins") == 1).all()
     arrows = rec.lengths("/world/agent", "Arrows2D:vectors").reshape(e, FRAMES)
     assert (arrows[:, :-1] == 3).all() and (arrows[:, -1] == 1).all()  # no action from the final state
     assert (rec.lengths("/world/agent", "LineStrips2D:strips") == 1).all()
@@ -161,23 +163,19 @@ def test_world_matches_the_rollout(tmp_path, expert):
     pos, vel = episode_major(expert.positions), episode_major(expert.velocities)  # (E*(T+1), N, 2)
     boids = rec.values("/world/boids", "Points2D:positions").reshape(-1, N - 1, 2)
     np.testing.assert_allclose(boids, pos[:, 1:], atol=1e-4)
-    np.testing.assert_allclose(
-        rec.values("/world/boids", "Arrows2D:origins").reshape(-1, N - 1, 2), pos[:, 1:], atol=1e-4
-    )
+    # The arrows start at the boids through the blueprint (their origins are not written twice).
+    assert "Arrows2D:origins" not in rec.rows["/world/boids"].column_names
     np.testing.assert_allclose(
         rec.values("/world/boids", "Arrows2D:vectors").reshape(-1, N - 1, 2), scale * vel[:, 1:], atol=1e-4
     )
     agent = rec.values("/world/agent", "Points2D:positions")
     np.testing.assert_allclose(agent, pos[:, 0], atol=1e-4)
-    np.testing.assert_allclose(
-        rec.values("/world/agent", "Ellipses2D:centers"), np.repeat(pos[:, 0], 2, 0), atol=1e-4
-    )
+    np.testing.assert_allclose(rec.values("/world/agent", "Ellipses2D:centers"), pos[:, 0], atol=1e-4)
+    np.testing.assert_allclose(rec.values("/world/agent", "Arrows2D:origins"), pos[:, 0], atol=1e-4)
     # Arrows: velocity, action, a* from every state but the last; the velocity alone there.
     vectors = rec.values("/world/agent", "Arrows2D:vectors")
-    origins = rec.values("/world/agent", "Arrows2D:origins")
     e = expert.num_worlds
-    per_episode = 3 * T + 1
-    vectors, origins = vectors.reshape(e, per_episode, 2), origins.reshape(e, per_episode, 2)
+    vectors = vectors.reshape(e, 3 * T + 1, 2)
     act = sim.ACTIONS[expert.actions.T]  # (E, T, 2)
     star = sim.ACTIONS[expert.expert_actions.T]
     agent_vel = np.swapaxes(expert.velocities[:, :, 0], 0, 1)  # (E, T+1, 2)
@@ -186,8 +184,6 @@ def test_world_matches_the_rollout(tmp_path, expert):
     np.testing.assert_allclose(vectors[:, 2 : 3 * T : 3], scale * star, atol=1e-6)
     np.testing.assert_allclose(vectors[:, -1], scale * agent_vel[:, T], atol=1e-4)
     agent_pos = np.swapaxes(expert.positions[:, :, 0], 0, 1)
-    for k in range(3):
-        np.testing.assert_allclose(origins[:, k : 3 * T : 3], agent_pos[:, :T], atol=1e-4)
     # The trail: the agent's last positions, ending where it is.
     k = viz.DEFAULT_TRAIL
     strips = rec.values("/world/agent", "LineStrips2D:strips")
@@ -219,24 +215,19 @@ def test_scalars_match_the_rollout(tmp_path, expert, wanderer):
         np.testing.assert_array_equal(values[:, k], expected)
     neighbours = np.concatenate([episode_major(r.obs[1:, :, 10]) for r in both])
     np.testing.assert_array_equal(values[:, 3], neighbours)
-    # Alignment: a value where the agent has neighbours, none (an empty row) where it has not.
+    # Alignment: a value where the agent has neighbours (and moves), none (an empty row) elsewhere.
     lengths = rec.lengths("/metrics/alignment", "Scalars:scalars")
     cosine = np.concatenate([episode_major(viz.alignment_of(r.obs[1:])) for r in both])
-    np.testing.assert_array_equal(lengths, ~np.isnan(cosine))
-    assert (lengths == 0).any(), "the random agent should lose its neighbours at some step"
+    defined = ~np.isnan(cosine)
+    np.testing.assert_array_equal(lengths, defined)
+    assert (~defined).any(), "the random agent should lose its neighbours at some step"
+    assert not defined[neighbours == 0].any()
+    np.testing.assert_array_equal(rec.times("/metrics/alignment", "step"), rec.times("/metrics", "step"))
     recorded = rec.values("/metrics/alignment", "Scalars:scalars")
-    np.testing.assert_allclose(recorded, cosine[~np.isnan(cosine)])
-    assert np.isfinite(recorded).all()
-    assert recorded.mean() == pytest.approx(
-        np.mean(
-            np.concatenate(
-                [viz.alignment_of(r.obs[1:])[~np.isnan(viz.alignment_of(r.obs[1:]))] for r in both]
-            )
-        )
-    )
-    assert viz.alignment_of(expert.obs[1:])[
-        ~np.isnan(viz.alignment_of(expert.obs[1:]))
-    ].mean() == pytest.approx(metrics.alignment(expert))
+    np.testing.assert_allclose(recorded, cosine[defined])
+    assert np.isfinite(recorded).all() and np.isfinite(values).all()  # no NaN in the file
+    expert_cos = viz.alignment_of(expert.obs[1:])
+    assert expert_cos[~np.isnan(expert_cos)].mean() == pytest.approx(metrics.alignment(expert))
     returns = rec.values("/metrics/return", "Scalars:scalars")
     np.testing.assert_allclose(returns, np.concatenate([r.returns for r in both]))
     # Second rollout continues the timelines.
@@ -265,6 +256,7 @@ def test_blueprint_is_stored(tmp_path, expert):
     (bp,) = reader.blueprints()
     views = {}
     bounds = None
+    mappings: list[dict] = []
     for chunk in reader.stream(store=bp):
         batch = chunk.to_record_batch()
         names = batch.schema.names
@@ -275,10 +267,20 @@ def test_blueprint_is_stored(tmp_path, expert):
             )
         if "VisualBounds2D:range" in names:
             bounds = batch.column("VisualBounds2D:range").to_pylist()[0][0]
+        if "VisualizerInstruction:component_map" in names and "/overrides/world/boids/" in chunk.entity_path:
+            mappings += batch.column("VisualizerInstruction:component_map").to_pylist()[0]
     assert views["flock"] == ("2D", "/world")
     assert {"reward, eps_f, eps_g", "neighbours", "alignment"} <= set(views)
     assert all(views[v][0] == "TimeSeries" for v in ("reward, eps_f, eps_g", "neighbours", "alignment"))
     assert views["episodes"][0] == "TextLog"
+    assert mappings == [
+        {
+            "target": "Arrows2D:origins",
+            "source_kind": 1,
+            "source_component": "Points2D:positions",
+            "selector": None,
+        }
+    ]
     assert bounds == {"x_range": [0.0, 50.0], "y_range": [0.0, 50.0]}
 
 
