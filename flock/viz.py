@@ -179,6 +179,16 @@ def _open_stream(name: str, recording_id: str) -> tuple[rr.RecordingStream, bool
     return rec, True
 
 
+def _selection(worlds: Sequence[int] | np.ndarray | slice | None, n_worlds: int) -> slice | np.ndarray:
+    """``worlds`` as an index; every world in order becomes a slice (no gather copies)."""
+    if worlds is None or isinstance(worlds, slice):
+        return slice(None) if worlds is None else worlds
+    index = np.asarray(worlds, dtype=np.int64).reshape(-1)
+    if len(index) == n_worlds and (index == np.arange(n_worlds)).all():
+        return slice(None)
+    return index
+
+
 def _trail_index(frames: int) -> np.ndarray:
     """Indices 0; 0, 1; 0, 1, 2; ... into an episode's path: every frame's whole trail, concatenated."""
     if frames not in _TRAIL_INDEX:
@@ -304,7 +314,7 @@ class Recorder:
         """
         self._check_open()
         root = self._root(stream)
-        sel = slice(None) if worlds is None else worlds
+        sel = _selection(worlds, np.asarray(rollout.obs).shape[1])
         obs = np.asarray(rollout.obs)[:, sel]
         frames, n_ep = obs.shape[0], obs.shape[1]
         t_steps = frames - 1
