@@ -15,6 +15,10 @@ baseline and recorded runs so that both see the same machine load:
   alone against the same plus recording all E episodes (one batch: nothing runs
   beside Rerun's encoder, so its whole cost shows).
 
+* ``cli``: ``flock generate --no-record`` against ``flock generate --rrd`` end to end,
+  each in a fresh process (``--cli-repeats``): this adds the one-off imports of
+  rerun and (through pyarrow) pandas to the recording's side.
+
 Reported: median wall seconds of each (and CPU seconds of all threads: Rerun
 encodes on a second core, so wall time hides part of the work), the overhead ``(recorded - baseline) / baseline``
 (target: at most 25% for ``generate``), bytes per episode, and the recorder's own
@@ -34,6 +38,8 @@ import contextlib  # noqa: E402
 import json  # noqa: E402
 import shutil  # noqa: E402
 import statistics  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -47,6 +53,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=7, help="runs of each kind, alternating (default 7)")
     parser.add_argument(
         "--trail", type=int, default=None, help="agent trail length (default: the recorder's)"
+    )
+    parser.add_argument(
+        "--cli-repeats", type=int, default=3, help="end-to-end `flock generate` runs of each kind (default 3)"
     )
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = parser.parse_args()
@@ -122,6 +131,21 @@ def main() -> None:
         )
         times["rollout"].append(timed(lambda: rollout(ExpertPolicy(), seeds), "rollout"))
         times["rollout+rrd"].append(timed(record_rollout, "rollout+rrd"))
+
+    # End to end: `flock generate` in a fresh process, without and with the recording (which also
+    # pays for importing rerun and, through pyarrow, pandas: about half a second, once).
+    def cli(record: bool) -> float:
+        out = fresh("cli-data")
+        cmd = [sys.executable, "-m", "flock.cli", "generate", "--episodes", str(args.episodes)]
+        cmd += ["--out", str(out), "--no-progress"]
+        cmd += ["--rrd", str(fresh("cli.rrd"))] if record else ["--no-record"]
+        t = time.perf_counter()
+        subprocess.run(cmd, cwd=work, check=True, capture_output=True)  # cwd: no params.yaml, the defaults
+        return time.perf_counter() - t
+
+    for _ in range(args.cli_repeats):
+        times.setdefault("cli", []).append(cli(False))
+        times.setdefault("cli+rrd", []).append(cli(True))
     rrd_bytes = (work / "run.rrd").stat().st_size
     mcap_bytes = sum(p.stat().st_size for p in (work / "data").iterdir())
 
@@ -132,6 +156,8 @@ def main() -> None:
         "generate": med["generate+rrd"] / med["generate"] - 1,
         "rollout": med["rollout+rrd"] / med["rollout"] - 1,
     }
+    if "cli" in med:
+        overhead["cli"] = med["cli+rrd"] / med["cli"] - 1
     result = {
         "episodes": args.episodes,
         "repeats": args.repeats,
@@ -157,10 +183,12 @@ def main() -> None:
     )
     print(f"{'run':<16}{'median s':>10}{'best s':>10}{'CPU s':>10}  (CPU: all threads, median)")
     for k in times:
-        print(f"{k:<16}{med[k]:>10.3f}{best[k]:>10.3f}{cpu_med[k]:>10.3f}")
+        cpu_col = f"{cpu_med[k]:>10.3f}" if k in cpu_med else f"{'(child)':>10}"
+        print(f"{k:<16}{med[k]:>10.3f}{best[k]:>10.3f}{cpu_col}")
+    cli_note = f", flock generate end to end {overhead['cli']:+.1%}" if "cli" in overhead else ""
     print(
         f"overhead (median): generate {overhead['generate']:+.1%} (target <= {TARGET_OVERHEAD:.0%}), "
-        f"rollout proxy {overhead['rollout']:+.1%}"
+        f"rollout proxy {overhead['rollout']:+.1%}{cli_note}"
     )
     print(
         f"recorder per generate run: {result['recorder_s_per_run']['prepare_send'] * 1000:.0f} ms preparing and "
