@@ -3,7 +3,7 @@
 stages:
   generate:
     desc: Reynolds-expert episodes (with generate.epsilon random actions, all labelled with a*) into MCAP
-    cmd: flock generate --out data/dataset --no-progress
+    cmd: flock generate --out data/dataset --rrd data/dataset.rrd --no-progress
     deps:
       - flock/sim.py
       - flock/kernels.py
@@ -17,6 +17,7 @@ stages:
       - generate
     outs:
       - data/dataset
+      - data/dataset.rrd
 
   bc:
     desc: behaviour cloning of a* (cross-entropy, early stopping on validation agreement)

@@ -50,6 +50,7 @@ bc:
   lr: 0.001
   val_fraction: 0.1
   patience: 6
+  label_temperature: 0.1
   seed: 0
 offline:
   steps: 30000

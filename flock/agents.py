@@ -92,7 +92,7 @@ def build_network(cfg: DQNConfig) -> QNetwork:
 
 
 def bc_loss(logits: torch.Tensor, expert_actions: torch.Tensor) -> torch.Tensor:
-    """Cross-entropy of the network's logits against a*."""
+    """Cross-entropy of the logits against a* (class indices) or soft targets (probabilities)."""
     return F.cross_entropy(logits, expert_actions)
 
 

@@ -217,6 +217,9 @@ class BCConfig:
     lr: float = _help("Adam learning rate", 1e-3)
     val_fraction: float = _help("fraction of episodes held out for validation (split by episode)", 0.1)
     patience: int = _help("epochs without a better validation agreement before stopping", 6)
+    label_temperature: float = _help(
+        "0: one-hot a* targets; > 0: softmax((r_k - max r) / T) over the expert's nine one-step rewards", 0.1
+    )
     seed: int = _help("seed of the split, the initial weights and the minibatch order", 0)
 
     def __post_init__(self) -> None:

@@ -21,6 +21,7 @@ from flock.policy import Policy, rollout
 
 #: Order and labels of the policies in the table and plots.
 POLICY_LABELS = {
+    "dataset": "generated dataset",
     "random": "random",
     "expert": "Reynolds expert a*",
     "bc": "behaviour cloning",

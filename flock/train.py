@@ -251,10 +251,13 @@ def train_bc(
     progress: bool = False,
     logger: Logger | None = None,
     on_eval: OnEval | None = None,
+    targets: np.ndarray | None = None,
 ) -> dict[str, Any]:
-    """Cross-entropy on a* with early stopping on validation agreement; returns metrics.
+    """Cross-entropy on a* with early stopping on validation agreement with a*; returns metrics.
 
     ``train`` and ``val`` are :class:`flock.data.Transitions` (split by episode).
+    ``targets`` (len(train), 9), when given, are soft action probabilities to fit
+    instead of the one-hot a* (see :func:`flock.expert.soft_targets`).
     """
     bc = cfg.bc
     if len(train.obs) == 0 or len(val.obs) == 0:
@@ -269,7 +272,13 @@ def train_bc(
     net.to(dev).train()
     opt = torch.optim.Adam(net.parameters(), lr=bc.lr)
     x = torch.as_tensor(train.obs, dtype=torch.float32, device=dev)
-    y = torch.as_tensor(train.expert_actions, dtype=torch.int64, device=dev)
+    if targets is not None and targets.shape != (len(train.obs), N_ACTIONS):
+        raise FlockError(f"bc: targets of shape {targets.shape} for {len(train.obs)} transitions")
+    y = (
+        torch.as_tensor(train.expert_actions, dtype=torch.int64, device=dev)
+        if targets is None
+        else torch.as_tensor(targets, dtype=torch.float32, device=dev)
+    )
     xv = torch.as_tensor(val.obs, dtype=torch.float32, device=dev)
     yv = torch.as_tensor(val.expert_actions, dtype=torch.int64, device=dev)
     levels = reference_returns(cfg, evaluation_seeds(cfg, cfg.dqn.eval_episodes))

@@ -480,3 +480,51 @@ def register(app: typer.Typer) -> None:
         typer.echo(
             f"{files} file{'s' * (files != 1)} ok, {sum(r.episodes for r in results)} episodes", err=True
         )
+
+    @data_app.command("view")
+    @guarded
+    def view_cmd(
+        paths: Annotated[list[Path], typer.Argument(help="dataset files or folders")],
+        episodes: Annotated[
+            str, typer.Option("--episodes", help="episode indices to draw, e.g. 0,3,10-12")
+        ] = "0-4",
+        rrd: Annotated[
+            Path | None,
+            typer.Option("--rrd", help="where to write the recording (default: DATASET.episodes.rrd)"),
+        ] = None,
+        web: Annotated[bool, typer.Option("--web", help="serve the web viewer on 127.0.0.1")] = False,
+        shot: Annotated[
+            Path | None, typer.Option("--screenshot", help="render the viewer into this PNG and exit")
+        ] = None,
+        open_viewer: Annotated[
+            bool, typer.Option("--open/--no-open", help="open the viewer after writing the recording")
+        ] = True,
+    ) -> None:
+        """Draw stored episodes the way every rollout is recorded, then open them in Rerun."""
+        from flock import data as fd
+        from flock.pipeline.view import show
+        from flock.viz import record_rollout
+
+        wanted = parse_episodes(episodes)
+        roll = fd.load_rollout(paths, episodes=wanted)
+        first = fd.read_shard_info(fd.resolve_paths(paths)[0][0])
+        out = rrd if rrd is not None else paths[0].with_name(paths[0].name + ".episodes.rrd")
+        cfg = Config.from_dict({"env": json.loads(first.metadata["config"])["env"]})
+        record_rollout(roll, out, cfg, name=f"data-{paths[0].name}", label=str(paths[0]))
+        typer.echo(f"wrote {len(wanted)} episodes to {out}")
+        if open_viewer or shot is not None:
+            show(out, web=web, shot=shot)
+
+
+def parse_episodes(text: str) -> list[int]:
+    """``"0,3,10-12"`` -> ``[0, 3, 10, 11, 12]``; a clear error for anything else."""
+    out: list[int] = []
+    for part in text.split(","):
+        lo, dash, hi = part.strip().partition("-")
+        if not lo.isdigit() or (dash and not hi.isdigit()):
+            raise FlockError(f"--episodes {text!r}: use indices and ranges like 0,3,10-12")
+        a, b = int(lo), int(hi) if dash else int(lo)
+        if b < a:
+            raise FlockError(f"--episodes {text!r}: range {part} runs backwards")
+        out.extend(range(a, b + 1))
+    return out

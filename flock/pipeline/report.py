@@ -24,7 +24,8 @@ def run_report(root: Path, out: Path, cfg, strip_policy: str | None = None) -> P
     }
     curves = {s: root / s / "curve.csv" for s in STAGES}
     metrics = {s: root / s / "metrics.json" for s in STAGES}
-    recordings = {s: root / s / "run.rrd" for s in STAGES if (root / s / "run.rrd").is_file()}
+    recordings = {"dataset": root / "dataset.rrd"} if (root / "dataset.rrd").is_file() else {}
+    recordings.update({s: root / s / "run.rrd" for s in STAGES if (root / s / "run.rrd").is_file()})
     recordings.update(
         {
             f"evaluate {n}": root / "evaluate" / f"{n}.rrd"

@@ -58,11 +58,27 @@ def run_train(
         if init is not None:
             raise FlockError("--stage bc trains from scratch; --init is for offline and online")
         tr, val = datasets.load(data, val_fraction=cfg.bc.val_fraction, seed=cfg.bc.seed)
-        return train.train_bc(cfg, tr, val, out, **kw)
+        targets = bc_targets(data, tr, cfg) if cfg.bc.label_temperature > 0 else None
+        return train.train_bc(cfg, tr, val, out, targets=targets, **kw)
     if stage is Stage.offline:
         return train.train_offline(cfg, datasets.load(data), out, init=init, resume=resume, **kw)
     dataset = datasets.load(data) if data else None
     return train.train_online(cfg, out, init=init, dataset=dataset, resume=resume, **kw)
+
+
+def bc_targets(data: list[Path], tr: Any, cfg: Config) -> np.ndarray:
+    """Soft BC targets for the training rows, from the nine rewards recomputed from the stored worlds."""
+    from flock.expert import dataset_action_rewards, soft_targets
+
+    episode, step, rewards = dataset_action_rewards(data, cfg.env)
+    span = int(step.max()) + 1
+    keys = episode * span + step
+    order = np.argsort(keys, kind="stable")
+    want = tr.episode * span + tr.step
+    at = np.searchsorted(keys[order], want)
+    if at.max(initial=0) >= len(keys) or not np.array_equal(keys[order][at], want):
+        raise FlockError("bc: the dataset's world states do not cover its transitions")
+    return soft_targets(rewards[order][at], cfg.bc.label_temperature)
 
 
 def run_evaluate(

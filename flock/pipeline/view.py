@@ -405,6 +405,41 @@ __all__ = [
 ]
 
 
+def show(
+    path: Path,
+    *,
+    web: bool = False,
+    port: int = WEB_PORT,
+    grpc_port: int = GRPC_PORT,
+    shot: Path | None = None,
+    window_size: str = f"{WINDOW_SIZE[0]}x{WINDOW_SIZE[1]}",
+    fix: bool = False,
+) -> None:
+    """What ``flock view`` does: repair, screenshot, native viewer or web viewer on 127.0.0.1."""
+    if fix:
+        fixed = repair(path)
+        typer.echo(f"repaired {path} into {fixed}")
+        path = fixed
+    if shot is not None:
+        typer.echo(f"wrote {screenshot(path, shot, size=parse_window_size(window_size))}")
+        return
+    if not web and has_display():
+        started = time.monotonic()
+        code = open_native(path)
+        if code == 0:
+            return
+        if time.monotonic() - started > NATIVE_FALLBACK_S:
+            raise FlockError(f"{path}: the native viewer exited with code {code}")
+        # It failed at start (a display that cannot be used, say): a browser can still show it.
+        typer.echo(f"flock: the native viewer failed (code {code}); serving the web viewer instead", err=True)
+
+    def ready(url: str) -> None:
+        typer.echo(f"serving {path} at {url} (Ctrl-C to stop)")
+
+    serve_web(path, port=port, grpc_port=grpc_port, on_ready=ready)
+    typer.echo("flock: stopped the viewer", err=True)
+
+
 def register(app: typer.Typer) -> None:
     """Add ``view`` to the CLI."""
 
@@ -439,27 +474,4 @@ def register(app: typer.Typer) -> None:
         ] = False,
     ) -> None:
         """Open a recording in Rerun: the native viewer with a display, else the web viewer on 127.0.0.1."""
-        if fix:
-            fixed = repair(path)
-            typer.echo(f"repaired {path} into {fixed}")
-            path = fixed
-        if shot is not None:
-            typer.echo(f"wrote {screenshot(path, shot, size=parse_window_size(window_size))}")
-            return
-        if not web and has_display():
-            started = time.monotonic()
-            code = open_native(path)
-            if code == 0:
-                return
-            if time.monotonic() - started > NATIVE_FALLBACK_S:
-                raise FlockError(f"{path}: the native viewer exited with code {code}")
-            # It failed at start (a display that cannot be used, say): a browser can still show it.
-            typer.echo(
-                f"flock: the native viewer failed (code {code}); serving the web viewer instead", err=True
-            )
-
-        def ready(url: str) -> None:
-            typer.echo(f"serving {path} at {url} (Ctrl-C to stop)")
-
-        serve_web(path, port=port, grpc_port=grpc_port, on_ready=ready)
-        typer.echo("flock: stopped the viewer", err=True)
+        show(path, web=web, port=port, grpc_port=grpc_port, shot=shot, window_size=window_size, fix=fix)

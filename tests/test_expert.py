@@ -1,0 +1,61 @@
+"""The expert's labels as learners use them: relabelling stored worlds, soft targets."""
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from flock import expert
+from flock.cli import app
+from flock.config import EnvConfig, load_config
+from flock.data import load
+from flock.pipeline.train import bc_targets
+
+
+def test_soft_targets_share_probability_between_near_ties():
+    r = np.array([[0.0, -0.01, -5.0, -5.0, -5.0, -5.0, -5.0, -5.0, -5.0]])
+    p = expert.soft_targets(r, 0.1)
+    np.testing.assert_allclose(p.sum(), 1.0)
+    assert p[0, 0] > p[0, 1] > 0.4 and p[0, 2] < 1e-20
+    hard = expert.soft_targets(r, 1e-4)
+    assert hard[0, 0] == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="temperature"):
+        expert.soft_targets(r, 0.0)
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ds") / "d"
+    args = [
+        "generate",
+        "--episodes",
+        "6",
+        "--epsilon",
+        "0.5",
+        "--out",
+        str(out),
+        "--no-progress",
+        "--no-record",
+    ]
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code == 0, r.output
+    return out
+
+
+def test_relabelled_rewards_agree_with_the_stored_ones(dataset):
+    cfg = EnvConfig()
+    episode, step, rewards = expert.dataset_action_rewards(dataset, cfg)
+    tr = load(dataset)
+    np.testing.assert_array_equal(episode, tr.episode)
+    np.testing.assert_array_equal(step, tr.step)
+    taken = rewards[np.arange(len(tr)), tr.actions]
+    np.testing.assert_allclose(taken, tr.rewards, atol=1e-12)  # the stored reward of the action taken
+    np.testing.assert_array_equal(rewards.argmax(1)[rewards.max(1) - np.sort(rewards, 1)[:, -2] > 1e-9],
+                                  tr.expert_actions[rewards.max(1) - np.sort(rewards, 1)[:, -2] > 1e-9])  # fmt: skip
+
+
+def test_bc_targets_follow_the_training_rows_of_a_split(dataset):
+    cfg = load_config(None, ["bc.label_temperature=0.05"])
+    tr, val = load(dataset, val_fraction=0.3, seed=1)
+    targets = bc_targets([dataset], tr, cfg)
+    assert targets.shape == (len(tr), 9)
+    assert np.mean(targets.argmax(1) == tr.expert_actions) > 0.95
