@@ -13,21 +13,11 @@ from functools import lru_cache
 import numpy as np
 
 from flock.config import Config, EnvConfig
-from flock.metrics import flocking_metrics, normalized_score
+from flock.metrics import METRIC_KEYS, flocking_metrics, normalized_score
 from flock.policy import ExpertPolicy, Policy, RandomPolicy, Rollout, rollout
 
 #: Keys of :func:`evaluate`'s result, in table order.
-RESULT_KEYS = (
-    "mean_reward",
-    "std_reward",
-    "normalized_score",
-    "expert_agreement",
-    "neighbour_fraction",
-    "alignment",
-    "centre_distance",
-    "separation_violations",
-    "polarization",
-)
+RESULT_KEYS = ("mean_reward", "std_reward", "normalized_score", *METRIC_KEYS[1:])
 
 
 def evaluation_seeds(cfg: Config, episodes: int | None = None, seed: int | None = None) -> list[int]:

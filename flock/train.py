@@ -179,6 +179,25 @@ def _resume_state(run: RunDir, stage: str) -> dict[str, Any] | None:
     return ckpt
 
 
+def _restore(
+    state: dict[str, Any] | None,
+    net: QNetwork,
+    target: QNetwork,
+    opt: torch.optim.Optimizer,
+    rng: np.random.Generator,
+    run: RunDir,
+) -> int:
+    """Load a resumable checkpoint's networks, optimizer, RNG states and curve; returns its step (0 if none)."""
+    if state is None:
+        return 0
+    net.load_state_dict(state["model"])
+    target.load_state_dict(state["target"])
+    opt.load_state_dict(state["optimizer"])
+    _set_rng_state(rng, state["rng"])
+    run.rows = state["rows"]
+    return int(state["step"])
+
+
 def space_normalization(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
     """Input scaling from the observation bounds (centre and half-width): for runs without data."""
     box = observation_space(cfg.env)
@@ -435,15 +454,8 @@ def train_offline(
     net.to(dev).train()
     target = copy.deepcopy(net)
     opt = torch.optim.Adam(net.parameters(), lr=off.lr, fused=dev.type in ("cpu", "cuda"))
-    start = 0
     state = _resume_state(run, "offline") if resume else None
-    if state is not None:
-        net.load_state_dict(state["model"])
-        target.load_state_dict(state["target"])
-        opt.load_state_dict(state["optimizer"])
-        _set_rng_state(rng, state["rng"])
-        run.rows = state["rows"]
-        start = state["step"]
+    start = _restore(state, net, target, opt, rng, run)
     arrays = (
         torch.as_tensor(data.obs, dtype=torch.float32, device=dev),
         torch.as_tensor(data.actions, dtype=torch.int64, device=dev),
@@ -612,21 +624,15 @@ def train_online(
     eps_start = on.finetune_eps_start if finetune else dq.eps_start
     env = FlockVectorEnv(on.num_envs, cfg.env, autoreset_mode=AutoresetMode.SAME_STEP)
     obs, _ = env.reset(seed=on.seed)
-    step = 0
     state = _resume_state(run, "online") if resume else None
+    step = _restore(state, net, target, opt, rng, run)
     if state is not None:
-        net.load_state_dict(state["model"])
-        target.load_state_dict(state["target"])
-        opt.load_state_dict(state["optimizer"])
-        _set_rng_state(rng, state["rng"])
         buffer.load(state["buffer"])
         env.positions, env.velocities = state["env"]["positions"].numpy(), state["env"]["velocities"].numpy()
         env.steps = state["env"]["steps"].numpy().copy()
         for g, s in zip(env._rngs, state["env"]["rngs"]):
             g.bit_generator.state = s
         obs = state["env"]["obs"].numpy()
-        run.rows = state["rows"]
-        step = state["step"]
     levels = reference_returns(cfg, evaluation_seeds(cfg, cfg.dqn.eval_episodes))
     fast, fast_target = net.compiled(), target.compiled()
     lean = LeanAdam(opt)
