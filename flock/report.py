@@ -59,13 +59,24 @@ def read_curve(path: Path) -> dict[str, np.ndarray]:
 
 
 def plot_learning_curves(curves: dict[str, Path], levels: tuple[float, float], path: Path) -> None:
-    """Figure 3 (online from scratch) beside the BC, offline and fine-tuning curves."""
+    """Figure 3 (online from scratch) with fine-tuning, then the BC and offline curves, side by side.
+
+    ``levels`` are the random and expert rewards on the training evaluations' worlds.
+    """
     plt = _mpl()
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), dpi=110)
-    for ax, names, xlabel in (
-        (axes[0], ["online_scratch", "online"], "environment steps"),
-        (axes[1], ["bc", "offline"], "epoch (bc) / update (offline)"),
-    ):
+    panels = (
+        (
+            ["online_scratch", "online"],
+            "environment steps",
+            "online Double DQN (paper Figure 3) and fine-tuning",
+        ),
+        (["bc"], "epoch", "behaviour cloning"),
+        (["offline"], "gradient update", "offline Double DQN + CQL"),
+    )
+    fig, axes = plt.subplots(
+        1, len(panels), figsize=(16, 4.2), dpi=110, gridspec_kw={"width_ratios": [2, 1, 1]}
+    )
+    for ax, (names, xlabel, title) in zip(axes, panels):
         for name in names:
             if name in curves:
                 c = read_curve(curves[name])
@@ -74,11 +85,10 @@ def plot_learning_curves(curves: dict[str, Path], levels: tuple[float, float], p
         ax.axhline(levels[1], color="tab:green", ls="--", label="expert a*")
         ax.axhline(levels[0], color="tab:red", ls="--", label="random")
         ax.set_xlabel(xlabel)
-        ax.set_ylabel("mean episodic reward (20 evaluation episodes)")
+        ax.set_title(title, fontsize=10)
         ax.grid(alpha=0.3)
         ax.legend(loc="lower right", fontsize=8)
-    axes[0].set_title("online Double DQN (paper Figure 3) and fine-tuning")
-    axes[1].set_title("behaviour cloning and offline Double DQN")
+    axes[0].set_ylabel("mean episodic reward (evaluation during training)")
     fig.tight_layout()
     _save(fig, path)
 
@@ -155,7 +165,9 @@ def build_report(
     if not results:
         raise FlockError("report: no evaluation results given")
     any_result = next(iter(results.values()))
-    levels = (any_result["random_reward"], any_result["expert_reward"])
+    from flock.evaluate import evaluation_seeds, reference_returns
+
+    levels = reference_returns(cfg, evaluation_seeds(cfg, cfg.dqn.eval_episodes))  # the curves' worlds
     plot_learning_curves(
         {k: Path(v) for k, v in curves.items() if Path(v).is_file()}, levels, out / "learning_curves.png"
     )
