@@ -248,8 +248,9 @@ def test_ctrl_c_leaves_only_complete_shards(
     res = invoke("generate", *ARGS, "--out", out)
     assert res.exit_code == 130 and "flock: interrupted" in res.stderr
     assert sorted(p.name for p in out.iterdir()) == ["shard-00000.mcap"]
-    monkeypatch.undo()
-    assert invoke("generate", *ARGS, "--out", out, "--resume").exit_code == 0
+    monkeypatch.setattr(fd, "_add_messages", real)  # (undo() would also undo the chdir)
+    res = invoke("generate", *ARGS, "--out", out, "--resume")
+    assert res.exit_code == 0, res.output
     assert file_bytes(out) == file_bytes(clean)
 
 
