@@ -20,7 +20,9 @@ def tiny_profile(params: dict) -> dict:
     params["bc"].update(epochs=2)
     params["offline"].update(steps=200, eval_every=100, batch_size=64)
     params["online"].update(steps=400, finetune_steps=300, learning_starts=100, checkpoint_every=200)
-    params["dqn"].update(eval_every=200, eval_episodes=4, target_update=100, eps_decay_steps=300, buffer_size=5000)
+    params["dqn"].update(
+        eval_every=200, eval_episodes=4, target_update=100, eps_decay_steps=300, buffer_size=5000
+    )
     params["evaluate"].update(episodes=4)
     return params
 
