@@ -1,6 +1,7 @@
 """The DVC pipeline end to end on a tiny profile: outputs, metrics, and rebuilding only what changed."""
 
 import json
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -52,14 +53,16 @@ def project(tmp_path_factory):
 
 
 def reproduce(work: Path) -> list[str]:
-    from dvc.repo import Repo
+    """Run ``dvc repro`` in its own process; returns the stages that ran.
 
-    with Repo(str(work)) as repo:
-        return [stage.addressing for stage in repo.reproduce()]
+    In-process, DVC can leave SIGINT ignored (it restores the old handler only when
+    that handler is truthy), which later subprocesses would inherit.
+    """
+    out = subprocess.run(["dvc", "repro"], cwd=work, capture_output=True, text=True, check=True).stdout
+    return re.findall(r"Running stage '([^']+)'", out)
 
 
 def test_pipeline_builds_then_rebuilds_only_what_changed(project, monkeypatch):
-    monkeypatch.chdir(project)
     monkeypatch.setenv("DVC_NO_ANALYTICS", "1")
     ran = reproduce(project)
     assert sorted(ran) == sorted(STAGES)
