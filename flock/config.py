@@ -231,6 +231,7 @@ class BCConfig:
         _require(
             0 < self.val_fraction < 1, "bc.val_fraction", f"must lie in (0, 1), got {self.val_fraction!r}"
         )
+        _check_number(self, "label_temperature", nonneg=True)
 
 
 @dataclass(frozen=True)

@@ -151,6 +151,16 @@ def plot_curve(
     os.replace(tmp, path)
 
 
+def _start(
+    stage: str, cfg: Config, out: str | Path, seed: int, logger: Logger | None, device: str
+) -> tuple[RunDir, torch.device, np.random.Generator]:
+    """A stage's output folder (with its config written), device, and seeded torch and numpy RNGs."""
+    run = RunDir(out, stage, cfg, logger)
+    run.write_config()
+    torch.manual_seed(seed)
+    return run, torch.device(device), np.random.default_rng(seed)
+
+
 def _check_finite(loss: float, step: int, run: RunDir) -> None:
     if not math.isfinite(loss):
         kept = f"; last good checkpoint kept at {run.checkpoint}" if run.checkpoint.exists() else ""
@@ -281,11 +291,7 @@ def train_bc(
     bc = cfg.bc
     if len(train.obs) == 0 or len(val.obs) == 0:
         raise FlockError("bc: the dataset has no transitions to train or validate on")
-    run = RunDir(out, "bc", cfg, logger)
-    run.write_config()
-    dev = torch.device(device)
-    torch.manual_seed(bc.seed)
-    rng = np.random.default_rng(bc.seed)
+    run, dev, rng = _start("bc", cfg, out, bc.seed, logger, device)
     net = build_network(cfg.dqn)
     net.set_normalization(train.obs.mean(0), train.obs.std(0))
     net.to(dev).train()
@@ -445,11 +451,7 @@ def train_offline(
     off = cfg.offline
     if len(data.obs) == 0:
         raise FlockError("offline: the dataset has no transitions")
-    run = RunDir(out, "offline", cfg, logger)
-    run.write_config()
-    dev = torch.device(device)
-    torch.manual_seed(off.seed)
-    rng = np.random.default_rng(off.seed)
+    run, dev, rng = _start("offline", cfg, out, off.seed, logger, device)
     net, _ = _new_q(cfg, init, data.obs.mean(0), data.obs.std(0))
     net.to(dev).train()
     target = copy.deepcopy(net)
@@ -592,11 +594,7 @@ def train_online(
     from flock.env import FlockVectorEnv
 
     dq, on = cfg.dqn, cfg.online
-    run = RunDir(out, "online", cfg, logger)
-    run.write_config()
-    dev = torch.device(device)
-    torch.manual_seed(on.seed)
-    rng = np.random.default_rng(on.seed)
+    run, dev, rng = _start("online", cfg, out, on.seed, logger, device)
     if dataset is not None and len(dataset.obs):
         mean, std = dataset.obs.mean(0), dataset.obs.std(0)
     else:
