@@ -7,6 +7,7 @@ from typing import Annotated
 
 import typer
 
+from flock.errors import FlockError
 from flock.pipeline.common import ParamsOpt, SetOpt, guarded, resolve_config
 
 STAGES = ("bc", "offline", "online", "online_scratch")
@@ -33,6 +34,10 @@ def run_report(root: Path, out: Path, cfg, strip_policy: str | None = None) -> P
             if (root / "evaluate" / f"{n}.rrd").is_file()
         }
     )
+    if not evaluations:
+        raise FlockError(
+            f"{root / 'evaluate'}: no evaluation results (flock evaluate --json {root}/evaluate/NAME.json)"
+        )
     if strip_policy is None:
         strip_policy = (
             str(root / "online" / "model.pt") if (root / "online" / "model.pt").is_file() else "expert"
