@@ -200,6 +200,10 @@ def test_web_viewer_serves_on_loopback_only_and_stops_on_ctrl_c(recording):
         code = proc.wait(timeout=30)
     finally:
         if proc.poll() is None:
+            import psutil
+
+            for child in psutil.Process(proc.pid).children(recursive=True):  # the rerun viewer
+                child.kill()
             proc.kill()
             proc.wait()
     assert code == 0

@@ -226,6 +226,12 @@ def _run_child(
         raise _Terminated
 
     previous = signal.signal(signal.SIGTERM, on_term) if _main_thread() else None
+    if _main_thread():
+        # Ctrl-C must stop the viewer even when flock was started with SIGINT ignored or
+        # blocked (both are inherited from the parent process, a test runner's say).
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
     with log.open("wb") as out:
         proc = subprocess.Popen(
             cmd, stdin=subprocess.DEVNULL, stdout=out, stderr=out, env=_child_env(), start_new_session=True
