@@ -392,11 +392,11 @@ def register(app: typer.Typer) -> None:
         start = time.perf_counter()
         recorder = None
         if record:
-            from flock.viz import Recorder
+            from flock.viz_process import RecorderProcess
 
             rrd_path = rrd if rrd is not None else folder.with_name(folder.name + ".rrd")
             rrd_path.parent.mkdir(parents=True, exist_ok=True)
-            recorder = Recorder(rrd_path, cfg, name=f"generate-{ds_id}")
+            recorder = RecorderProcess(rrd_path, cfg, name=f"generate-{ds_id}")
         with recorder if recorder is not None else contextlib.nullcontext():
             paths = generate(
                 cfg,
