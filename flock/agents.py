@@ -10,7 +10,6 @@ loops live in :mod:`flock.train`.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +20,7 @@ from torch import nn
 
 from flock.config import Config, DQNConfig
 from flock.errors import FlockError
+from flock.files import replacing
 from flock.sim import N_ACTIONS, OBS_DIM
 
 CHECKPOINT_FORMAT = "flock-checkpoint"
@@ -144,9 +144,8 @@ class QPolicy:
 
 def _atomic_save(obj: Any, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    with replacing(path) as tmp:
+        torch.save(obj, tmp)
 
 
 def save_checkpoint(

@@ -17,6 +17,7 @@ import numpy as np
 
 from flock.config import Config
 from flock.errors import FlockError
+from flock.files import save_figure, write_atomic
 from flock.policy import Policy, rollout
 
 #: Order and labels of the policies in the table and plots.
@@ -29,15 +30,6 @@ POLICY_LABELS = {
     "online": "online fine-tuning (from offline)",
     "online_scratch": "online Double DQN from scratch (paper)",
 }
-
-
-def _save(fig: Any, path: Path) -> None:
-    import matplotlib.pyplot as plt
-
-    tmp = path.with_name(path.name + ".tmp")
-    fig.savefig(tmp, format="png")
-    plt.close(fig)
-    os.replace(tmp, path)
 
 
 def _mpl() -> Any:
@@ -90,7 +82,7 @@ def plot_learning_curves(curves: dict[str, Path], levels: tuple[float, float], p
         ax.legend(loc="lower right", fontsize=8)
     axes[0].set_ylabel("mean episodic reward (evaluation during training)")
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def plot_frame_strip(
@@ -126,7 +118,7 @@ def plot_frame_strip(
         ax.set_title(f"step {t}", fontsize=9)
     fig.suptitle(f"{policy.name}: agent (red) among the boids over {steps} steps", fontsize=10)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def results_table(results: dict[str, dict[str, float]]) -> str:
@@ -204,7 +196,5 @@ def build_report(
             parts.append(f"- {POLICY_LABELS.get(name, name)}: [{Path(path).name}]({rel})")
         parts.append("")
     report = out / "report.md"
-    tmp = report.with_name(report.name + ".tmp")
-    tmp.write_text("\n".join(parts))
-    os.replace(tmp, report)
+    write_atomic(report, "\n".join(parts))
     return report

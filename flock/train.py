@@ -23,7 +23,6 @@ import csv
 import io
 import json
 import math
-import os
 import time
 from collections.abc import Callable
 from contextlib import nullcontext
@@ -49,6 +48,7 @@ from flock.config import Config
 from flock.env import observation_space
 from flock.errors import FlockError
 from flock.evaluate import evaluate, evaluation_seeds, reference_returns
+from flock.files import save_figure, write_atomic
 from flock.policy import Rollout
 from flock.sim import N_ACTIONS, OBS_DIM
 
@@ -65,12 +65,6 @@ OnEval = Callable[[str, int, Rollout], None]
 
 
 # -- shared plumbing -------------------------------------------------------------
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
 
 
 class RunDir:
@@ -102,7 +96,7 @@ class RunDir:
     def write_config(self) -> None:
         import yaml
 
-        _atomic_write(self.path / "config.yaml", yaml.safe_dump(self.cfg.to_dict(), sort_keys=False).encode())
+        write_atomic(self.path / "config.yaml", yaml.safe_dump(self.cfg.to_dict(), sort_keys=False).encode())
 
     def write_curve(self, levels: tuple[float, float] | None) -> None:
         keys: list[str] = []
@@ -112,12 +106,12 @@ class RunDir:
         writer = csv.DictWriter(buf, fieldnames=keys, restval="")
         writer.writeheader()
         writer.writerows(self.rows)
-        _atomic_write(self.path / "curve.csv", buf.getvalue().encode())
+        write_atomic(self.path / "curve.csv", buf.getvalue().encode())
         plot_curve(self.rows, self.path / "curve.png", f"flock {self.stage}", levels)
 
     def write_metrics(self, metrics: dict[str, Any]) -> None:
         metrics = {**metrics, "stage": self.stage, "wall_seconds": time.perf_counter() - self.started}
-        _atomic_write(
+        write_atomic(
             self.path / "metrics.json", (json.dumps(metrics, indent=2, allow_nan=True) + "\n").encode()
         )
 
@@ -145,10 +139,7 @@ def plot_curve(
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right")
     fig.tight_layout()
-    tmp = path.with_name(path.name + ".tmp")
-    fig.savefig(tmp, format="png")
-    plt.close(fig)
-    os.replace(tmp, path)
+    save_figure(fig, path)
 
 
 def _start(

@@ -13,6 +13,7 @@ import typer
 
 from flock.config import Config
 from flock.errors import FlockError
+from flock.files import write_atomic
 from flock.pipeline.common import ParamsOpt, SetOpt, guarded, resolve_config
 
 
@@ -205,7 +206,8 @@ def register(app: typer.Typer) -> None:
         result, roll = run_evaluate(policy, cfg, episodes=episodes, seed=seed, device=device)
         result = {"policy": policy, **result}
         if json_out is not None:
-            _write_json(json_out, result)
+            json_out.parent.mkdir(parents=True, exist_ok=True)
+            write_atomic(json_out, json.dumps(result, indent=2) + "\n")
         if rrd is not None:
             from flock.viz import record_rollout
 
@@ -217,13 +219,6 @@ def register(app: typer.Typer) -> None:
         for key in (*RESULT_KEYS, "random_reward", "expert_reward"):
             table.add_row(key, f"{result[key]:.4g}")
         Console().print(table)
-
-
-def _write_json(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
 
 
 class StageRecording:
