@@ -41,6 +41,11 @@ def reference_returns(cfg: Config, seeds: list[int]) -> tuple[float, float]:
     return _reference_returns(cfg.env, tuple(seeds))
 
 
+def training_levels(cfg: Config) -> tuple[float, float]:
+    """Random and expert rewards on the worlds of the evaluations during training (dqn.eval_episodes)."""
+    return reference_returns(cfg, evaluation_seeds(cfg, cfg.dqn.eval_episodes))
+
+
 def evaluate(
     policy: Policy, cfg: Config, episodes: int | None = None, seed: int | None = None
 ) -> tuple[dict[str, float], Rollout]:

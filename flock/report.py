@@ -157,9 +157,9 @@ def build_report(
     if not results:
         raise FlockError("report: no evaluation results given")
     any_result = next(iter(results.values()))
-    from flock.evaluate import evaluation_seeds, reference_returns
+    from flock.evaluate import training_levels
 
-    levels = reference_returns(cfg, evaluation_seeds(cfg, cfg.dqn.eval_episodes))  # the curves' worlds
+    levels = training_levels(cfg)  # the worlds of the curves' evaluations
     plot_learning_curves(
         {k: Path(v) for k, v in curves.items() if Path(v).is_file()}, levels, out / "learning_curves.png"
     )

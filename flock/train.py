@@ -47,12 +47,10 @@ from flock.agents import (
 from flock.config import Config
 from flock.env import observation_space
 from flock.errors import FlockError
-from flock.evaluate import evaluate, evaluation_seeds, reference_returns
+from flock.evaluate import evaluate, training_levels
 from flock.files import save_figure, write_atomic
 from flock.policy import Rollout
 from flock.sim import N_ACTIONS, OBS_DIM
-
-STAGES = ("bc", "offline", "online")
 
 
 class Logger(Protocol):
@@ -236,6 +234,22 @@ def _summary(rows: list[dict[str, float]], final: dict[str, float]) -> dict[str,
     return out
 
 
+def _finish(
+    run: RunDir, net: QNetwork, cfg: Config, step: int, device: torch.device, **extra: Any
+) -> dict[str, Any]:
+    """Save the stage's policy, evaluate it, and write its curve and metrics; returns the metrics.
+
+    ``extra`` goes into the checkpoint and the metrics alike.
+    """
+    save_checkpoint(run.model, net=net, config=cfg, stage=run.stage, step=step, **extra)
+    final = _evaluate(net, cfg, run.stage, step, None, device)
+    metrics = {**_summary(run.rows, final), **extra}
+    metrics.update({k: final[k] for k in ("mean_reward", "normalized_score")})
+    run.write_curve(training_levels(cfg))
+    run.write_metrics(metrics)
+    return metrics
+
+
 def _progress(enabled: bool, total: int, description: str) -> Any:
     if not enabled:
         return nullcontext(None)
@@ -297,7 +311,6 @@ def train_bc(
     )
     xv = torch.as_tensor(val.obs, dtype=torch.float32, device=dev)
     yv = torch.as_tensor(val.expert_actions, dtype=torch.int64, device=dev)
-    levels = reference_returns(cfg, evaluation_seeds(cfg, cfg.dqn.eval_episodes))
     best_acc, best_state, best_epoch, stale = -1.0, None, 0, 0
     with _progress(progress, bc.epochs, "bc") as bar:
         task = bar.add_task("bc", total=bc.epochs, info="") if bar else None
@@ -331,13 +344,7 @@ def train_bc(
                 if stale >= bc.patience:
                     break
     net.load_state_dict(best_state)
-    save_checkpoint(run.model, net=net, config=cfg, stage="bc", step=best_epoch, val_agreement=best_acc)
-    final = _evaluate(net, cfg, "bc", best_epoch, None, dev)
-    metrics = {**_summary(run.rows, final), "best_epoch": best_epoch, "val_agreement": best_acc}
-    metrics.update({k: final[k] for k in ("mean_reward", "normalized_score")})
-    run.write_curve(levels)
-    run.write_metrics(metrics)
-    return metrics
+    return _finish(run, net, cfg, best_epoch, dev, best_epoch=best_epoch, val_agreement=best_acc)
 
 
 # -- offline Double DQN -------------------------------------------------------------
@@ -417,13 +424,13 @@ def _dqn_update(
     return loss.item()
 
 
-def _new_q(
-    cfg: Config, init: str | Path | None, mean: np.ndarray, std: np.ndarray
-) -> tuple[QNetwork, dict | None]:
+def _new_q(cfg: Config, init: str | Path | None, mean: np.ndarray, std: np.ndarray) -> QNetwork:
+    """The Table 2 network with this input normalisation, or the weights (and normalisation) of ``init``."""
     net = build_network(cfg.dqn)
     net.set_normalization(mean, std)
-    ckpt = init_from(net, init) if init is not None else None
-    return net, ckpt
+    if init is not None:
+        init_from(net, init)
+    return net
 
 
 def train_offline(
@@ -443,7 +450,7 @@ def train_offline(
     if len(data.obs) == 0:
         raise FlockError("offline: the dataset has no transitions")
     run, dev, rng = _start("offline", cfg, out, off.seed, logger, device)
-    net, _ = _new_q(cfg, init, data.obs.mean(0), data.obs.std(0))
+    net = _new_q(cfg, init, data.obs.mean(0), data.obs.std(0))
     net.to(dev).train()
     target = copy.deepcopy(net)
     opt = torch.optim.Adam(net.parameters(), lr=off.lr, fused=dev.type in ("cpu", "cuda"))
@@ -456,7 +463,6 @@ def train_offline(
         torch.as_tensor(data.next_obs, dtype=torch.float32, device=dev),
         torch.as_tensor(data.terminated, dtype=torch.bool, device=dev),
     )
-    levels = reference_returns(cfg, evaluation_seeds(cfg, cfg.dqn.eval_episodes))
     fast, fast_target = net.compiled(), target.compiled()
     lean = LeanAdam(opt)
     n = len(data.obs)
@@ -487,12 +493,7 @@ def train_offline(
                 )  # fmt: skip
                 _advance(bar, task, 0, info=f"score {ev['normalized_score']:.3f}")
             _advance(bar, task)
-    save_checkpoint(run.model, net=net, config=cfg, stage="offline", step=off.steps)
-    final = _evaluate(net, cfg, "offline", off.steps, None, dev)
-    metrics = {**_summary(run.rows, final), **{k: final[k] for k in ("mean_reward", "normalized_score")}}
-    run.write_curve(levels)
-    run.write_metrics(metrics)
-    return metrics
+    return _finish(run, net, cfg, off.steps, dev)
 
 
 # -- online Double DQN ----------------------------------------------------------------
@@ -590,7 +591,7 @@ def train_online(
         mean, std = dataset.obs.mean(0), dataset.obs.std(0)
     else:
         mean, std = space_normalization(cfg)
-    net, _ = _new_q(cfg, init, mean, std)
+    net = _new_q(cfg, init, mean, std)
     net.to(dev).train()
     target = copy.deepcopy(net)
     finetune = init is not None
@@ -622,7 +623,6 @@ def train_online(
         for g, s in zip(env._rngs, state["env"]["rngs"]):
             g.bit_generator.state = s
         obs = state["env"]["obs"].numpy()
-    levels = reference_returns(cfg, evaluation_seeds(cfg, cfg.dqn.eval_episodes))
     fast, fast_target = net.compiled(), target.compiled()
     lean = LeanAdam(opt)
     policy = QPolicy(fast, "online", dev)
@@ -699,10 +699,4 @@ def train_online(
                 if step % on.checkpoint_every == 0 or step == total:
                     save_state()
             _advance(bar, task, on.num_envs)
-    save_checkpoint(run.model, net=net, config=cfg, stage="online", step=step)
-    final = _evaluate(net, cfg, "online", step, None, dev)
-    metrics = {**_summary(run.rows, final), **{k: final[k] for k in ("mean_reward", "normalized_score")}}
-    metrics["steps"] = step
-    run.write_curve(levels)
-    run.write_metrics(metrics)
-    return metrics
+    return _finish(run, net, cfg, step, dev, steps=step)
