@@ -10,6 +10,7 @@ imported::
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import gymnasium as gym
@@ -55,6 +56,14 @@ def _world_from_options(
     return pos, _check_world("velocities", options["velocities"], shape)
 
 
+def _config(config: EnvConfig | None, max_episode_steps: int | None, overrides: dict[str, Any]) -> EnvConfig:
+    """The env's config: ``config`` (default Table 1) with keyword overrides; TimeLimit's steps are episode_steps."""
+    cfg = config or EnvConfig()
+    if max_episode_steps is not None:
+        overrides = {**overrides, "episode_steps": max_episode_steps}
+    return replace(cfg, **overrides) if overrides else cfg
+
+
 class FlockEnv(gym.Env):
     """One learning agent (member 0) among ``population - 1`` Reynolds boids.
 
@@ -92,11 +101,7 @@ class FlockEnv(gym.Env):
         max_episode_steps: int | None = None,
         **overrides: Any,
     ) -> None:
-        cfg = config or EnvConfig()
-        if max_episode_steps is not None:
-            overrides["episode_steps"] = max_episode_steps
-        if overrides:
-            cfg = EnvConfig(**{**cfg.__dict__, **overrides})
+        cfg = _config(config, max_episode_steps, overrides)
         self.config = cfg
         self.dynamics = Dynamics(cfg, backend)
         self.observation_space = observation_space(cfg)
@@ -162,11 +167,7 @@ class FlockVectorEnv(VectorEnv):
     ) -> None:
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs: must be a positive integer, got {num_envs!r}")
-        cfg = config or EnvConfig()
-        if max_episode_steps is not None:
-            overrides["episode_steps"] = max_episode_steps
-        if overrides:
-            cfg = EnvConfig(**{**cfg.__dict__, **overrides})
+        cfg = _config(config, max_episode_steps, overrides)
         mode = AutoresetMode(autoreset_mode)
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
             raise ValueError(f"autoreset_mode: NEXT_STEP or SAME_STEP, got {mode}")
