@@ -25,6 +25,10 @@ stages:
     deps:
       - data/dataset
       - flock/agents.py
+      - flock/expert.py
+      - flock/dynamics.py
+      - flock/kernels.py
+      - flock/sim.py
       - flock/train.py
       - flock/evaluate.py
       - flock/metrics.py
@@ -49,12 +53,16 @@ stages:
           y: eval_reward
 
   offline:
-    desc: offline Double DQN with a discrete CQL penalty, from the BC checkpoint
+    desc: offline Double DQN from the BC checkpoint, backing up all nine actions of every stored state
     cmd: flock train --stage offline --data data/dataset --init data/bc/model.pt --out data/offline --no-progress
     deps:
       - data/dataset
       - data/bc/model.pt
       - flock/agents.py
+      - flock/expert.py
+      - flock/dynamics.py
+      - flock/kernels.py
+      - flock/sim.py
       - flock/train.py
       - flock/evaluate.py
       - flock/metrics.py

@@ -41,8 +41,9 @@ generate:
   shard_episodes: 250
   batch_worlds: 1000
 evaluate:
-  # the results table averages 100 episodes (evaluations during training: dqn.eval_episodes = 20)
-  episodes: 100
+  # the results table averages 1000 episodes, so a normalized score has a standard error near 0.004
+  # (evaluations during training: dqn.eval_episodes = 20, the paper's 1000 steps)
+  episodes: 1000
   seed: 1000000000
 bc:
   epochs: 40
@@ -53,16 +54,19 @@ bc:
   label_temperature: 0.1
   seed: 0
 offline:
-  steps: 30000
+  # all_actions: every stored state backs up all nine actions, their rewards and next states
+  # recomputed from the stored worlds; with all_actions: false, cql_alpha 1.0 works best
+  steps: 20000
   batch_size: 256
-  lr: 0.0003
-  target_update: 1000
-  cql_alpha: 1.0
+  lr: 0.0001
+  target_update: 2000
+  all_actions: true
+  cql_alpha: 0.0
   eval_every: 5000
   seed: 0
 online:
   steps: 500000
-  num_envs: 1
+  num_envs: 8
   learning_starts: 1000
   finetune_steps: 100000
   finetune_eps_start: 0.05

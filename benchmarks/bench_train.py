@@ -6,7 +6,9 @@ Both loops do the same work per environment step: an epsilon-greedy action, an e
 step, a replay insert and one Double DQN update on a batch of 34 (after 1000
 warm-up steps). The baseline is written the obvious way: one ``gym.make`` env, a
 Python deque of tuples as replay buffer, ``nn.Sequential`` with train/eval toggles
-and a default Adam. flock's loop is :func:`flock.train.train_online`. Reports
+and a default Adam. flock's loop is :func:`flock.train.train_online` at the default
+``online.num_envs`` (8 worlds stepped together, still one update per environment
+step), and also with one world, to show what each part brings. Reports
 environment steps per second, the ratio, and the projected time of the paper's
 500,000-step run (target: under 6 minutes on a 2-core machine).
 """
@@ -82,9 +84,10 @@ def naive_online(steps: int, cfg) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def flock_online(steps: int) -> float:
+def flock_online(steps: int, *overrides: str) -> float:
     cfg = load_config(
-        None, [f"online.steps={steps}", f"dqn.eval_every={steps}", f"online.checkpoint_every={steps}"]
+        None,
+        [f"online.steps={steps}", f"dqn.eval_every={steps}", f"online.checkpoint_every={steps}", *overrides],
     )
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
@@ -99,10 +102,15 @@ def main() -> None:
     cfg = load_config(None, [])
     flock_online(2000)  # warm-up: kernel cache, TorchScript
     base = naive_online(args.steps, cfg)
+    one = flock_online(args.steps, "online.num_envs=1")
     ours = flock_online(args.steps)
-    print(f"{'loop':<34}{'env steps/s':>12}{'x naive':>9}{'500k steps':>12}")
-    print(f"{'naive (gym env, list buffer)':<34}{base:>12,.0f}{1:>9.2f}{PAPER_STEPS / base / 60:>10.1f} min")
-    print(f"{'flock train_online':<34}{ours:>12,.0f}{ours / base:>9.2f}{PAPER_STEPS / ours / 60:>10.1f} min")
+    print(f"{'loop':<38}{'env steps/s':>12}{'x naive':>9}{'500k steps':>12}")
+    print(f"{'naive (gym env, list buffer)':<38}{base:>12,.0f}{1:>9.2f}{PAPER_STEPS / base / 60:>10.1f} min")
+    print(
+        f"{'flock train_online, 1 world':<38}{one:>12,.0f}{one / base:>9.2f}{PAPER_STEPS / one / 60:>10.1f} min"
+    )
+    label = f"flock train_online, {cfg.online.num_envs} worlds"
+    print(f"{label:<38}{ours:>12,.0f}{ours / base:>9.2f}{PAPER_STEPS / ours / 60:>10.1f} min")
     print("target: 500,000 steps in under 6 min: " + ("ok" if PAPER_STEPS / ours < 360 else "MISSED"))
 
 

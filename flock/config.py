@@ -195,7 +195,9 @@ class EvaluateConfig:
     section = "evaluate"
 
     episodes: int = _help(
-        "episodes of `flock evaluate` and the results table (training evaluations use dqn.eval_episodes)", 100
+        "episodes of `flock evaluate` and the results table; 1000 puts the standard error of a "
+        "normalized score near 0.004 (training evaluations use dqn.eval_episodes)",
+        1000,
     )
     seed: int = _help(
         "evaluation episode i starts from seed + i; far from every training seed", 1_000_000_000
@@ -240,11 +242,20 @@ class OfflineConfig:
 
     section = "offline"
 
-    steps: int = _help("gradient updates", 30_000)
+    steps: int = _help("gradient updates", 20_000)
     batch_size: int = _help("minibatch size", 256)
-    lr: float = _help("Adam learning rate", 3e-4)
-    target_update: int = _help("updates between target-network syncs", 1000)
-    cql_alpha: float = _help("weight of the discrete CQL penalty; 0 = plain Double DQN", 1.0)
+    lr: float = _help("Adam learning rate", 1e-4)
+    target_update: int = _help("updates between target-network syncs", 2000)
+    all_actions: bool = _help(
+        "back up all nine actions of every stored state, their rewards and next states "
+        "recomputed from the stored worlds; false: the dataset's actions only",
+        True,
+    )
+    cql_alpha: float = _help(
+        "weight of the discrete CQL penalty; 0 = plain Double DQN "
+        "(1.0 suits all_actions=false; with all nine actions backed up nothing is unseen)",
+        0.0,
+    )
     eval_every: int = _help("updates between evaluations", 5000)
     seed: int = _help("seed of the initial weights and the minibatch order", 0)
 
@@ -254,6 +265,7 @@ class OfflineConfig:
         _check_int(self, "seed", 0)
         _check_number(self, "lr", positive=True)
         _check_number(self, "cql_alpha", nonneg=True)
+        _require(isinstance(self.all_actions, bool), "offline.all_actions", "must be true or false")
 
 
 @dataclass(frozen=True)
@@ -263,7 +275,9 @@ class OnlineConfig:
     section = "online"
 
     steps: int = _help("environment steps (one gradient update each); the paper's 500,000", 500_000)
-    num_envs: int = _help("worlds stepped together; each world step is one environment step", 1)
+    num_envs: int = _help(
+        "worlds stepped together; each world step is one environment step with its own update", 8
+    )
     learning_starts: int = _help("environment steps before the first update", 1000)
     finetune_steps: int = _help("environment steps when starting from a checkpoint (--init)", 100_000)
     finetune_eps_start: float = _help("initial epsilon when starting from a checkpoint (--init)", 0.05)

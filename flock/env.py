@@ -148,8 +148,10 @@ class FlockVectorEnv(VectorEnv):
 
     With ``label_expert=True``, ``info`` also carries, for the returned
     observations, the Reynolds expert's ``expert_action`` (a*) and
-    ``reynolds_velocity``; the step then reuses the nine candidate worlds
-    computed for the label, so labelling costs one expert evaluation a step.
+    ``reynolds_velocity``, and every action's one-step reward ``action_rewards``
+    (E, 9) and next observation ``action_obs`` (E, 9, 11); the step then reuses the
+    nine candidate worlds computed for the label, so labelling costs one expert
+    evaluation a step.
     ``info`` always carries ``eps_f`` and ``eps_g`` (E,).
     """
 
@@ -214,7 +216,33 @@ class FlockVectorEnv(VectorEnv):
         return {
             "expert_action": self._labels.expert_action,
             "reynolds_velocity": self._labels.reynolds_velocity,
+            "action_rewards": self._labels.rewards,
+            "action_obs": self._labels.obs.astype(np.float32),
         }
+
+    def get_state(self) -> dict[str, Any]:
+        """Copies of the worlds' positions, velocities, step counts and generator states (checkpoints)."""
+        return {
+            "positions": self.positions.copy(),
+            "velocities": self.velocities.copy(),
+            "steps": self.steps.copy(),
+            "needs_reset": self._needs_reset.copy(),
+            "rngs": [g.bit_generator.state for g in self._rngs],
+        }
+
+    def set_state(self, state: dict[str, Any]) -> dict:
+        """Continue from a :meth:`get_state` result (after a seeded reset); returns the worlds' info.
+
+        The info is what ``reset`` or ``step`` would have returned with it (the expert
+        labels when ``label_expert``), so a resumed run sees the same labels.
+        """
+        self.positions = np.array(state["positions"], dtype=np.float64)
+        self.velocities = np.array(state["velocities"], dtype=np.float64)
+        self.steps = np.array(state["steps"], dtype=np.int64)
+        self._needs_reset = np.array(state.get("needs_reset", np.zeros(self.num_envs)), dtype=bool)
+        for g, s in zip(self._rngs, state["rngs"]):
+            g.bit_generator.state = s
+        return self._label_info()
 
     # -- gymnasium API -------------------------------------------------------
     def reset(

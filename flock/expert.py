@@ -4,19 +4,25 @@ For a batch of worlds ``(E, N, 2)`` :func:`label` gives every action's one-step
 reward, the continuous Reynolds velocity and a* (best reward; ties to the action
 nearest the Reynolds velocity, then the lowest index). Datasets store the full
 world at every step, so any of these can be recomputed from a dataset later:
-:func:`dataset_action_rewards` does that for behaviour cloning's soft targets.
+:func:`action_outcomes` gives every action's reward and next observation, the
+source of behaviour cloning's soft targets and of the all-action backups.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from flock.config import EnvConfig
 from flock.dynamics import Backend, Dynamics
+from flock.errors import FlockError
 from flock.sim import Labels
+
+if TYPE_CHECKING:
+    from flock.data import Transitions
 
 
 def label(
@@ -44,20 +50,46 @@ def soft_targets(rewards: np.ndarray, temperature: float) -> np.ndarray:
     return p / p.sum(-1, keepdims=True)
 
 
-def dataset_action_rewards(
-    paths: str | Path | Iterable[str | Path], cfg: EnvConfig
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The nine one-step rewards of every stored state: ``(episode, step, rewards (M, 9))``.
+def action_outcomes(
+    positions: np.ndarray, velocities: np.ndarray, cfg: EnvConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every action's one-step reward (M, 9) and next observation (M, 9, 11, float32) from (M, N, 2) worlds.
 
-    Recomputed from the world states a dataset stores, in the loader's order.
+    The dynamics are deterministic, so a stored world state gives the outcome of
+    every action, not just the one taken: behaviour cloning's soft targets and the
+    all-action backups of the offline and fine-tuning stages are built from these.
     """
+    labels = Dynamics(cfg).label(positions, velocities)
+    return labels.rewards, labels.obs.astype(np.float32)
+
+
+def dataset_action_outcomes(
+    paths: str | Path | Iterable[str | Path], cfg: EnvConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`action_outcomes` of every stored state: ``(episode, step, rewards, next_obs)``, in the loader's order."""
     from flock.data import iter_episodes
 
-    episodes, steps, rewards = [], [], []
-    dyn = Dynamics(cfg)
+    episodes, steps, rewards, next_obs = [], [], [], []
     for ep in iter_episodes(paths, world=True):
         t = ep.num_steps
-        rewards.append(dyn.label(ep.positions[:t], ep.velocities[:t]).rewards)
+        r, o = action_outcomes(ep.positions[:t], ep.velocities[:t], cfg)
+        rewards.append(r)
+        next_obs.append(o)
         episodes.append(np.full(t, ep.episode, np.int64))
         steps.append(ep.step)
-    return np.concatenate(episodes), np.concatenate(steps), np.concatenate(rewards)
+    return np.concatenate(episodes), np.concatenate(steps), np.concatenate(rewards), np.concatenate(next_obs)
+
+
+def outcomes_for_rows(
+    paths: str | Path | Iterable[str | Path], rows: Transitions, cfg: EnvConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`action_outcomes` of these loaded rows (any split or order), matched by (episode, step)."""
+    episode, step, rewards, next_obs = dataset_action_outcomes(paths, cfg)
+    span = int(step.max(initial=0)) + 1
+    keys = episode * span + step
+    order = np.argsort(keys, kind="stable")
+    want = rows.episode * span + rows.step
+    at = np.searchsorted(keys[order], want)
+    if at.max(initial=0) >= len(keys) or not np.array_equal(keys[order][at], want):
+        raise FlockError("the dataset's world states do not cover its transitions")
+    return rewards[order][at], next_obs[order][at]

@@ -26,7 +26,7 @@ POLICY_LABELS = {
     "random": "random",
     "expert": "Reynolds expert a*",
     "bc": "behaviour cloning",
-    "offline": "offline Double DQN + CQL",
+    "offline": "offline Double DQN, all nine actions backed up",
     "online": "online fine-tuning (from offline)",
     "online_scratch": "online Double DQN from scratch (paper)",
 }
@@ -63,7 +63,7 @@ def plot_learning_curves(curves: dict[str, Path], levels: tuple[float, float], p
             "online Double DQN (paper Figure 3) and fine-tuning",
         ),
         (["bc"], "epoch", "behaviour cloning"),
-        (["offline"], "gradient update", "offline Double DQN + CQL"),
+        (["offline"], "gradient update", "offline Double DQN (all actions)"),
     )
     fig, axes = plt.subplots(
         1, len(panels), figsize=(16, 4.2), dpi=110, gridspec_kw={"width_ratios": [2, 1, 1]}

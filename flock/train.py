@@ -35,6 +35,8 @@ import torch
 from flock.agents import (
     QNetwork,
     QPolicy,
+    all_actions_loss,
+    all_actions_target,
     bc_loss,
     build_network,
     cql_penalty,
@@ -351,47 +353,64 @@ def train_bc(
 
 
 class LeanAdam:
-    """torch's fused Adam kernel, called without the per-step Python of ``Optimizer.step``.
+    """Adam over one flat copy of a network's parameters: one fused kernel per update.
 
-    At a few hundred microseconds per update the optimizer's bookkeeping (hooks,
-    profiler records, state lookups) is a fifth of the time. This keeps a real
-    ``torch.optim.Adam`` for its state and hyperparameters (so checkpoints save
-    and load it as usual) and hands the cached state lists to
-    ``torch.optim.adam.adam`` directly. Falls back to ``opt.step()`` when the
-    fused kernel is not available.
+    At a few hundred microseconds per update, the per-tensor work of ``Optimizer.step``
+    (hooks, grouping, one step counter and kernel launch per tensor) is a fifth of the
+    time. Here the parameters and their gradients become views of two flat buffers
+    (autograd accumulates into the gradient views in place), so torch's fused Adam
+    kernel runs once, on one tensor, called through ``torch.optim.adam.adam``. ``opt`` is
+    an ordinary ``torch.optim.Adam`` over the flat parameter, for checkpoints and
+    hyperparameters. Build it after the module is on its device and before any
+    TorchScript view of it.
     """
 
-    def __init__(self, opt: torch.optim.Adam) -> None:
-        self.opt = opt
-        self.params = [p for g in opt.param_groups for p in g["params"]]
-        self._state: tuple[list[torch.Tensor], ...] | None = None
+    def __init__(self, module: torch.nn.Module, lr: float) -> None:
+        params = [p for p in module.parameters() if p.requires_grad]
+        flat = torch.cat([p.detach().reshape(-1) for p in params])
+        self.flat = torch.nn.Parameter(flat)
+        self.flat.grad = torch.zeros_like(flat)
+        offset = 0
+        for p in params:
+            n = p.numel()
+            p.data = self.flat.data[offset : offset + n].view_as(p)
+            p.grad = self.flat.grad[offset : offset + n].view_as(p)
+            offset += n
+        fused = flat.device.type in ("cpu", "cuda")
+        self.opt = torch.optim.Adam([self.flat], lr=lr, fused=fused)
+        self._state: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
     def zero_grad(self) -> None:
-        for p in self.params:
-            p.grad = None
+        self.flat.grad.zero_()
 
     def step(self) -> None:
         group = self.opt.param_groups[0]
-        if self._state is None or not group.get("fused"):
+        if not group.get("fused"):
             self.opt.step()
-            if group.get("fused") and all(p in self.opt.state for p in self.params):
-                st = [self.opt.state[p] for p in self.params]
-                self._state = (
-                    [s["exp_avg"] for s in st],
-                    [s["exp_avg_sq"] for s in st],
-                    [s["step"] for s in st],
-                )
+            return
+        if self._state is None:  # the first step creates the state (also after a restore)
+            self.opt.step()
+            st = self.opt.state[self.flat]
+            self._state = (st["exp_avg"], st["exp_avg_sq"], st["step"])
             return
         from torch.optim.adam import adam
 
         exp_avg, exp_avg_sq, steps = self._state
         beta1, beta2 = group["betas"]
         adam(
-            self.params, [p.grad for p in self.params], exp_avg, exp_avg_sq, [], steps,
+            [self.flat], [self.flat.grad], [exp_avg], [exp_avg_sq], [], [steps],
             fused=True, amsgrad=False, beta1=beta1, beta2=beta2, lr=group["lr"],
             weight_decay=group["weight_decay"], eps=group["eps"], maximize=False,
             capturable=False, differentiable=False, grad_scale=None, found_inf=None, has_complex=False,
         )  # fmt: skip
+
+
+def _apply(opt: LeanAdam, loss: torch.Tensor) -> float:
+    """One optimizer step on ``loss``; returns its value."""
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+    return loss.item()
 
 
 def _dqn_update(
@@ -403,25 +422,54 @@ def _dqn_update(
     cql_alpha: float = 0.0,
     train_bn: bool = True,
     online_next: torch.Tensor | None = None,
+    target_next: torch.Tensor | None = None,
 ) -> float:
     """One Double DQN gradient step (plus the CQL penalty when alpha > 0); returns the loss.
 
     ``train_bn=False`` keeps BatchNorm on its running statistics (fine-tuning);
-    ``online_next`` are the online net's values of the next states when already computed.
+    ``online_next`` and ``target_next`` are the online and target nets' values of the
+    next states, when the caller has already computed them.
     """
     obs, actions, rewards, next_obs, terminated = batch
     with torch.no_grad():
         if online_next is None:
             online_next = online(next_obs, False)
-        y = double_dqn_target(online_next, target(next_obs, False), rewards, terminated, gamma)
+        if target_next is None:
+            target_next = target(next_obs, False)
+        y = double_dqn_target(online_next, target_next, rewards, terminated, gamma)
     q_all = online(obs, train_bn)
     loss = td_loss(q_all, actions, y)
     if cql_alpha > 0:
         loss = loss + cql_alpha * cql_penalty(q_all, actions)
-    opt.zero_grad()
-    loss.backward()
-    opt.step()
-    return loss.item()
+    return _apply(opt, loss)
+
+
+def _all_actions_update(
+    online: torch.nn.Module,
+    target: torch.nn.Module,
+    opt: LeanAdam,
+    batch: tuple[torch.Tensor, ...],
+    gamma: float,
+    cql_alpha: float = 0.0,
+) -> float:
+    """One Double DQN step that backs up all nine actions of each state; returns the loss.
+
+    ``batch`` is (obs (B, 11), actions (B,), rewards (B, 9), next_obs (B, 9, 11)): every
+    action's reward and next observation, as :func:`flock.expert.action_outcomes`
+    recomputes them from stored worlds.
+    """
+    obs, actions, rewards, next_obs = batch
+    flat = next_obs.reshape(-1, next_obs.shape[-1])
+    shape = (*rewards.shape, -1)
+    with torch.no_grad():
+        y = all_actions_target(
+            online(flat, False).reshape(shape), target(flat, False).reshape(shape), rewards, gamma
+        )
+    q_all = online(obs, True)
+    loss = all_actions_loss(q_all, y)
+    if cql_alpha > 0:
+        loss = loss + cql_alpha * cql_penalty(q_all, actions)
+    return _apply(opt, loss)
 
 
 def _new_q(cfg: Config, init: str | Path | None, mean: np.ndarray, std: np.ndarray) -> QNetwork:
@@ -439,39 +487,59 @@ def train_offline(
     out: str | Path,
     *,
     init: str | Path | None = None,
+    outcomes: tuple[np.ndarray, np.ndarray] | None = None,
     device: str = "cpu",
     resume: bool = False,
     progress: bool = False,
     logger: Logger | None = None,
     on_eval: OnEval | None = None,
 ) -> dict[str, Any]:
-    """Double DQN on the dataset's transitions and rewards, with a discrete CQL penalty."""
+    """Double DQN on the dataset, with an optional discrete CQL penalty.
+
+    With ``offline.all_actions`` each minibatch state backs up all nine actions:
+    ``outcomes`` holds their rewards (M, 9) and next observations (M, 9, 11), recomputed
+    from the stored worlds (:func:`flock.expert.outcomes_for_rows`). Otherwise
+    only the dataset's own transitions are used.
+    """
     off = cfg.offline
     if len(data.obs) == 0:
         raise FlockError("offline: the dataset has no transitions")
+    if off.all_actions and (outcomes is None or len(outcomes[0]) != len(data.obs)):
+        raise FlockError("offline.all_actions: needs every stored state's nine outcomes (pass outcomes)")
     run, dev, rng = _start("offline", cfg, out, off.seed, logger, device)
     net = _new_q(cfg, init, data.obs.mean(0), data.obs.std(0))
     net.to(dev).train()
     target = copy.deepcopy(net)
-    opt = torch.optim.Adam(net.parameters(), lr=off.lr, fused=dev.type in ("cpu", "cuda"))
+    lean = LeanAdam(net, off.lr)
+    opt = lean.opt
     state = _resume_state(run, "offline") if resume else None
     start = _restore(state, net, target, opt, rng, run)
-    arrays = (
-        torch.as_tensor(data.obs, dtype=torch.float32, device=dev),
-        torch.as_tensor(data.actions, dtype=torch.int64, device=dev),
-        torch.as_tensor(data.rewards, dtype=torch.float32, device=dev),
-        torch.as_tensor(data.next_obs, dtype=torch.float32, device=dev),
-        torch.as_tensor(data.terminated, dtype=torch.bool, device=dev),
-    )
+    obs = torch.as_tensor(data.obs, dtype=torch.float32, device=dev)
+    actions = torch.as_tensor(data.actions, dtype=torch.int64, device=dev)
+    if off.all_actions:
+        rewards, next_obs = outcomes  # type: ignore[misc]
+        arrays = (
+            obs, actions,
+            torch.as_tensor(rewards, dtype=torch.float32, device=dev),
+            torch.as_tensor(next_obs, dtype=torch.float32, device=dev),
+        )  # fmt: skip
+        update = _all_actions_update
+    else:
+        arrays = (
+            obs, actions,
+            torch.as_tensor(data.rewards, dtype=torch.float32, device=dev),
+            torch.as_tensor(data.next_obs, dtype=torch.float32, device=dev),
+            torch.as_tensor(data.terminated, dtype=torch.bool, device=dev),
+        )  # fmt: skip
+        update = _dqn_update
     fast, fast_target = net.compiled(), target.compiled()
-    lean = LeanAdam(opt)
     n = len(data.obs)
     losses: list[float] = []
     with _progress(progress, off.steps, "offline") as bar:
         task = bar.add_task("offline", total=off.steps, completed=start, info="") if bar else None
         for step in range(start + 1, off.steps + 1):
             idx = torch.as_tensor(rng.integers(0, n, off.batch_size), device=dev)
-            loss = _dqn_update(
+            loss = update(
                 fast, fast_target, lean, tuple(a[idx] for a in arrays), cfg.dqn.gamma, off.cql_alpha
             )
             losses.append(loss)
@@ -499,60 +567,56 @@ def train_offline(
 # -- online Double DQN ----------------------------------------------------------------
 
 
-class ReplayBuffer:
-    """A ring buffer of transitions in preallocated numpy arrays."""
+#: The fields of a one-action transition (``_dqn_update``'s batch), with per-row shapes.
+TRANSITION_FIELDS: dict[str, tuple[tuple[int, ...], Any]] = {
+    "obs": ((OBS_DIM,), np.float32),
+    "actions": ((), np.int64),
+    "rewards": ((), np.float32),
+    "next_obs": ((OBS_DIM,), np.float32),
+    "terminated": ((), np.bool_),
+}
 
-    def __init__(self, capacity: int) -> None:
+
+class ReplayBuffer:
+    """A ring buffer of transitions in preallocated numpy arrays, one per field.
+
+    ``fields`` maps each field to its per-row shape and dtype; :meth:`sample` returns
+    them as tensors in that order.
+    """
+
+    def __init__(self, capacity: int, fields: dict[str, tuple[tuple[int, ...], Any]] | None = None) -> None:
         self.capacity = capacity
-        self.obs = np.zeros((capacity, OBS_DIM), np.float32)
-        self.next_obs = np.zeros((capacity, OBS_DIM), np.float32)
-        self.actions = np.zeros(capacity, np.int64)
-        self.rewards = np.zeros(capacity, np.float32)
-        self.terminated = np.zeros(capacity, bool)
+        self.fields = dict(fields or TRANSITION_FIELDS)
+        self.arrays = {k: np.zeros((capacity, *shape), dt) for k, (shape, dt) in self.fields.items()}
         self.size = 0
         self.pos = 0
 
-    def add(
-        self,
-        obs: np.ndarray,
-        actions: np.ndarray,
-        rewards: np.ndarray,
-        next_obs: np.ndarray,
-        terminated: np.ndarray,
-    ) -> None:
-        """Append a batch of transitions (overwriting the oldest when full)."""
-        k = len(obs)
+    def add(self, *columns: np.ndarray) -> None:
+        """Append a batch of transitions, one array per field in order (overwriting the oldest when full)."""
+        if len(columns) != len(self.arrays):
+            raise ValueError(f"ReplayBuffer.add: expected {len(self.arrays)} fields, got {len(columns)}")
+        k = len(columns[0])
         idx = (self.pos + np.arange(k)) % self.capacity
-        self.obs[idx], self.actions[idx], self.rewards[idx] = obs, actions, rewards
-        self.next_obs[idx], self.terminated[idx] = next_obs, terminated
+        for array, column in zip(self.arrays.values(), columns):
+            array[idx] = column
         self.pos = int((self.pos + k) % self.capacity)
         self.size = min(self.size + k, self.capacity)
 
-    def sample(self, rng: np.random.Generator, batch: int) -> tuple[torch.Tensor, ...]:
-        idx = rng.integers(0, self.size, batch)
-        return (
-            torch.from_numpy(self.obs[idx]),
-            torch.from_numpy(self.actions[idx]),
-            torch.from_numpy(self.rewards[idx]),
-            torch.from_numpy(self.next_obs[idx]),
-            torch.from_numpy(self.terminated[idx]),
-        )
+    def sample(self, rng: np.random.Generator, batch: int, count: int = 1) -> tuple[torch.Tensor, ...]:
+        """``count`` minibatches of ``batch`` uniform draws, stacked: rows ``[k*batch, (k+1)*batch)``."""
+        idx = rng.integers(0, self.size, batch * count)
+        return tuple(torch.from_numpy(a[idx]) for a in self.arrays.values())
 
     def state(self) -> dict[str, Any]:
         n = self.size
-        return {
-            "obs": torch.from_numpy(self.obs[:n].copy()),
-            "next_obs": torch.from_numpy(self.next_obs[:n].copy()),
-            "actions": torch.from_numpy(self.actions[:n].copy()),
-            "rewards": torch.from_numpy(self.rewards[:n].copy()),
-            "terminated": torch.from_numpy(self.terminated[:n].copy()),
-            "pos": self.pos,
-        }
+        return {**{k: torch.from_numpy(a[:n].copy()) for k, a in self.arrays.items()}, "pos": self.pos}
 
     def load(self, state: dict[str, Any]) -> None:
+        if set(state) - {"pos"} != set(self.arrays):
+            raise FlockError("checkpoint: its replay buffer holds other fields than this run's")
         n = len(state["obs"])
-        for name in ("obs", "next_obs", "actions", "rewards", "terminated"):
-            getattr(self, name)[:n] = state[name].numpy()
+        for k, a in self.arrays.items():
+            a[:n] = state[k].numpy()
         self.size, self.pos = n, int(state["pos"])
 
 
@@ -575,11 +639,11 @@ def train_online(
 ) -> dict[str, Any]:
     """Double DQN in FlockVectorEnv with Table 2 settings, from scratch or from ``init``.
 
-    One gradient update per environment step; truncation bootstraps (the final
-    observation is stored, ``terminated`` stays False). ``dataset`` (Transitions)
-    optionally seeds the replay buffer. Fine-tuning from a checkpoint uses the
-    ``online.finetune_*`` epsilon, learning rate and CQL weight: a pre-trained Q
-    collapses under the from-scratch settings.
+    One gradient update per environment step, with ``online.num_envs`` worlds stepped
+    together; truncation bootstraps (the final observation is stored, ``terminated``
+    stays False). ``dataset`` (Transitions) optionally seeds the replay buffer.
+    Fine-tuning from a checkpoint uses the ``online.finetune_*`` settings: a
+    pre-trained Q collapses under the from-scratch ones.
     """
     from gymnasium.vector import AutoresetMode
 
@@ -600,17 +664,15 @@ def train_online(
     cql_alpha = on.finetune_cql_alpha if finetune else 0.0
     train_bn = not (finetune and on.finetune_freeze_bn)
     batch_size = on.finetune_batch_size if finetune else dq.batch_size
-    opt = torch.optim.Adam(net.parameters(), lr=lr, fused=dev.type in ("cpu", "cuda"))
+    lean = LeanAdam(net, lr)
+    opt = lean.opt
     buffer = ReplayBuffer(dq.buffer_size)
     if dataset is not None and len(dataset.obs):
         keep = slice(-dq.buffer_size, None)
         buffer.add(
-            dataset.obs[keep],
-            dataset.actions[keep],
-            dataset.rewards[keep],
-            dataset.next_obs[keep],
-            dataset.terminated[keep],
-        )
+            dataset.obs[keep], dataset.actions[keep], dataset.rewards[keep],
+            dataset.next_obs[keep], dataset.terminated[keep],
+        )  # fmt: skip
     eps_start = on.finetune_eps_start if finetune else dq.eps_start
     env = FlockVectorEnv(on.num_envs, cfg.env, autoreset_mode=AutoresetMode.SAME_STEP)
     obs, _ = env.reset(seed=on.seed)
@@ -618,13 +680,10 @@ def train_online(
     step = _restore(state, net, target, opt, rng, run)
     if state is not None:
         buffer.load(state["buffer"])
-        env.positions, env.velocities = state["env"]["positions"].numpy(), state["env"]["velocities"].numpy()
-        env.steps = state["env"]["steps"].numpy().copy()
-        for g, s in zip(env._rngs, state["env"]["rngs"]):
-            g.bit_generator.state = s
-        obs = state["env"]["obs"].numpy()
+        saved = state["env"]
+        env.set_state({k: v if k == "rngs" else v.numpy() for k, v in saved.items()})
+        obs = saved["obs"].numpy()
     fast, fast_target = net.compiled(), target.compiled()
-    lean = LeanAdam(opt)
     policy = QPolicy(fast, "online", dev)
     losses: list[float] = []
     episode_returns: list[float] = []
@@ -636,9 +695,8 @@ def train_online(
             target=target.state_dict(), optimizer=opt.state_dict(), rng=_rng_state(rng), rows=run.rows,
             buffer=buffer.state(),
             env={
-                "positions": torch.from_numpy(env.positions.copy()), "velocities": torch.from_numpy(env.velocities.copy()),
-                "steps": torch.from_numpy(env.steps.copy()), "obs": torch.from_numpy(obs.copy()),
-                "rngs": [g.bit_generator.state for g in env._rngs],
+                **{k: v if k == "rngs" else torch.from_numpy(v) for k, v in env.get_state().items()},
+                "obs": torch.from_numpy(obs.copy()),
             },
         )  # fmt: skip
 
@@ -646,15 +704,17 @@ def train_online(
         task = bar.add_task("online", total=total, completed=step, info="") if bar else None
         while step < total:
             eps = epsilon_at(step, eps_start, dq.eps_end, dq.eps_decay_steps)
-            pending = None
-            if step + 1 > on.learning_starts and (step + 1) % dq.train_freq == 0:
-                # The next update's batch is drawn now, so that one forward pass of the online
-                # net (BatchNorm on running statistics: rows independent) gives both its
-                # next-state values and this step's greedy actions.
-                batch = buffer.sample(rng, batch_size)
+            chunk = range(step + 1, min(step + on.num_envs, total) + 1)
+            updates = [s for s in chunk if s > on.learning_starts and s % dq.train_freq == 0]
+            if updates:
+                # This vector step's minibatches are drawn up front: one forward pass of the
+                # online net (BatchNorm on running statistics: rows independent) gives the
+                # first update's next-state values and the greedy actions, and one pass of
+                # the target net (fixed until its next sync) serves every update.
+                batches = buffer.sample(rng, batch_size, len(updates))
                 with torch.no_grad():
-                    q = fast(torch.cat([batch[3], torch.from_numpy(obs)]), False)
-                pending = (batch, q[:batch_size])
+                    q = fast(torch.cat([batches[3][:batch_size], torch.from_numpy(obs)]), False)
+                    target_next: torch.Tensor | None = fast_target(batches[3], False)
                 actions = q[batch_size:].argmax(1).numpy()
             else:
                 actions = policy(obs)
@@ -668,22 +728,22 @@ def train_online(
                 episode_returns.append(float(running[e]))
                 running[e] = 0.0
             obs = next_obs
-            for _ in range(on.num_envs):
-                if step >= total:
-                    break
-                step += 1
-                if step > on.learning_starts and step % dq.train_freq == 0:
-                    batch, online_next = (
-                        pending if pending is not None else (buffer.sample(rng, batch_size), None)
-                    )
-                    pending = None
+            done = 0
+            for step in chunk:
+                if done < len(updates) and step == updates[done]:
+                    rows = slice(done * batch_size, (done + 1) * batch_size)
                     loss = _dqn_update(
-                        fast, fast_target, lean, batch, dq.gamma, cql_alpha, train_bn, online_next
-                    )
+                        fast, fast_target, lean, tuple(t[rows] for t in batches), dq.gamma,
+                        cql_alpha, train_bn,
+                        online_next=q[:batch_size] if done == 0 else None,
+                        target_next=None if target_next is None else target_next[rows],
+                    )  # fmt: skip
+                    done += 1
                     losses.append(loss)
                     _check_finite(loss, step, run)
                 if step % dq.target_update == 0:
                     target.load_state_dict(net.state_dict())
+                    target_next = None
                 if step % dq.eval_every == 0 or step == total:
                     ev = _evaluate(net, cfg, "online", step, on_eval, dev)
                     run.log(
@@ -698,5 +758,5 @@ def train_online(
                     _advance(bar, task, 0, info=f"eps {eps:.2f}  score {ev['normalized_score']:.3f}")
                 if step % on.checkpoint_every == 0 or step == total:
                     save_state()
-            _advance(bar, task, on.num_envs)
+            _advance(bar, task, len(chunk))
     return _finish(run, net, cfg, step, dev, steps=step)

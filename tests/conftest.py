@@ -53,3 +53,13 @@ def transitions_from_rollout(r):
         episode=np.repeat(np.arange(e), t_max),
         step=np.tile(np.arange(t_max), e),
     )
+
+
+def outcomes_from_rollout(r, cfg: EnvConfig | None = None):
+    """Every action's reward and next observation for the rows of ``transitions_from_rollout(r)``."""
+    from flock.expert import action_outcomes
+
+    t_max, e = r.actions.shape
+    pos = np.swapaxes(r.positions[:-1], 0, 1).reshape(e * t_max, *r.positions.shape[2:])
+    vel = np.swapaxes(r.velocities[:-1], 0, 1).reshape(e * t_max, *r.velocities.shape[2:])
+    return action_outcomes(pos, vel, cfg or EnvConfig())

@@ -130,13 +130,39 @@ def test_labelled_env_gives_expert_action_and_same_dynamics():
     a, b = FlockVectorEnv(16, label_expert=True), FlockVectorEnv(16)
     oa, ia = a.reset(seed=3)
     ob, _ = b.reset(seed=3)
-    assert set(ia) == {"expert_action", "reynolds_velocity"}
+    assert set(ia) == {"expert_action", "reynolds_velocity", "action_rewards", "action_obs"}
+    rng = np.random.default_rng(0)
+    resetting = np.zeros(16, bool)  # NEXT_STEP: the step after an episode's end only resets
     for _ in range(60):
-        act = ia["expert_action"]
-        oa, ra, _, _, ia = a.step(act)
+        act = np.where(rng.random(16) < 0.5, ia["expert_action"], rng.integers(0, 9, 16))
+        before = ia
+        oa, ra, _, trunc, ia = a.step(act)
         ob, rb, _, _, _ = b.step(act)
         np.testing.assert_array_equal(oa, ob)
         np.testing.assert_array_equal(ra, rb)
+        # every action's outcome is labelled; the one taken is what the step returned
+        moved = ~resetting
+        np.testing.assert_array_equal(before["action_rewards"][np.arange(16), act][moved], ra[moved])
+        np.testing.assert_array_equal(before["action_obs"][np.arange(16), act][moved], oa[moved])
+        resetting = trunc
+
+
+def test_vector_env_state_round_trips_with_labels():
+    env = FlockVectorEnv(4, label_expert=True, autoreset_mode="SameStep")
+    env.reset(seed=5)
+    for _ in range(30):
+        env.step(np.full(4, 2))
+    saved = env.get_state()
+    after = [env.step(np.full(4, k % 9)) for k in range(25)]
+    other = FlockVectorEnv(4, label_expert=True, autoreset_mode="SameStep")
+    other.reset(seed=99)
+    info = other.set_state(saved)
+    assert set(info) >= {"expert_action", "action_obs"}
+    for k, (obs, rew, _, trunc, _) in enumerate(after):
+        o2, r2, _, t2, _ = other.step(np.full(4, k % 9))
+        np.testing.assert_array_equal(obs, o2)
+        np.testing.assert_array_equal(rew, r2)
+        np.testing.assert_array_equal(trunc, t2)
 
 
 def test_vector_step_validates_actions():

@@ -8,6 +8,7 @@ from flock import expert
 from flock.cli import app
 from flock.config import EnvConfig, load_config
 from flock.data import load
+from flock.errors import FlockError
 from flock.pipeline.train import bc_targets
 
 
@@ -41,16 +42,31 @@ def dataset(tmp_path_factory):
     return out
 
 
-def test_relabelled_rewards_agree_with_the_stored_ones(dataset):
+def test_relabelled_outcomes_agree_with_the_stored_transitions(dataset):
     cfg = EnvConfig()
-    episode, step, rewards = expert.dataset_action_rewards(dataset, cfg)
+    episode, step, rewards, next_obs = expert.dataset_action_outcomes(dataset, cfg)
     tr = load(dataset)
     np.testing.assert_array_equal(episode, tr.episode)
     np.testing.assert_array_equal(step, tr.step)
-    taken = rewards[np.arange(len(tr)), tr.actions]
-    np.testing.assert_allclose(taken, tr.rewards, atol=1e-12)  # the stored reward of the action taken
+    rows = np.arange(len(tr))
+    np.testing.assert_allclose(rewards[rows, tr.actions], tr.rewards, atol=1e-12)  # the action taken
+    np.testing.assert_allclose(next_obs[rows, tr.actions], tr.next_obs, atol=1e-6)  # and where it led
+    assert next_obs.shape == (len(tr), 9, 11) and next_obs.dtype == np.float32
     np.testing.assert_array_equal(rewards.argmax(1)[rewards.max(1) - np.sort(rewards, 1)[:, -2] > 1e-9],
                                   tr.expert_actions[rewards.max(1) - np.sort(rewards, 1)[:, -2] > 1e-9])  # fmt: skip
+
+
+def test_outcomes_for_rows_follow_any_order_and_refuse_foreign_rows(dataset):
+    tr = load(dataset)
+    _, _, rewards, next_obs = expert.dataset_action_outcomes(dataset, EnvConfig())
+    pick = np.random.default_rng(0).permutation(len(tr))[:50]
+    sub = tr.select(pick)
+    r, o = expert.outcomes_for_rows(dataset, sub, EnvConfig())
+    np.testing.assert_array_equal(r, rewards[pick])
+    np.testing.assert_array_equal(o, next_obs[pick])
+    sub.step[0] = 10_000  # a row the dataset does not hold
+    with pytest.raises(FlockError, match="do not cover"):
+        expert.outcomes_for_rows(dataset, sub, EnvConfig())
 
 
 def test_bc_targets_follow_the_training_rows_of_a_split(dataset):

@@ -5,10 +5,17 @@ import json
 import numpy as np
 import pytest
 import torch
-from conftest import transitions_from_rollout
+from conftest import outcomes_from_rollout, transitions_from_rollout
 
 from flock import agents, train
-from flock.agents import cql_penalty, double_dqn_target, load_checkpoint, load_policy, td_loss
+from flock.agents import (
+    all_actions_target,
+    cql_penalty,
+    double_dqn_target,
+    load_checkpoint,
+    load_policy,
+    td_loss,
+)
 from flock.config import load_config
 from flock.errors import FlockError
 from flock.policy import ExpertPolicy, rollout
@@ -26,6 +33,33 @@ def test_double_dqn_target_uses_online_argmax_and_target_value():
     # a terminal step does not bootstrap; a truncated one (terminated False) does, as above
     y = double_dqn_target(online_next, target_next, rewards, torch.tensor([True, False]), gamma=0.9)
     torch.testing.assert_close(y, torch.tensor([1.0, -2 + 0.9 * 7]))
+
+
+def test_all_actions_target_backs_up_every_action():
+    # 1 state, 2 actions (so 2 next states), 3 next actions
+    online_next = torch.tensor([[[0.0, 4.0, 1.0], [9.0, 0.0, 0.0]]])
+    target_next = torch.tensor([[[5.0, 6.0, 7.0], [1.0, 2.0, 3.0]]])
+    rewards = torch.tensor([[-1.0, -3.0]])
+    y = all_actions_target(online_next, target_next, rewards, gamma=0.5)
+    # next state of action 0: online argmax 1 -> target 6; of action 1: argmax 0 -> target 1
+    torch.testing.assert_close(y, torch.tensor([[-1 + 0.5 * 6, -3 + 0.5 * 1]]))
+
+
+def test_all_actions_target_of_the_taken_action_is_the_double_dqn_target():
+    r = rollout(ExpertPolicy(), 3, epsilon=0.5, seed=1)
+    tr, (rewards, next_obs) = transitions_from_rollout(r), outcomes_from_rollout(r)
+    online, target = agents.build_network(tiny_cfg().dqn).eval(), agents.build_network(tiny_cfg().dqn).eval()
+    with torch.no_grad():
+        flat = torch.from_numpy(next_obs).reshape(-1, 11)
+        shape = (len(tr), 9, 9)
+        y_all = all_actions_target(
+            online(flat).reshape(shape), target(flat).reshape(shape), torch.from_numpy(rewards), 0.9
+        )
+        nxt = torch.from_numpy(tr.next_obs)
+        y = double_dqn_target(online(nxt), target(nxt), torch.from_numpy(tr.rewards),
+                              torch.zeros(len(tr), dtype=torch.bool), 0.9)  # fmt: skip
+    taken = y_all[torch.arange(len(tr)), torch.from_numpy(tr.actions)]
+    torch.testing.assert_close(taken.float(), y.float(), rtol=1e-5, atol=1e-4)
 
 
 def test_td_loss_is_huber_on_the_taken_action():
@@ -83,8 +117,18 @@ def test_bad_checkpoints_get_clear_errors(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def tiny_data():
-    return transitions_from_rollout(rollout(ExpertPolicy(), 30, epsilon=0.3, seed=0))
+def tiny_rollout():
+    return rollout(ExpertPolicy(), 30, epsilon=0.3, seed=0)
+
+
+@pytest.fixture(scope="module")
+def tiny_data(tiny_rollout):
+    return transitions_from_rollout(tiny_rollout)
+
+
+@pytest.fixture(scope="module")
+def tiny_outcomes(tiny_rollout):
+    return outcomes_from_rollout(tiny_rollout)
 
 
 def tiny_cfg(*extra):
@@ -109,12 +153,14 @@ def tiny_cfg(*extra):
     )
 
 
-def test_tiny_runs_of_each_stage_write_their_outputs(tmp_path, tiny_data):
+def test_tiny_runs_of_each_stage_write_their_outputs(tmp_path, tiny_data, tiny_outcomes):
     cfg = tiny_cfg()
     idx = tiny_data.episode < 25
     m_bc = train.train_bc(cfg, tiny_data.select(idx), tiny_data.select(~idx), tmp_path / "bc")
-    m_off = train.train_offline(cfg, tiny_data, tmp_path / "off", init=tmp_path / "bc" / "model.pt")
-    m_on = train.train_online(cfg, tmp_path / "on", init=tmp_path / "off" / "model.pt")
+    m_off = train.train_offline(
+        cfg, tiny_data, tmp_path / "off", init=tmp_path / "bc" / "model.pt", outcomes=tiny_outcomes
+    )
+    m_on = train.train_online(cfg, tmp_path / "on", init=tmp_path / "off" / "model.pt", dataset=tiny_data)
     for stage, m in [("bc", m_bc), ("off", m_off), ("on", m_on)]:
         out = tmp_path / stage
         for name in ("model.pt", "metrics.json", "curve.csv", "curve.png", "config.yaml"):
@@ -147,19 +193,28 @@ def test_online_resume_continues_exactly(tmp_path):
         torch.testing.assert_close(a[k], b[k], rtol=0, atol=0, msg=k)
 
 
+def test_offline_with_dataset_actions_only_and_without_outcomes(tmp_path, tiny_data):
+    with pytest.raises(FlockError, match="nine outcomes"):
+        train.train_offline(tiny_cfg(), tiny_data, tmp_path / "a")
+    m = train.train_offline(
+        tiny_cfg("offline.all_actions=false", "offline.cql_alpha=1"), tiny_data, tmp_path / "b"
+    )
+    assert m["steps"] == 60 if "steps" in m else (tmp_path / "b" / "model.pt").is_file()
+
+
 def test_resume_refuses_another_config(tmp_path):
     train.train_online(tiny_cfg("online.steps=120"), tmp_path / "r")
     with pytest.raises(FlockError, match="another config"):
         train.train_online(tiny_cfg("online.steps=120", "dqn.lr=0.01"), tmp_path / "r", resume=True)
 
 
-def test_non_finite_loss_stops_and_keeps_the_checkpoint(tmp_path, tiny_data, monkeypatch):
+def test_non_finite_loss_stops_and_keeps_the_checkpoint(tmp_path, tiny_data, tiny_outcomes, monkeypatch):
     cfg = tiny_cfg()
-    train.train_offline(cfg, tiny_data, tmp_path / "off")  # leaves a good checkpoint
+    train.train_offline(cfg, tiny_data, tmp_path / "off", outcomes=tiny_outcomes)  # leaves a good checkpoint
     good = (tmp_path / "off" / "checkpoint.pt").read_bytes()
-    monkeypatch.setattr(train, "td_loss", lambda q, a, y: q.sum() * float("nan"))
+    monkeypatch.setattr(train, "all_actions_loss", lambda q, y: q.sum() * float("nan"))
     with pytest.raises(FlockError, match="loss became nan at step 1.*last good checkpoint kept"):
-        train.train_offline(cfg, tiny_data, tmp_path / "off")
+        train.train_offline(cfg, tiny_data, tmp_path / "off", outcomes=tiny_outcomes)
     assert (tmp_path / "off" / "checkpoint.pt").read_bytes() == good
 
 
@@ -174,6 +229,18 @@ def test_replay_buffer_wraps_around():
     for k in range(7):
         buf.add(np.full((1, 11), k, np.float32), np.array([k]), np.array([k], np.float32),
                 np.full((1, 11), k + 1, np.float32), np.array([False]))  # fmt: skip
-    assert buf.size == 5 and sorted(buf.actions.tolist()) == [2, 3, 4, 5, 6]
+    assert buf.size == 5 and sorted(buf.arrays["actions"].tolist()) == [2, 3, 4, 5, 6]
     obs, act, rew, nxt, term = buf.sample(np.random.default_rng(0), 64)
     assert torch.equal(obs[:, 0], act.float()) and torch.equal(nxt[:, 0], act.float() + 1)
+
+
+def test_replay_buffer_holds_other_fields_and_checks_them():
+    fields = {"obs": ((11,), np.float32), "rewards": ((9,), np.float32), "next_obs": ((9, 11), np.float32)}
+    buf = train.ReplayBuffer(4, fields)
+    buf.add(np.zeros((3, 11), np.float32), np.ones((3, 9), np.float32), np.ones((3, 9, 11), np.float32))
+    obs, rew, nxt = buf.sample(np.random.default_rng(0), 5, count=2)
+    assert obs.shape == (10, 11) and rew.shape == (10, 9) and nxt.shape == (10, 9, 11)
+    with pytest.raises(ValueError, match="expected 3 fields"):
+        buf.add(np.zeros((1, 11), np.float32))
+    with pytest.raises(FlockError, match="other fields"):
+        train.ReplayBuffer(4).load(buf.state())

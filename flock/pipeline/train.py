@@ -47,6 +47,7 @@ def run_train(
     """Run one training stage into ``out``; the library function behind ``flock train``."""
     from flock import data as datasets
     from flock import train
+    from flock.expert import outcomes_for_rows
 
     stage = Stage(stage)
     _setup_torch(device)
@@ -62,24 +63,23 @@ def run_train(
         targets = bc_targets(data, tr, cfg) if cfg.bc.label_temperature > 0 else None
         return train.train_bc(cfg, tr, val, out, targets=targets, **kw)
     if stage is Stage.offline:
-        return train.train_offline(cfg, datasets.load(data), out, init=init, resume=resume, **kw)
+        transitions = datasets.load(data)
+        outcomes = (
+            outcomes_for_rows(data, transitions, cfg.env)
+            if cfg.offline.all_actions and len(transitions)
+            else None
+        )
+        return train.train_offline(cfg, transitions, out, init=init, outcomes=outcomes, resume=resume, **kw)
     dataset = datasets.load(data) if data else None
     return train.train_online(cfg, out, init=init, dataset=dataset, resume=resume, **kw)
 
 
 def bc_targets(data: list[Path], tr: Any, cfg: Config) -> np.ndarray:
     """Soft BC targets for the training rows, from the nine rewards recomputed from the stored worlds."""
-    from flock.expert import dataset_action_rewards, soft_targets
+    from flock.expert import outcomes_for_rows, soft_targets
 
-    episode, step, rewards = dataset_action_rewards(data, cfg.env)
-    span = int(step.max()) + 1
-    keys = episode * span + step
-    order = np.argsort(keys, kind="stable")
-    want = tr.episode * span + tr.step
-    at = np.searchsorted(keys[order], want)
-    if at.max(initial=0) >= len(keys) or not np.array_equal(keys[order][at], want):
-        raise FlockError("bc: the dataset's world states do not cover its transitions")
-    return soft_targets(rewards[order][at], cfg.bc.label_temperature)
+    rewards, _ = outcomes_for_rows(data, tr, cfg.env)
+    return soft_targets(rewards, cfg.bc.label_temperature)
 
 
 def run_evaluate(
@@ -104,7 +104,7 @@ def register(app: typer.Typer) -> None:
             Stage,
             typer.Option(
                 "--stage",
-                help="bc: clone a*; offline: Double DQN (+CQL) on the data; online: Double DQN in the env",
+                help="bc: clone a*; offline: Double DQN on the data (all nine actions, or +CQL); online: Double DQN in the env",
             ),
         ],
         out: Annotated[
@@ -128,6 +128,13 @@ def register(app: typer.Typer) -> None:
         cql_alpha: Annotated[
             float | None,
             typer.Option("--cql-alpha", min=0.0, help="offline: CQL weight (0 = plain Double DQN)"),
+        ] = None,
+        all_actions: Annotated[
+            bool | None,
+            typer.Option(
+                "--all-actions/--dataset-actions",
+                help="offline: back up all nine actions of every stored state (default: offline.all_actions)",
+            ),
         ] = None,
         device: Annotated[str, typer.Option("--device", help="torch device: cpu, cuda, cuda:1 ...")] = "cpu",
         resume: Annotated[bool, typer.Option("--resume", help="continue from OUT/checkpoint.pt")] = False,
@@ -153,6 +160,8 @@ def register(app: typer.Typer) -> None:
             overrides.append(f"{stage.value}.{key}={steps}")
         if cql_alpha is not None:
             overrides.append(f"offline.cql_alpha={cql_alpha}")
+        if all_actions is not None:
+            overrides.append(f"offline.all_actions={str(all_actions).lower()}")
         cfg = resolve_config(params, overrides)
         recorder = _open_recorder(record, rrd or out / "run.rrd", cfg, f"train-{stage.value}")
         ok = False
