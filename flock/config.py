@@ -36,6 +36,13 @@ def _require(ok: bool, name: str, message: str) -> None:
 
 def _check_number(obj: Any, name: str, *, positive: bool = False, nonneg: bool = False) -> None:
     value = getattr(obj, name)
+    if isinstance(value, str):  # YAML 1.1 reads 3e-5 (no dot) as a string
+        try:
+            value = float(value)
+        except ValueError:
+            pass
+        else:
+            object.__setattr__(obj, name, value)
     _require(
         isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value),
         f"{type(obj).section}.{name}",

@@ -64,6 +64,18 @@ def test_overrides_and_unknown_keys(tmp_path):
         load_config(tmp_path / "missing.yaml")
 
 
+def test_exponent_floats_without_a_dot_are_numbers(tmp_path):
+    # YAML 1.1 (PyYAML) reads 3e-5 as a string; the config takes it as the number it means
+    cfg = apply_overrides(Config(), ["online.finetune_lr=3e-5", "dqn.lr=1E-3"])
+    assert cfg.online.finetune_lr == 3e-5 and isinstance(cfg.online.finetune_lr, float)
+    assert cfg.dqn.lr == 1e-3
+    p = tmp_path / "p.yaml"
+    p.write_text("offline: {lr: 2e-4}\n")
+    assert load_config(p).offline.lr == 2e-4
+    with pytest.raises(ConfigError, match="dqn.lr: must be a finite number"):
+        apply_overrides(Config(), ["dqn.lr=fast"])
+
+
 def test_round_trip_through_dict():
     cfg = apply_overrides(Config(), ["env.w_f=2.5"])
     assert Config.from_dict(cfg.to_dict()) == cfg
