@@ -1,29 +1,35 @@
 """What recording every episode to Rerun adds to generation, in one run.
 
-    python benchmarks/bench_record.py [--episodes 1000] [--repeats 7] [--trail 10] [--json out.json]
+    python benchmarks/bench_record.py [--episodes 1000] [--repeats 7] [--cli-repeats 9] [--cli-only]
+                                      [--trail 10] [--json out.json]
 
-Two measurements, each against its baseline measured in the same run, alternating
+Three measurements, each against its baseline measured in the same run, alternating
 baseline and recorded runs so that both see the same machine load:
 
+* ``cli``, the figure of the issue: ``flock generate --no-record`` against ``flock
+  generate --rrd`` end to end, each in a fresh process (``--cli-repeats`` of each,
+  after one untimed pair that warms numba's cache and the file system). The recorded
+  run pays for everything recording costs: starting the recorder process (see
+  :mod:`flock.viz_process`), importing rerun there, sending it the rollouts, and
+  waiting at the end for it to finish the file. Target: at most 25%.
 * ``generate``: ``flock.pipeline.generate.generate`` (rollouts in shards of
   ``generate.shard_episodes`` episodes, MCAP shards written), with and without
-  every episode going through :class:`flock.viz.Recorder` into one .rrd, exactly as
-  ``flock generate --rrd`` records (its ``on_rollout`` hook and ``_record`` with
-  ``--record-every 1``): Rerun encodes in its own thread while the next shard is
-  simulated. The recording's open and close are inside the timing.
+  every episode going through an in-process :class:`flock.viz.Recorder` into one
+  .rrd (its ``on_rollout`` hook and ``_record`` with ``--record-every 1``): Rerun
+  encodes in its own thread while the next shard is simulated; rerun is already
+  imported. The recording's open and close are inside the timing.
 * ``rollout``: the proxy of the issue, ``rollout(ExpertPolicy(), seeds=range(E))``
   alone against the same plus recording all E episodes (one batch: nothing runs
   beside Rerun's encoder, so its whole cost shows).
 
-* ``cli``: ``flock generate --no-record`` against ``flock generate --rrd`` end to end,
-  each in a fresh process (``--cli-repeats``): this adds the one-off imports of
-  rerun and (through pyarrow) pandas to the recording's side.
-
-Reported: median wall seconds of each (and CPU seconds of all threads: Rerun
-encodes on a second core, so wall time hides part of the work), the overhead ``(recorded - baseline) / baseline``
-(target: at most 25% for ``generate``), bytes per episode, and the recorder's own
-time split into preparing and sending the columns (main thread) and closing (the
-wait for Rerun's encoder to finish the file).
+Reported: median, best and worst wall seconds of each, and CPU seconds (all threads;
+for ``cli`` the command and its recorder process together: on a machine with a free
+core the recorder's work runs beside the simulation, on a busy one it competes with
+it), the overhead ``(recorded - baseline) / baseline`` of the medians, the load
+average before and after (another job on the machine shows there), bytes per
+episode, and the in-process recorder's own time split into preparing and sending
+the columns (main thread) and closing (the wait for Rerun's encoder to finish).
+``--cli-only`` measures ``cli`` alone (about half a minute).
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import argparse  # noqa: E402
 import contextlib  # noqa: E402
 import json  # noqa: E402
+import resource  # noqa: E402
 import shutil  # noqa: E402
 import statistics  # noqa: E402
 import subprocess  # noqa: E402
@@ -50,16 +57,138 @@ TARGET_OVERHEAD = 0.25
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=1000, help="episodes per run (default 1000)")
-    parser.add_argument("--repeats", type=int, default=7, help="runs of each kind, alternating (default 7)")
+    parser.add_argument(
+        "--repeats", type=int, default=7, help="in-process runs of each kind, alternating (default 7)"
+    )
     parser.add_argument(
         "--trail", type=int, default=None, help="agent trail length (default: the recorder's)"
     )
     parser.add_argument(
-        "--cli-repeats", type=int, default=3, help="end-to-end `flock generate` runs of each kind (default 3)"
+        "--cli-repeats", type=int, default=9, help="end-to-end `flock generate` runs of each kind (default 9)"
     )
+    parser.add_argument("--cli-only", action="store_true", help="measure `flock generate` end to end only")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = parser.parse_args()
 
+    work = Path(tempfile.mkdtemp(prefix="bench-record-"))
+    times: dict[str, list[float]] = {}
+    cpu: dict[str, list[float]] = {}
+    load_before = _load()
+
+    def fresh(name: str) -> Path:
+        path = work / name
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
+        return path
+
+    split = {"prepare_send": 0.0, "close": 0.0}
+    trail = None
+    if not args.cli_only:
+        trail = _in_process(args, work, fresh, times, cpu, split)
+
+    # End to end: `flock generate` in a fresh process, without and with the recording.
+    def cli(record: bool) -> tuple[float, float]:
+        out = fresh("cli-data")
+        cmd = [sys.executable, "-m", "flock.cli", "generate", "--episodes", str(args.episodes)]
+        cmd += ["--out", str(out), "--no-progress"]
+        cmd += ["--rrd", str(fresh("cli.rrd"))] if record else ["--no-record"]
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t = time.perf_counter()
+        subprocess.run(cmd, cwd=work, check=True, capture_output=True)  # cwd: no params.yaml, the defaults
+        wall = time.perf_counter() - t
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # the command and its recorder process
+        return wall, (r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime)
+
+    cli(False), cli(True)  # warm-up: numba's cache, the file system
+    for _ in range(args.cli_repeats):
+        for key, record in (("cli", False), ("cli+rrd", True)):
+            wall, used = cli(record)
+            times.setdefault(key, []).append(wall)
+            cpu.setdefault(key, []).append(used)
+    cli_rrd_bytes = (work / "cli.rrd").stat().st_size
+    load_after = _load()
+
+    med = {k: statistics.median(v) for k, v in times.items()}
+    cpu_med = {k: statistics.median(v) for k, v in cpu.items()}
+    best = {k: min(v) for k, v in times.items()}
+    worst = {k: max(v) for k, v in times.items()}
+    pairs = [("cli", "cli+rrd")] + (
+        [] if args.cli_only else [("generate", "generate+rrd"), ("rollout", "rollout+rrd")]
+    )
+    overhead = {a: med[b] / med[a] - 1 for a, b in pairs}
+    per_pair = [r / b - 1 for b, r in zip(times["cli"], times["cli+rrd"])]
+    result = {
+        "episodes": args.episodes,
+        "repeats": args.repeats if not args.cli_only else 0,
+        "cli_repeats": args.cli_repeats,
+        "trail": trail,
+        "cpus": os.cpu_count(),
+        "load_average_before": load_before,
+        "load_average_after": load_after,
+        "times_s": times,
+        "median_s": med,
+        "median_cpu_s": cpu_med,
+        "best_s": best,
+        "worst_s": worst,
+        "overhead_median": overhead,
+        "overhead_best": {a: best[b] / best[a] - 1 for a, b in pairs},
+        "cli_overhead_per_pair": per_pair,
+        "cli_cpu_overhead": cpu_med["cli+rrd"] / cpu_med["cli"] - 1,
+        "cli_rrd_bytes_per_episode": cli_rrd_bytes / args.episodes,
+        "target_overhead": TARGET_OVERHEAD,
+        "meets_target": overhead["cli"] <= TARGET_OVERHEAD,
+    }
+    if not args.cli_only:
+        result["recorder_s_per_run"] = {k: v / args.repeats for k, v in split.items()}
+        result["rrd_bytes_per_episode"] = (work / "run.rrd").stat().st_size / args.episodes
+        result["mcap_bytes_per_episode"] = (
+            sum(p.stat().st_size for p in (work / "data").iterdir()) / args.episodes
+        )
+
+    print(
+        f"{args.episodes} episodes, {os.cpu_count()} CPUs, load average {load_before:.2f} before, "
+        f"{load_after:.2f} after; alternating runs: {args.cli_repeats} of each end to end"
+        + ("" if args.cli_only else f", {args.repeats} of each in process")
+    )
+    print(
+        f"{'run':<16}{'median s':>10}{'best s':>10}{'worst s':>10}{'CPU s':>10}  (CPU: all threads and processes, median)"
+    )
+    for k in times:
+        print(f"{k:<16}{med[k]:>10.3f}{best[k]:>10.3f}{worst[k]:>10.3f}{cpu_med[k]:>10.3f}")
+    print(
+        f"flock generate end to end, recording every episode: {overhead['cli']:+.1%} (median of "
+        f"{args.cli_repeats}; pairs ranged {min(per_pair):+.1%} to {max(per_pair):+.1%}); target <= "
+        f"{TARGET_OVERHEAD:.0%}: {'met' if result['meets_target'] else 'NOT met'}"
+    )
+    print(
+        f"CPU it adds: {cpu_med['cli+rrd'] - cpu_med['cli']:.2f} s, {result['cli_cpu_overhead']:+.1%} of the "
+        "baseline's CPU (what the wall figure tends to on a machine with no free core)"
+    )
+    if not args.cli_only:
+        print(
+            f"in process (rerun already imported): generate {overhead['generate']:+.1%}, "
+            f"rollout proxy {overhead['rollout']:+.1%}"
+        )
+        print(
+            f"in-process recorder per generate run: {result['recorder_s_per_run']['prepare_send'] * 1000:.0f} ms "
+            f"preparing and sending columns, {result['recorder_s_per_run']['close'] * 1000:.0f} ms closing; "
+            f".rrd {result['rrd_bytes_per_episode'] / 1000:.1f} kB/episode "
+            f"(MCAP {result['mcap_bytes_per_episode'] / 1000:.1f} kB)"
+        )
+    if args.json is not None:
+        args.json.write_text(json.dumps(result, indent=2))
+    with contextlib.suppress(OSError):
+        shutil.rmtree(work)
+
+
+def _load() -> float:
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+
+
+def _in_process(args, work: Path, fresh, times: dict, cpu: dict, split: dict) -> int | None:
+    """The ``generate`` and ``rollout`` measurements, in this process; returns the trail length."""
     import dataclasses
 
     from flock import viz
@@ -72,8 +201,6 @@ def main() -> None:
     cfg = dataclasses.replace(
         base_cfg, generate=dataclasses.replace(base_cfg.generate, episodes=args.episodes)
     )
-    work = Path(tempfile.mkdtemp(prefix="bench-record-"))
-    split = {"prepare_send": 0.0, "close": 0.0}
 
     def recorded_generate(out: Path, rrd: Path) -> None:
         # As ``flock generate --rrd`` does: the recorder sees every batch as it is rolled out.
@@ -88,22 +215,11 @@ def main() -> None:
             t = time.perf_counter()
         split["close"] += time.perf_counter() - t
 
-    cpu: dict[str, list[float]] = {}
-
-    def timed(fn, key: str) -> float:
+    def timed(fn, key: str) -> None:
         c, t = time.process_time(), time.perf_counter()
         fn()
-        wall = time.perf_counter() - t
+        times.setdefault(key, []).append(time.perf_counter() - t)
         cpu.setdefault(key, []).append(time.process_time() - c)
-        return wall
-
-    def fresh(name: str) -> Path:
-        path = work / name
-        if path.is_dir():
-            shutil.rmtree(path)
-        elif path.exists():
-            path.unlink()
-        return path
 
     seeds = range(args.episodes)
 
@@ -121,84 +237,13 @@ def main() -> None:
     )
     recorded_generate(fresh("warm-data"), fresh("warm.rrd"))
     record_rollout()
-
-    times: dict[str, list[float]] = {k: [] for k in ("generate", "generate+rrd", "rollout", "rollout+rrd")}
     split.update(prepare_send=0.0, close=0.0)
     for _ in range(args.repeats):
-        times["generate"].append(timed(lambda: gen.generate(cfg, fresh("data"), progress=False), "generate"))
-        times["generate+rrd"].append(
-            timed(lambda: recorded_generate(fresh("data"), fresh("run.rrd")), "generate+rrd")
-        )
-        times["rollout"].append(timed(lambda: rollout(ExpertPolicy(), seeds), "rollout"))
-        times["rollout+rrd"].append(timed(record_rollout, "rollout+rrd"))
-
-    # End to end: `flock generate` in a fresh process, without and with the recording (which also
-    # pays for importing rerun and, through pyarrow, pandas: about half a second, once).
-    def cli(record: bool) -> float:
-        out = fresh("cli-data")
-        cmd = [sys.executable, "-m", "flock.cli", "generate", "--episodes", str(args.episodes)]
-        cmd += ["--out", str(out), "--no-progress"]
-        cmd += ["--rrd", str(fresh("cli.rrd"))] if record else ["--no-record"]
-        t = time.perf_counter()
-        subprocess.run(cmd, cwd=work, check=True, capture_output=True)  # cwd: no params.yaml, the defaults
-        return time.perf_counter() - t
-
-    for _ in range(args.cli_repeats):
-        times.setdefault("cli", []).append(cli(False))
-        times.setdefault("cli+rrd", []).append(cli(True))
-    rrd_bytes = (work / "run.rrd").stat().st_size
-    mcap_bytes = sum(p.stat().st_size for p in (work / "data").iterdir())
-
-    med = {k: statistics.median(v) for k, v in times.items()}
-    cpu_med = {k: statistics.median(v) for k, v in cpu.items()}
-    best = {k: min(v) for k, v in times.items()}
-    overhead = {
-        "generate": med["generate+rrd"] / med["generate"] - 1,
-        "rollout": med["rollout+rrd"] / med["rollout"] - 1,
-    }
-    if "cli" in med:
-        overhead["cli"] = med["cli+rrd"] / med["cli"] - 1
-    result = {
-        "episodes": args.episodes,
-        "repeats": args.repeats,
-        "trail": trail,
-        "cpus": os.cpu_count(),
-        "load_average": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
-        "median_s": med,
-        "median_cpu_s": cpu_med,
-        "best_s": best,
-        "overhead_median": overhead,
-        "overhead_best": {
-            "generate": best["generate+rrd"] / best["generate"] - 1,
-            "rollout": best["rollout+rrd"] / best["rollout"] - 1,
-        },
-        "recorder_s_per_run": {k: v / args.repeats for k, v in split.items()},
-        "rrd_bytes_per_episode": rrd_bytes / args.episodes,
-        "mcap_bytes_per_episode": mcap_bytes / args.episodes,
-        "target_overhead": TARGET_OVERHEAD,
-        "meets_target": overhead["generate"] <= TARGET_OVERHEAD,
-    }
-    print(
-        f"{args.episodes} episodes, {args.repeats} alternating runs each, trail {trail}, {os.cpu_count()} CPUs"
-    )
-    print(f"{'run':<16}{'median s':>10}{'best s':>10}{'CPU s':>10}  (CPU: all threads, median)")
-    for k in times:
-        cpu_col = f"{cpu_med[k]:>10.3f}" if k in cpu_med else f"{'(child)':>10}"
-        print(f"{k:<16}{med[k]:>10.3f}{best[k]:>10.3f}{cpu_col}")
-    cli_note = f", flock generate end to end {overhead['cli']:+.1%}" if "cli" in overhead else ""
-    print(
-        f"overhead (median): generate {overhead['generate']:+.1%} (target <= {TARGET_OVERHEAD:.0%}), "
-        f"rollout proxy {overhead['rollout']:+.1%}{cli_note}"
-    )
-    print(
-        f"recorder per generate run: {result['recorder_s_per_run']['prepare_send'] * 1000:.0f} ms preparing and "
-        f"sending columns, {result['recorder_s_per_run']['close'] * 1000:.0f} ms closing; "
-        f".rrd {result['rrd_bytes_per_episode'] / 1000:.1f} kB/episode (MCAP {result['mcap_bytes_per_episode'] / 1000:.1f} kB)"
-    )
-    if args.json is not None:
-        args.json.write_text(json.dumps(result, indent=2))
-    with contextlib.suppress(OSError):
-        shutil.rmtree(work)
+        timed(lambda: gen.generate(cfg, fresh("data"), progress=False), "generate")
+        timed(lambda: recorded_generate(fresh("data"), fresh("run.rrd")), "generate+rrd")
+        timed(lambda: rollout(ExpertPolicy(), seeds), "rollout")
+        timed(record_rollout, "rollout+rrd")
+    return trail
 
 
 if __name__ == "__main__":

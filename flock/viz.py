@@ -345,7 +345,8 @@ class Recorder:
             positions, velocities = np.asarray(rollout.positions), np.asarray(rollout.velocities)
             agent, agent_vel = episode_major(positions[:, :, 0]), episode_major(velocities[:, :, 0])
         else:  # a dataset without the world's state: the agent alone, from its observation
-            agent, agent_vel = episode_major(obs[..., 0:2]), episode_major(obs[..., 2:4])
+            agent = np.ascontiguousarray(obs[..., 0:2].swapaxes(0, 1), dtype=np.float32)  # (selected)
+            agent_vel = np.ascontiguousarray(obs[..., 2:4].swapaxes(0, 1), dtype=np.float32)
         rows = n_ep * frames
 
         t_in_ep = np.tile(np.arange(frames, dtype=np.int64), n_ep)

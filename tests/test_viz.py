@@ -413,6 +413,13 @@ def test_agent_alone_when_the_world_state_is_missing(tmp_path, expert):
     np.testing.assert_allclose(
         rec.values("/world/agent", "Points2D:positions"), episode_major(expert.obs[:, :, 0:2]), atol=1e-5
     )
+    with viz.Recorder(tmp_path / "some.rrd", CFG, name="some") as r:  # some worlds only
+        r.add_rollout(bare, label="test", worlds=[2, 0])
+    np.testing.assert_allclose(
+        Recording(tmp_path / "some.rrd").values("/world/agent", "Points2D:positions"),
+        episode_major(expert.obs[:, [2, 0], 0:2]),
+        atol=1e-5,
+    )
 
 
 def test_record_rollout_one_shot(tmp_path, expert):

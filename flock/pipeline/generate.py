@@ -392,6 +392,8 @@ def register(app: typer.Typer) -> None:
         start = time.perf_counter()
         recorder = None
         if record:
+            # First, before numba or a policy is loaded: the recorder process is forked (see
+            # flock.viz_process.start_method) and imports rerun while this one starts up.
             from flock.viz_process import RecorderProcess
 
             rrd_path = rrd if rrd is not None else folder.with_name(folder.name + ".rrd")
