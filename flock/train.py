@@ -756,7 +756,8 @@ def train_online(
                     )
                     losses = []
                     _advance(bar, task, 0, info=f"eps {eps:.2f}  score {ev['normalized_score']:.3f}")
-                if step % on.checkpoint_every == 0 or step == total:
-                    save_state()
+            # At the end of the vector step, where the worlds and the buffer match the step count.
+            if any(s % on.checkpoint_every == 0 for s in chunk) or step == total:
+                save_state()
             _advance(bar, task, len(chunk))
     return _finish(run, net, cfg, step, dev, steps=step)

@@ -202,6 +202,28 @@ def test_offline_with_dataset_actions_only_and_without_outcomes(tmp_path, tiny_d
     assert m["steps"] == 60 if "steps" in m else (tmp_path / "b" / "model.pt").is_file()
 
 
+def test_online_resumes_exactly_after_a_crash_with_an_odd_number_of_worlds(tmp_path, monkeypatch):
+    cfg = tiny_cfg("online.num_envs=7", "online.checkpoint_every=100")
+    train.train_online(cfg, tmp_path / "straight")
+    real = train.save_checkpoint
+
+    def crash_after_saving(*args, **kwargs):
+        real(*args, **kwargs)
+        raise RuntimeError("simulated crash")
+
+    monkeypatch.setattr(train, "save_checkpoint", crash_after_saving)
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        train.train_online(cfg, tmp_path / "resumed")
+    monkeypatch.undo()
+    # the checkpoint is taken at the end of the vector step holding step 100 (worlds of 7 steps)
+    assert torch.load(tmp_path / "resumed" / "checkpoint.pt", weights_only=True)["step"] == 105
+    train.train_online(cfg, tmp_path / "resumed", resume=True)
+    a = torch.load(tmp_path / "straight" / "model.pt", weights_only=True)["model"]
+    b = torch.load(tmp_path / "resumed" / "model.pt", weights_only=True)["model"]
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0, msg=k)
+
+
 def test_resume_refuses_another_config(tmp_path):
     train.train_online(tiny_cfg("online.steps=120"), tmp_path / "r")
     with pytest.raises(FlockError, match="another config"):
