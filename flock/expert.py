@@ -19,7 +19,7 @@ import numpy as np
 from flock.config import EnvConfig
 from flock.dynamics import Backend, Dynamics
 from flock.errors import FlockError
-from flock.sim import Labels
+from flock.sim import N_ACTIONS, Labels
 
 if TYPE_CHECKING:
     from flock.data import Transitions
@@ -61,6 +61,42 @@ def action_outcomes(
     """
     labels = Dynamics(cfg).label(positions, velocities)
     return labels.rewards, labels.obs.astype(np.float32)
+
+
+def lookahead_values(
+    positions: np.ndarray,
+    velocities: np.ndarray,
+    cfg: EnvConfig,
+    depth: int,
+    gamma: float,
+    chunk: int = 64,
+) -> np.ndarray:
+    """Each first action's best ``depth``-step discounted reward (M, 9) from (M, N, 2) worlds, by exhaustive search.
+
+    ``depth = 1`` gives the one-step rewards a* maximises. A greedy policy on deeper
+    values plans on the full world state, which no policy on the 11-feature
+    observation sees: it bounds how far above the expert a learner could go
+    (``benchmarks/bench_ceiling.py``). The cost is ``9 ** depth`` world steps per
+    state, so worlds are searched ``chunk`` at a time.
+    """
+    if depth < 1:
+        raise ValueError(f"depth: must be >= 1, got {depth}")
+    dyn = Dynamics(cfg)
+
+    def search(pos: np.ndarray, vel: np.ndarray, d: int) -> np.ndarray:
+        lab = dyn.label(pos, vel)
+        if d == 1:
+            return lab.rewards
+        m, k, n = lab.positions.shape[:3]
+        later = search(lab.positions.reshape(m * k, n, 2), lab.velocities.reshape(m * k, n, 2), d - 1)
+        return lab.rewards + gamma * later.max(-1).reshape(m, k)
+
+    m = len(positions)
+    if m == 0:
+        return np.empty((0, N_ACTIONS))
+    return np.concatenate(
+        [search(positions[i : i + chunk], velocities[i : i + chunk], depth) for i in range(0, m, chunk)]
+    )
 
 
 def dataset_action_outcomes(

@@ -75,3 +75,29 @@ def test_bc_targets_follow_the_training_rows_of_a_split(dataset):
     targets = bc_targets([dataset], tr, cfg)
     assert targets.shape == (len(tr), 9)
     assert np.mean(targets.argmax(1) == tr.expert_actions) > 0.95
+
+
+def test_lookahead_values_match_a_brute_force_search_on_the_reference_maths():
+    from flock import sim
+
+    cfg = EnvConfig()
+    rng = np.random.default_rng(7)
+    worlds = [sim.initial_state(rng, cfg) for _ in range(3)]
+    pos, vel = np.stack([w[0] for w in worlds]), np.stack([w[1] for w in worlds])
+    gamma = 0.9
+    want = np.empty((3, 9))
+    for a in range(9):
+        first = sim.transition(pos, vel, np.full(3, a), cfg)
+        best_next = np.max(
+            [sim.transition(first.positions, first.velocities, np.full(3, b), cfg).reward for b in range(9)],
+            axis=0,
+        )
+        want[:, a] = first.reward + gamma * best_next
+    got = expert.lookahead_values(pos, vel, cfg, depth=2, gamma=gamma)
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    np.testing.assert_array_equal(expert.lookahead_values(pos, vel, cfg, 2, gamma, chunk=1), got)
+    np.testing.assert_allclose(
+        expert.lookahead_values(pos, vel, cfg, 1, gamma), expert.label(pos, vel, cfg).rewards
+    )
+    with pytest.raises(ValueError, match="depth"):
+        expert.lookahead_values(pos, vel, cfg, 0, gamma)
