@@ -22,6 +22,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import json  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -29,8 +30,10 @@ import numpy as np  # noqa: E402
 
 from flock.config import Config, load_config  # noqa: E402
 from flock.env import FlockVectorEnv  # noqa: E402
+from flock.errors import FlockError  # noqa: E402
 from flock.evaluate import evaluate, evaluation_seeds, reference_returns  # noqa: E402
 from flock.expert import lookahead_values  # noqa: E402
+from flock.files import write_atomic  # noqa: E402
 from flock.metrics import normalized_score  # noqa: E402
 
 
@@ -66,18 +69,24 @@ def main() -> None:
     args = parser.parse_args()
     if args.depth < 1:
         parser.error("--depth: must be >= 1")
-    cfg = load_config("params.yaml") if Path("params.yaml").is_file() else Config()
-    seeds = evaluation_seeds(cfg, args.episodes)
+    try:
+        cfg = load_config("params.yaml") if Path("params.yaml").is_file() else Config()
+        seeds = evaluation_seeds(cfg, args.episodes)
+        policies = {}
+        if args.policy:
+            from flock.agents import load_policy  # torch: only when a checkpoint is asked for
+
+            policies = {str(path): load_policy(path) for path in args.policy}
+    except (FlockError, ValueError) as err:
+        sys.exit(f"bench_ceiling: {err}")
     random_r, expert_r = reference_returns(cfg, seeds)
     rows: dict[str, dict[str, float]] = {}
     for depth in range(1, args.depth + 1):
         name = "a* (1-step)" if depth == 1 else f"{depth}-step look-ahead"
         rows[name] = plan(cfg, seeds, depth)
-    for path in args.policy:
-        from flock.agents import load_policy
-
-        m, r = evaluate(load_policy(path), cfg, episodes=len(seeds))
-        rows[str(path)] = {"mean_reward": m["mean_reward"], "isolated_steps": float((r.eps_g < 0).mean())}
+    for name, policy in policies.items():
+        m, r = evaluate(policy, cfg, episodes=len(seeds))
+        rows[name] = {"mean_reward": m["mean_reward"], "isolated_steps": float((r.eps_g < 0).mean())}
     print(f"{len(seeds)} evaluation episodes; random {random_r:.1f}, a* {expert_r:.1f}")
     print(f"{'policy':<32} {'mean reward':>12} {'score':>7} {'isolated':>9} {'seconds':>8}")
     for name, row in rows.items():
@@ -88,7 +97,12 @@ def main() -> None:
             f"{row['isolated_steps']:9.2%} {secs}"
         )
     if args.json is not None:
-        args.json.write_text(json.dumps({"random": random_r, "expert": expert_r, "rows": rows}, indent=2))
+        try:
+            write_atomic(
+                args.json, json.dumps({"random": random_r, "expert": expert_r, "rows": rows}, indent=2)
+            )
+        except OSError as err:
+            sys.exit(f"bench_ceiling: --json {args.json}: {err.strerror}")
 
 
 if __name__ == "__main__":
