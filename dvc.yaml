@@ -5,13 +5,19 @@ stages:
     desc: Reynolds-expert episodes (with generate.epsilon random actions, all labelled with a*) into MCAP
     cmd: flock generate --out data/dataset --rrd data/dataset.rrd --no-progress
     deps:
-      - flock/sim.py
-      - flock/kernels.py
-      - flock/dynamics.py
-      - flock/env.py
-      - flock/policy.py
-      - flock/data.py
-      - flock/pipeline/generate.py
+      - flock/__init__.py
+      - flock/cli
+      - flock/config.py
+      - flock/errors.py
+      - flock/files.py
+      - flock/world
+      - flock/records.py
+      - flock/envs
+      - flock/rollout.py
+      - flock/data
+      - flock/learn
+      - flock/viz
+      - flock/pipeline
     params:
       - env
       - generate
@@ -24,15 +30,21 @@ stages:
     cmd: flock train --stage bc --data data/dataset --out data/bc --no-progress
     deps:
       - data/dataset
-      - flock/agents.py
-      - flock/expert.py
-      - flock/dynamics.py
-      - flock/kernels.py
-      - flock/sim.py
-      - flock/train.py
-      - flock/evaluate.py
+      - flock/__init__.py
+      - flock/cli
+      - flock/config.py
+      - flock/errors.py
+      - flock/files.py
+      - flock/world
+      - flock/records.py
+      - flock/envs
+      - flock/rollout.py
       - flock/metrics.py
-      - flock/pipeline/train.py
+      - flock/evaluate.py
+      - flock/data
+      - flock/learn
+      - flock/viz
+      - flock/pipeline
     params:
       - env
       - dqn
@@ -58,15 +70,21 @@ stages:
     deps:
       - data/dataset
       - data/bc/model.pt
-      - flock/agents.py
-      - flock/expert.py
-      - flock/dynamics.py
-      - flock/kernels.py
-      - flock/sim.py
-      - flock/train.py
-      - flock/evaluate.py
+      - flock/__init__.py
+      - flock/cli
+      - flock/config.py
+      - flock/errors.py
+      - flock/files.py
+      - flock/world
+      - flock/records.py
+      - flock/envs
+      - flock/rollout.py
       - flock/metrics.py
-      - flock/pipeline/train.py
+      - flock/evaluate.py
+      - flock/data
+      - flock/learn
+      - flock/viz
+      - flock/pipeline
     params:
       - env
       - dqn
@@ -93,12 +111,21 @@ stages:
     deps:
       - data/dataset
       - data/offline/model.pt
-      - flock/agents.py
-      - flock/train.py
-      - flock/env.py
-      - flock/evaluate.py
+      - flock/__init__.py
+      - flock/cli
+      - flock/config.py
+      - flock/errors.py
+      - flock/files.py
+      - flock/world
+      - flock/records.py
+      - flock/envs
+      - flock/rollout.py
       - flock/metrics.py
-      - flock/pipeline/train.py
+      - flock/evaluate.py
+      - flock/data
+      - flock/learn
+      - flock/viz
+      - flock/pipeline
     params:
       - env
       - dqn
@@ -132,13 +159,21 @@ stages:
     desc: the paper's setting, Double DQN from scratch with Table 2 (500,000 steps)
     cmd: flock train --stage online --out data/online_scratch --no-progress
     deps:
-      - flock/agents.py
-      - flock/train.py
-      - flock/env.py
-      - flock/kernels.py
-      - flock/evaluate.py
+      - flock/__init__.py
+      - flock/cli
+      - flock/config.py
+      - flock/errors.py
+      - flock/files.py
+      - flock/world
+      - flock/records.py
+      - flock/envs
+      - flock/rollout.py
       - flock/metrics.py
-      - flock/pipeline/train.py
+      - flock/evaluate.py
+      - flock/data
+      - flock/learn
+      - flock/viz
+      - flock/pipeline
     params:
       - env
       - dqn
@@ -177,9 +212,21 @@ stages:
       - data/offline/model.pt
       - data/online/model.pt
       - data/online_scratch/model.pt
-      - flock/evaluate.py
+      - flock/__init__.py
+      - flock/cli
+      - flock/config.py
+      - flock/errors.py
+      - flock/files.py
+      - flock/world
+      - flock/records.py
+      - flock/envs
+      - flock/rollout.py
       - flock/metrics.py
-      - flock/pipeline/train.py
+      - flock/evaluate.py
+      - flock/data
+      - flock/learn
+      - flock/viz
+      - flock/pipeline
     params:
       - env
       - evaluate
@@ -219,8 +266,21 @@ stages:
       - data/online/curve.csv
       - data/online_scratch/curve.csv
       - data/online/model.pt
-      - flock/report.py
-      - flock/pipeline/report.py
+      - flock/__init__.py
+      - flock/cli
+      - flock/config.py
+      - flock/errors.py
+      - flock/files.py
+      - flock/world
+      - flock/records.py
+      - flock/envs
+      - flock/rollout.py
+      - flock/metrics.py
+      - flock/evaluate.py
+      - flock/data
+      - flock/learn
+      - flock/viz
+      - flock/pipeline
     params:
       - env
       - evaluate

@@ -4,7 +4,7 @@
                                        [--json out.json]
 
 a* is greedy on the one-step reward. A planner that searches every sequence of
-``d`` actions on the true dynamics (``flock.expert.lookahead_values``, 9**d world
+``d`` actions on the true dynamics (``flock.world.expert.lookahead_values``, 9**d world
 steps per state) and takes the first action of the best one, again at every step,
 shows how much reward a longer view can still collect. It plans on the full world
 state; the learned policies see only the 11-feature observation. All rows are
@@ -29,12 +29,12 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from flock.config import Config, load_config  # noqa: E402
-from flock.env import FlockVectorEnv  # noqa: E402
+from flock.envs.boids import FlockVectorEnv  # noqa: E402
 from flock.errors import FlockError  # noqa: E402
 from flock.evaluate import evaluate, evaluation_seeds, reference_returns  # noqa: E402
-from flock.expert import lookahead_values  # noqa: E402
 from flock.files import write_atomic  # noqa: E402
 from flock.metrics import normalized_score  # noqa: E402
+from flock.world.expert import lookahead_values  # noqa: E402
 
 
 def plan(cfg: Config, seeds: list[int], depth: int) -> dict[str, float]:
@@ -74,7 +74,7 @@ def main() -> None:
         seeds = evaluation_seeds(cfg, args.episodes)
         policies = {}
         if args.policy:
-            from flock.agents import load_policy  # torch: only when a checkpoint is asked for
+            from flock.learn.nets import load_policy  # torch: only when a checkpoint is asked for
 
             policies = {str(path): load_policy(path) for path in args.policy}
     except (FlockError, ValueError) as err:

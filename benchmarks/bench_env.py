@@ -17,6 +17,11 @@ import os
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+import sys as _sys
+
+_sys.path.insert(
+    0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests")
+)  # agentpy_ref: the test oracle
 
 import argparse  # noqa: E402
 import json  # noqa: E402
@@ -28,13 +33,13 @@ from collections.abc import Callable  # noqa: E402
 
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
+from agentpy_ref import AgentPyFlockEnv, make_model  # noqa: E402
 
 import flock  # noqa: E402
-from flock import sim  # noqa: E402
-from flock.agentpy_ref import AgentPyFlockEnv, make_model  # noqa: E402
 from flock.config import EnvConfig  # noqa: E402
-from flock.dynamics import Dynamics  # noqa: E402
-from flock.env import FlockVectorEnv  # noqa: E402
+from flock.envs.boids import FlockVectorEnv  # noqa: E402
+from flock.world import sim  # noqa: E402
+from flock.world.dynamics import Dynamics  # noqa: E402
 
 TARGETS = {"vector_e1024": 1000.0, "flockenv": 50.0, "label_e1024": 1000.0}
 
@@ -55,7 +60,7 @@ def compile_times() -> dict[str, float]:
     """Seconds to compile both kernels with an empty cache, then to load them from that cache."""
     code = (
         "import time, numpy as np; t=time.perf_counter();"
-        "from flock.config import EnvConfig; from flock.dynamics import Dynamics;"
+        "from flock.config import EnvConfig; from flock.world.dynamics import Dynamics;"
         "d=Dynamics(EnvConfig()); p=np.random.rand(2,10,2)*50; v=np.random.rand(2,10,2)-0.5;"
         "d.transition(p,v,np.zeros(2,np.int64)); d.label(p,v); print(time.perf_counter()-t)"
     )

@@ -9,7 +9,7 @@ to pin it to one core):
   states rolled out and written as MCAP shards, in transitions/s, and the same
   rollout without writing (to show the writer's share);
 * bytes per transition on disk;
-* ``flock.data.load`` of the whole dataset plus ``Transitions.to_torch()``
+* ``flock.data.dataset.load`` of the whole dataset plus ``Transitions.to_torch()``
   (torch imported beforehand), best and median of three;
 * the baseline: the AgentPy-based env with a one-step look-ahead expert
   (``AgentPyFlockEnv.expert_step``: nine candidate worlds and the Reynolds world
@@ -26,6 +26,11 @@ import os
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+import sys as _sys
+
+_sys.path.insert(
+    0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests")
+)  # agentpy_ref: the test oracle
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
@@ -52,11 +57,11 @@ def pin(cpu: int | None) -> str:
 
 def baseline_rate(steps: int, episode_steps: int) -> float:
     """Expert-labelled steps/s of the AgentPy env with a one-step look-ahead expert."""
+    from agentpy_ref import AgentPyFlockEnv
     from gymnasium.utils import seeding
 
-    from flock import sim
-    from flock.agentpy_ref import AgentPyFlockEnv
     from flock.config import EnvConfig
+    from flock.world import sim
 
     cfg = EnvConfig()
     envs = []
@@ -90,9 +95,9 @@ def main() -> None:
     torch.set_num_threads(1)
 
     from flock.config import Config, GenerateConfig
-    from flock.data import load
+    from flock.data.dataset import load
     from flock.pipeline.generate import generate
-    from flock.policy import ExpertPolicy, rollout
+    from flock.rollout import ExpertPolicy, rollout
 
     g = GenerateConfig()
     cfg = Config(

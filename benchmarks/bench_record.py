@@ -10,11 +10,11 @@ baseline and recorded runs so that both see the same machine load:
   generate --rrd`` end to end, each in a fresh process (``--cli-repeats`` of each,
   after one untimed pair that warms numba's cache and the file system). The recorded
   run pays for everything recording costs: starting the recorder process (see
-  :mod:`flock.viz_process`), importing rerun there, sending it the rollouts, and
+  :mod:`flock.viz.process`), importing rerun there, sending it the rollouts, and
   waiting at the end for it to finish the file. Target: at most 25%.
 * ``generate``: ``flock.pipeline.generate.generate`` (rollouts in shards of
   ``generate.shard_episodes`` episodes, MCAP shards written), with and without
-  every episode going through an in-process :class:`flock.viz.Recorder` into one
+  every episode going through an in-process :class:`flock.viz.recorder.Recorder` into one
   .rrd (its ``on_rollout`` hook and ``_record`` with ``--record-every 1``): Rerun
   encodes in its own thread while the next shard is simulated; rerun is already
   imported. The recording's open and close are inside the timing.
@@ -191,10 +191,10 @@ def _in_process(args, work: Path, fresh, times: dict, cpu: dict, split: dict) ->
     """The ``generate`` and ``rollout`` measurements, in this process; returns the trail length."""
     import dataclasses
 
-    from flock import viz
     from flock.config import Config
     from flock.pipeline import generate as gen
-    from flock.policy import ExpertPolicy, rollout
+    from flock.rollout import ExpertPolicy, rollout
+    from flock.viz import recorder as viz
 
     trail = viz.DEFAULT_TRAIL if args.trail is None else args.trail
     base_cfg = Config()

@@ -6,7 +6,7 @@ Both loops do the same work per environment step: an epsilon-greedy action, an e
 step, a replay insert and one Double DQN update on a batch of 34 (after 1000
 warm-up steps). The baseline is written the obvious way: one ``gym.make`` env, a
 Python deque of tuples as replay buffer, ``nn.Sequential`` with train/eval toggles
-and a default Adam. flock's loop is :func:`flock.train.train_online` at the default
+and a default Adam. flock's loop is :func:`flock.learn.train.train_online` at the default
 ``online.num_envs`` (8 worlds stepped together, still one update per environment
 step), and also with one world, to show what each part brings. Reports
 environment steps per second, the ratio, and the projected time of the paper's
@@ -34,7 +34,7 @@ from torch import nn  # noqa: E402
 
 import flock  # noqa: E402
 from flock.config import load_config  # noqa: E402
-from flock.train import train_online  # noqa: E402
+from flock.learn.train import train_online  # noqa: E402
 
 torch.set_num_threads(1)
 PAPER_STEPS = 500_000

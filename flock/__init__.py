@@ -19,8 +19,8 @@ ENV_ID = "flock/Flock-v0"
 if ENV_ID not in gym.registry:
     gym.register(
         id=ENV_ID,
-        entry_point="flock.env:FlockEnv",
-        vector_entry_point="flock.env:FlockVectorEnv",
+        entry_point="flock.envs.boids:FlockEnv",
+        vector_entry_point="flock.envs.boids:FlockVectorEnv",
         max_episode_steps=50,
     )
 

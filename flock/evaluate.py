@@ -14,7 +14,8 @@ import numpy as np
 
 from flock.config import Config, EnvConfig
 from flock.metrics import METRIC_KEYS, flocking_metrics, normalized_score
-from flock.policy import ExpertPolicy, Policy, RandomPolicy, Rollout, rollout
+from flock.records import Rollout
+from flock.rollout import ExpertPolicy, Policy, RandomPolicy, rollout
 
 #: Keys of :func:`evaluate`'s result, in table order.
 RESULT_KEYS = ("mean_reward", "std_reward", "normalized_score", *METRIC_KEYS[1:])

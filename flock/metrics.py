@@ -1,6 +1,6 @@
 """Flocking metrics of a rollout (SPEC section 6), beside the reward.
 
-Each metric is a function of a :class:`~flock.policy.Rollout`, averaged over
+Each metric is a function of a :class:`~flock.rollout.Rollout`, averaged over
 every step of every world; step t is measured on the state after the agent's
 t-th action (``obs[1:]``, ``positions[1:]``).
 """
@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from flock import sim
 from flock.config import EnvConfig
-from flock.policy import Rollout
+from flock.records import Rollout
+from flock.world import sim
 
 METRIC_KEYS = (
     "mean_reward",

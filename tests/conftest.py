@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flock import sim
 from flock.config import EnvConfig
+from flock.world import sim
 
 
 def random_worlds(n_worlds: int, cfg: EnvConfig, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -30,8 +30,8 @@ def cfg(request: pytest.FixtureRequest) -> EnvConfig:
 
 
 def transitions_from_rollout(r):
-    """A rollout's steps as flock.data.Transitions, episode-major (as the loader returns them)."""
-    from flock.data import Transitions
+    """A rollout's steps as flock.data.dataset.Transitions, episode-major (as the loader returns them)."""
+    from flock.data.dataset import Transitions
 
     t_max, e = r.actions.shape
 
@@ -57,7 +57,7 @@ def transitions_from_rollout(r):
 
 def outcomes_from_rollout(r, cfg: EnvConfig | None = None):
     """Every action's reward and next observation for the rows of ``transitions_from_rollout(r)``."""
-    from flock.expert import action_outcomes
+    from flock.world.expert import action_outcomes
 
     t_max, e = r.actions.shape
     pos = np.swapaxes(r.positions[:-1], 0, 1).reshape(e * t_max, *r.positions.shape[2:])

@@ -6,10 +6,11 @@ from conftest import dense_worlds, random_worlds
 
 pytest.importorskip("agentpy", reason="agentpy is a test dependency: pip install flock[test]")
 
-from flock import sim  # noqa: E402
-from flock.agentpy_ref import AgentPyFlockEnv, make_model  # noqa: E402
+from agentpy_ref import AgentPyFlockEnv, make_model  # noqa: E402
+
 from flock.config import EnvConfig  # noqa: E402
-from flock.env import FlockEnv  # noqa: E402
+from flock.envs.boids import FlockEnv  # noqa: E402
+from flock.world import sim  # noqa: E402
 
 
 def trajectories(cfg, n_worlds, seed, worlds=random_worlds):

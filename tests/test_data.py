@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flock import data as fd
 from flock.config import Config, GenerateConfig
+from flock.data import dataset as fd
 from flock.errors import FlockError
 from flock.pipeline.generate import generate
-from flock.policy import ExpertPolicy, rollout
+from flock.rollout import ExpertPolicy, rollout
 
 EPISODES, SHARD, BATCH, SEED = 7, 3, 2, 11
 

@@ -5,7 +5,7 @@ import pytest
 from typer.testing import CliRunner
 
 from flock.cli import app
-from flock.data import load_rollout
+from flock.data.dataset import load_rollout
 from flock.pipeline.generate import parse_episodes
 
 runner = CliRunner()

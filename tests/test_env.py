@@ -9,7 +9,7 @@ from gymnasium.vector import AutoresetMode
 
 import flock
 from flock.config import EnvConfig
-from flock.env import FlockEnv, FlockVectorEnv
+from flock.envs.boids import FlockEnv, FlockVectorEnv
 
 
 def run(env, seed, actions):
@@ -24,7 +24,7 @@ def run(env, seed, actions):
 def test_registered_with_time_limit_and_vector_entry_point():
     spec = gym.spec(flock.ENV_ID)
     assert spec.max_episode_steps == 50
-    assert spec.vector_entry_point == "flock.env:FlockVectorEnv"
+    assert spec.vector_entry_point == "flock.envs.boids:FlockVectorEnv"
     venv = gym.make_vec(flock.ENV_ID, num_envs=3)
     assert isinstance(venv.unwrapped, FlockVectorEnv) and venv.num_envs == 3
 

@@ -4,12 +4,13 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from flock import expert
 from flock.cli import app
 from flock.config import EnvConfig, load_config
-from flock.data import load
+from flock.data import outcomes
+from flock.data.dataset import load
 from flock.errors import FlockError
 from flock.pipeline.train import bc_targets
+from flock.world import expert
 
 
 def test_soft_targets_share_probability_between_near_ties():
@@ -44,7 +45,7 @@ def dataset(tmp_path_factory):
 
 def test_relabelled_outcomes_agree_with_the_stored_transitions(dataset):
     cfg = EnvConfig()
-    episode, step, rewards, next_obs = expert.dataset_action_outcomes(dataset, cfg)
+    episode, step, rewards, next_obs = outcomes.dataset_action_outcomes(dataset, cfg)
     tr = load(dataset)
     np.testing.assert_array_equal(episode, tr.episode)
     np.testing.assert_array_equal(step, tr.step)
@@ -58,15 +59,15 @@ def test_relabelled_outcomes_agree_with_the_stored_transitions(dataset):
 
 def test_outcomes_for_rows_follow_any_order_and_refuse_foreign_rows(dataset):
     tr = load(dataset)
-    _, _, rewards, next_obs = expert.dataset_action_outcomes(dataset, EnvConfig())
+    _, _, rewards, next_obs = outcomes.dataset_action_outcomes(dataset, EnvConfig())
     pick = np.random.default_rng(0).permutation(len(tr))[:50]
     sub = tr.select(pick)
-    r, o = expert.outcomes_for_rows(dataset, sub, EnvConfig())
+    r, o = outcomes.outcomes_for_rows(dataset, sub, EnvConfig())
     np.testing.assert_array_equal(r, rewards[pick])
     np.testing.assert_array_equal(o, next_obs[pick])
     sub.step[0] = 10_000  # a row the dataset does not hold
     with pytest.raises(FlockError, match="do not cover"):
-        expert.outcomes_for_rows(dataset, sub, EnvConfig())
+        outcomes.outcomes_for_rows(dataset, sub, EnvConfig())
 
 
 def test_bc_targets_follow_the_training_rows_of_a_split(dataset):
@@ -78,7 +79,7 @@ def test_bc_targets_follow_the_training_rows_of_a_split(dataset):
 
 
 def test_lookahead_values_match_a_brute_force_search_on_the_reference_maths():
-    from flock import sim
+    from flock.world import sim
 
     cfg = EnvConfig()
     rng = np.random.default_rng(7)

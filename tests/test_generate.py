@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from flock import data as fd
 from flock.cli import app
 from flock.config import Config, GenerateConfig
+from flock.data import dataset as fd
 from flock.errors import FlockError
 from flock.pipeline.generate import default_dataset_id, generate
 
@@ -154,7 +154,7 @@ def test_dataset_ids() -> None:
 KILLER = textwrap.dedent(
     """
     import os, signal, sys
-    import flock.data as fd
+    import flock.data.dataset as fd
     mode, out = sys.argv[1], sys.argv[2]
     calls = {"n": 0}
     if mode == "before-rename":  # the second shard is complete in its .tmp file, not yet renamed
@@ -281,7 +281,7 @@ def test_cli_bad_inputs(tmp_path: Path, clean: Path) -> None:
     (ds / "notes.mcap").write_text("not a dataset")
     assert_one_line_error(invoke("data", "info", ds / "notes.mcap"), "notes.mcap: not an MCAP file")
 
-    from flock.policy import ExpertPolicy, rollout
+    from flock.rollout import ExpertPolicy, rollout
 
     meta = {k: "1" for k in fd.DATASET_KEYS} | {"schema_version": 9, "config": "{}", "shard_index": 0}
     v9 = fd.write_shard(tmp_path / "v9.mcap", [(0, rollout(ExpertPolicy(), 1))], meta)

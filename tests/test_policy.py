@@ -5,8 +5,9 @@ import pytest
 
 from flock import metrics
 from flock.config import EnvConfig
-from flock.env import FlockEnv
-from flock.policy import ExpertPolicy, Policy, RandomPolicy, make_policy, rollout
+from flock.envs.boids import FlockEnv
+from flock.pipeline.common import make_policy
+from flock.rollout import ExpertPolicy, Policy, RandomPolicy, rollout
 
 
 def test_rollout_arrays_replay_in_flockenv():

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from conftest import dense_worlds, random_worlds
 
-from flock import sim
 from flock.config import EnvConfig
-from flock.dynamics import Dynamics
+from flock.world import sim
+from flock.world.dynamics import Dynamics
 
 ONLY = dict(alignment_strength=0.0, cohesion_strength=0.0, separation_strength=0.0, border_strength=0.0)
 

@@ -7,8 +7,11 @@ import pytest
 import torch
 from conftest import outcomes_from_rollout, transitions_from_rollout
 
-from flock import agents, train
-from flock.agents import (
+from flock.config import load_config
+from flock.errors import FlockError
+from flock.learn import nets as agents
+from flock.learn import train
+from flock.learn.nets import (
     all_actions_target,
     cql_penalty,
     double_dqn_target,
@@ -16,9 +19,7 @@ from flock.agents import (
     load_policy,
     td_loss,
 )
-from flock.config import load_config
-from flock.errors import FlockError
-from flock.policy import ExpertPolicy, rollout
+from flock.rollout import ExpertPolicy, rollout
 
 torch.set_num_threads(1)
 

@@ -7,9 +7,9 @@ import torch
 import yaml
 from typer.testing import CliRunner
 
-from flock import agents
 from flock.cli import app
 from flock.config import load_config
+from flock.learn import nets as agents
 
 runner = CliRunner()
 TINY = ["--no-progress", "--no-record", "--set", "dqn.eval_episodes=2", "--set", "evaluate.episodes=2"]

@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from flock import viz
 from flock.cli import app
 from flock.errors import FlockError
-from flock.pipeline import view
-from flock.policy import ExpertPolicy, rollout
+from flock.rollout import ExpertPolicy, rollout
+from flock.viz import recorder as viz
+from flock.viz import viewer as view
 
 runner = CliRunner()
 

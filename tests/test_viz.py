@@ -12,10 +12,13 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 
-from flock import metrics, sim, viz
+from flock import metrics
 from flock.config import Config, EnvConfig
 from flock.errors import FlockError
-from flock.policy import ExpertPolicy, RandomPolicy, Rollout, rollout
+from flock.records import Rollout
+from flock.rollout import ExpertPolicy, RandomPolicy, rollout
+from flock.viz import recorder as viz
+from flock.world import sim
 
 CFG = EnvConfig()
 T, N = CFG.episode_steps, CFG.population

@@ -12,16 +12,16 @@ import pytest
 
 from flock.config import EnvConfig
 from flock.errors import FlockError
-from flock.pipeline.view import rerun_binary
-from flock.policy import ExpertPolicy, rollout
-from flock.viz_process import RecorderProcess, start_method
+from flock.rollout import ExpertPolicy, rollout
+from flock.viz.process import RecorderProcess, start_method
+from flock.viz.viewer import rerun_binary
 
 # A fresh process: one thread, no rerun loaded, so the recorder is forked (as in `flock generate`).
 FRESH = textwrap.dedent(
     """
     import os, signal, sys
     from flock.config import EnvConfig
-    from flock.viz_process import RecorderProcess
+    from flock.viz.process import RecorderProcess
     sys.path.insert(0, sys.argv[3])
     from test_viz_process import add_rollouts
     rec = RecorderProcess(sys.argv[1], EnvConfig(), name="same", start=sys.argv[4] or None)
@@ -55,7 +55,9 @@ def same_recording(a, b) -> bool:
 
 
 def test_child_recording_equals_in_process_recording(tmp_path):
-    from flock.viz import Recorder  # (not at the top: FRESH imports this module and must not load rerun)
+    from flock.viz.recorder import (
+        Recorder,  # (not at the top: FRESH imports this module and must not load rerun)
+    )
 
     with Recorder(tmp_path / "here.rrd", EnvConfig(), name="same") as rec:
         add_rollouts(rec)

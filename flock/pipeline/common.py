@@ -1,49 +1,15 @@
-"""What every ``flock`` command shares: the config options and the one-line error handling."""
+"""What every stage shares: the config in effect and the errors that bad input can cause."""
 
 from __future__ import annotations
 
-import functools
-from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
-
-import typer
 
 from flock.config import Config, ConfigError, load_config
 from flock.errors import FlockError
-
-F = TypeVar("F", bound=Callable[..., Any])
+from flock.rollout import Policy
 
 #: Errors that bad input can cause: one line on stderr and exit 1, never a traceback.
 USER_ERRORS = (FlockError, ConfigError, ValueError, OSError)
-
-ParamsOpt = Annotated[
-    Path | None,
-    typer.Option(
-        "--params", help="parameters file (default: ./params.yaml if present, else the paper's defaults)"
-    ),
-]
-SetOpt = Annotated[
-    list[str] | None,
-    typer.Option("--set", help="override a parameter, e.g. --set env.update=synchronous (repeatable)"),
-]
-
-
-def guarded(fn: F) -> F:
-    """Turn user errors raised by a command into one clear line and exit code 1."""
-
-    @functools.wraps(fn)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        try:
-            return fn(*args, **kwargs)
-        except USER_ERRORS as exc:
-            typer.echo(f"flock: error: {exc}", err=True)
-            raise typer.Exit(1) from None
-        except KeyboardInterrupt:
-            typer.echo("flock: interrupted", err=True)
-            raise typer.Exit(130) from None
-
-    return wrapper  # type: ignore[return-value]
 
 
 def resolve_config(params: Path | None, overrides: list[str] | None) -> Config:
@@ -51,3 +17,19 @@ def resolve_config(params: Path | None, overrides: list[str] | None) -> Config:
     if params is None and Path("params.yaml").is_file():
         params = Path("params.yaml")
     return load_config(params, overrides or [])
+
+
+def make_policy(spec: str, seed: int | None = None, device: str = "cpu") -> Policy:
+    """A policy from its name on the command line: ``expert``, ``random`` or a checkpoint path."""
+    from flock.rollout import ExpertPolicy, RandomPolicy
+
+    if spec == "expert":
+        return ExpertPolicy()
+    if spec == "random":
+        return RandomPolicy(seed)
+    path = Path(spec)
+    if not path.exists():
+        raise FlockError(f"{spec}: not a policy (expert, random) nor an existing checkpoint")
+    from flock.learn.nets import load_policy  # torch: only when a checkpoint is asked for
+
+    return load_policy(path, device=device)

@@ -20,13 +20,10 @@ import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any
-
-import typer
+from typing import Any
 
 from flock.config import Config
 from flock.errors import FlockError
-from flock.pipeline.common import ParamsOpt, SetOpt, guarded, resolve_config
 
 BUILTIN_POLICIES = ("expert", "random")
 
@@ -64,9 +61,9 @@ def plan(cfg: Config) -> list[tuple[int, int, int]]:
 
 
 def dataset_metadata(cfg: Config, dataset_id: str) -> dict[str, Any]:
-    """The dataset-level metadata keys of :data:`flock.data.DATASET_KEYS`, as written into each shard."""
+    """The dataset-level metadata keys of :data:`flock.data.dataset.DATASET_KEYS`, as written into each shard."""
     from flock import __version__
-    from flock import data as fd
+    from flock.data import dataset as fd
 
     g = cfg.generate
     sha = "" if g.policy in BUILTIN_POLICIES else fd.file_sha256(g.policy)
@@ -105,7 +102,8 @@ def _rollout_shard(
 ) -> list:
     import numpy as np
 
-    from flock.policy import make_policy, rollout
+    from flock.pipeline.common import make_policy
+    from flock.rollout import rollout
 
     g = cfg.generate
     seeds = np.arange(g.seed + first, g.seed + first + count)
@@ -126,7 +124,7 @@ def _verify_existing(path: Path, expected: dict[str, Any], shard: tuple[int, int
 
     Raises :class:`FlockError` if it is a valid shard of another dataset (never overwritten silently).
     """
-    from flock import data as fd
+    from flock.data import dataset as fd
 
     try:
         info = fd.read_shard_info(path)
@@ -151,7 +149,7 @@ def _verify_existing(path: Path, expected: dict[str, Any], shard: tuple[int, int
 
 
 def _is_ours(p: Path) -> bool:
-    from flock import data as fd
+    from flock.data import dataset as fd
 
     name = p.name
     return name.startswith(fd.SHARD_PREFIX) and (
@@ -179,8 +177,8 @@ def generate(
     dataset are kept, leftover ``.tmp`` files removed and missing or damaged
     shards regenerated: the result is byte-identical to an uninterrupted run.
     """
-    from flock import data as fd
-    from flock.policy import make_policy
+    from flock.data import dataset as fd
+    from flock.pipeline.common import make_policy
 
     note = log or (lambda _msg: None)
     out = Path(out)
@@ -325,197 +323,6 @@ def _record(recorder: Any, first: int, r: Any, every: int, label: str) -> None:
     keep = np.flatnonzero(ids % every == 0)
     if len(keep):
         recorder.add_rollout(r, label=label, episode_ids=ids[keep], worlds=keep)
-
-
-def register(app: typer.Typer) -> None:
-    """Add ``generate`` and the ``data`` group (``info``, ``export``, ``check``) to the CLI."""
-
-    @app.command("generate")
-    @guarded
-    def generate_cmd(
-        episodes: Annotated[
-            int | None, typer.Option("--episodes", min=1, help="episodes to generate")
-        ] = None,
-        seed: Annotated[
-            int | None, typer.Option("--seed", min=0, help="episode i starts from seed + i")
-        ] = None,
-        out: Annotated[
-            Path | None, typer.Option("--out", help="dataset folder (default: data/<dataset id>)")
-        ] = None,
-        policy: Annotated[
-            str | None, typer.Option("--policy", help="behaviour policy: expert, random or a checkpoint path")
-        ] = None,
-        epsilon: Annotated[
-            float | None,
-            typer.Option(
-                "--epsilon", min=0.0, max=1.0, help="probability of a uniform random action instead"
-            ),
-        ] = None,
-        shard_episodes: Annotated[
-            int | None, typer.Option("--shard-episodes", min=1, help="episodes per MCAP shard")
-        ] = None,
-        dataset_id: Annotated[
-            str | None, typer.Option("--dataset-id", help="name-vN (default: flock-<policy>-v0)")
-        ] = None,
-        resume: Annotated[
-            bool, typer.Option("--resume", help="keep complete shards in OUT, write the missing ones")
-        ] = False,
-        force: Annotated[
-            bool, typer.Option("--force", help="delete the shards already in OUT first")
-        ] = False,
-        progress: Annotated[
-            bool, typer.Option("--progress/--no-progress", help="progress bar on stderr")
-        ] = True,
-        rrd: Annotated[
-            Path | None, typer.Option("--rrd", help="Rerun recording of the episodes (default: OUT.rrd)")
-        ] = None,
-        record_every: Annotated[
-            int, typer.Option("--record-every", min=1, help="record every K-th episode")
-        ] = 1,
-        record: Annotated[
-            bool, typer.Option("--record/--no-record", help="write the Rerun recording")
-        ] = True,
-        params: ParamsOpt = None,
-        set_: SetOpt = None,
-    ) -> None:
-        """Roll out a behaviour policy and write expert-labelled episodes as MCAP shards."""
-        cfg = _override(
-            resolve_config(params, set_),
-            episodes=episodes,
-            seed=seed,
-            policy=policy,
-            epsilon=epsilon,
-            shard_episodes=shard_episodes,
-        )
-        ds_id = dataset_id or default_dataset_id(cfg.generate.policy, cfg.generate.epsilon)
-        folder = out if out is not None else Path("data") / ds_id
-        start = time.perf_counter()
-        recorder = None
-        if record:
-            # First, before numba or a policy is loaded: the recorder process is forked (see
-            # flock.viz_process.start_method) and imports rerun while this one starts up.
-            from flock.viz_process import RecorderProcess
-
-            rrd_path = rrd if rrd is not None else folder.with_name(folder.name + ".rrd")
-            rrd_path.parent.mkdir(parents=True, exist_ok=True)
-            recorder = RecorderProcess(rrd_path, cfg, name=f"generate-{ds_id}")
-        with recorder if recorder is not None else contextlib.nullcontext():
-            paths = generate(
-                cfg,
-                folder,
-                resume=resume,
-                force=force,
-                progress=progress,
-                dataset_id=ds_id,
-                log=lambda msg: typer.echo(f"flock: {msg}", err=True),
-                on_rollout=(lambda first, r: _record(recorder, first, r, record_every, ds_id))
-                if recorder
-                else None,
-            )
-        size = sum(p.stat().st_size for p in paths)
-        steps = cfg.generate.episodes * cfg.env.episode_steps
-        typer.echo(
-            f"{folder}: {len(paths)} shards, {cfg.generate.episodes} episodes, {steps} transitions, "
-            f"{size / 1e6:.1f} MB ({size / steps:.0f} B/transition) in {time.perf_counter() - start:.1f} s",
-            err=True,
-        )
-
-    data_app = typer.Typer(
-        help="Datasets written by flock generate: summary, export, check.", no_args_is_help=True
-    )
-    app.add_typer(data_app, name="data")
-
-    @data_app.command("info")
-    @guarded
-    def info_cmd(
-        paths: Annotated[list[Path], typer.Argument(help="dataset files or folders")],
-        as_json: Annotated[bool, typer.Option("--json", help="print JSON instead of tables")] = False,
-    ) -> None:
-        """Episodes, steps, returns, action histograms, agreement with a*, metadata."""
-        from flock import data as fd
-
-        summary = fd.summarize(paths)
-        if as_json:
-            typer.echo(json.dumps(summary, indent=2))
-        else:
-            _print_info(summary)
-
-    @data_app.command("export")
-    @guarded
-    def export_cmd(
-        path: Annotated[Path, typer.Argument(help="dataset file or folder")],
-        to: Annotated[str, typer.Option("--to", help="parquet or csv")] = "parquet",
-        out: Annotated[
-            Path | None, typer.Option("--out", help="output file (default: PATH.<format>)")
-        ] = None,
-        world: Annotated[
-            bool, typer.Option("--world", help="add every member's position and velocity")
-        ] = False,
-    ) -> None:
-        """Write the transitions as one table for analysis elsewhere."""
-        from flock import data as fd
-
-        if to not in fd.EXPORT_FORMATS:
-            raise FlockError(f"--to {to}: choose one of {', '.join(fd.EXPORT_FORMATS)}")
-        target = out if out is not None else path.with_name(f"{path.name.removesuffix(fd.SHARD_SUFFIX)}.{to}")
-        written = fd.export(path, target, to, world=world)
-        typer.echo(f"{written}", err=True)
-
-    @data_app.command("check")
-    @guarded
-    def check_cmd(paths: Annotated[list[Path], typer.Argument(help="dataset files or folders")]) -> None:
-        """Verify every file (and that folders hold complete datasets); exit 1 if anything is damaged."""
-        from flock import data as fd
-
-        results = fd.check(paths)
-        for r in results:
-            typer.echo(f"{'ok' if r.ok else 'DAMAGED':8} {r.path}: {r.message}")
-        bad = [r for r in results if not r.ok]
-        files = len(fd.resolve_paths(paths))
-        if bad:
-            typer.echo(
-                f"flock: error: {len(bad)} problem{'s' * (len(bad) != 1)} found checking {files} "
-                f"file{'s' * (files != 1)}",
-                err=True,
-            )
-            raise typer.Exit(1)
-        typer.echo(
-            f"{files} file{'s' * (files != 1)} ok, {sum(r.episodes for r in results)} episodes", err=True
-        )
-
-    @data_app.command("view")
-    @guarded
-    def view_cmd(
-        paths: Annotated[list[Path], typer.Argument(help="dataset files or folders")],
-        episodes: Annotated[
-            str, typer.Option("--episodes", help="episode indices to draw, e.g. 0,3,10-12")
-        ] = "0-4",
-        rrd: Annotated[
-            Path | None,
-            typer.Option("--rrd", help="where to write the recording (default: DATASET.episodes.rrd)"),
-        ] = None,
-        web: Annotated[bool, typer.Option("--web", help="serve the web viewer on 127.0.0.1")] = False,
-        shot: Annotated[
-            Path | None, typer.Option("--screenshot", help="render the viewer into this PNG and exit")
-        ] = None,
-        open_viewer: Annotated[
-            bool, typer.Option("--open/--no-open", help="open the viewer after writing the recording")
-        ] = True,
-    ) -> None:
-        """Draw stored episodes the way every rollout is recorded, then open them in Rerun."""
-        from flock import data as fd
-        from flock.pipeline.view import show
-        from flock.viz import record_rollout
-
-        wanted = parse_episodes(episodes)
-        roll = fd.load_rollout(paths, episodes=wanted)
-        first = fd.read_shard_info(fd.resolve_paths(paths)[0][0])
-        out = rrd if rrd is not None else paths[0].with_name(paths[0].name + ".episodes.rrd")
-        cfg = Config.from_dict({"env": json.loads(first.metadata["config"])["env"]})
-        record_rollout(roll, out, cfg, name=f"data-{paths[0].name}", label=str(paths[0]))
-        typer.echo(f"wrote {len(wanted)} episodes to {out}")
-        if open_viewer or shot is not None:
-            show(out, web=web, shot=shot)
 
 
 def parse_episodes(text: str) -> list[int]:

@@ -3,20 +3,16 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
-
-import typer
 
 from flock.errors import FlockError
-from flock.pipeline.common import ParamsOpt, SetOpt, guarded, resolve_config
 
 STAGES = ("bc", "offline", "online", "online_scratch")
 
 
 def run_report(root: Path, out: Path, cfg, strip_policy: str | None = None) -> Path:
     """Collect ``root/evaluate/*.json`` and ``root/<stage>/`` outputs into ``out/report.md``."""
-    from flock.policy import make_policy
-    from flock.report import POLICY_LABELS, build_report
+    from flock.pipeline.common import make_policy
+    from flock.pipeline.plots import POLICY_LABELS, build_report
 
     evaluations = {
         n: root / "evaluate" / f"{n}.json"
@@ -46,30 +42,3 @@ def run_report(root: Path, out: Path, cfg, strip_policy: str | None = None) -> P
     return build_report(
         cfg, evaluations, curves, out, strip_policy=policy, recordings=recordings, stage_metrics=metrics
     )
-
-
-def register(app: typer.Typer) -> None:
-    """Add ``report`` to the CLI."""
-
-    @app.command("report")
-    @guarded
-    def report_cmd(
-        root: Annotated[
-            Path, typer.Option("--data", help="the pipeline's output folder (evaluate/, bc/, offline/, ...)")
-        ] = Path("data"),
-        out: Annotated[Path, typer.Option("--out", help="folder for report.md and its figures")] = Path(
-            "data/report"
-        ),
-        strip_policy: Annotated[
-            str | None,
-            typer.Option(
-                "--strip-policy", help="policy of the frame strip (default: the online model, else expert)"
-            ),
-        ] = None,
-        params: ParamsOpt = None,
-        set_: SetOpt = None,
-    ) -> None:
-        """Write the results table, the learning curves (paper Figure 3) and a frame strip (Figure 4)."""
-        cfg = resolve_config(params, set_)
-        path = run_report(root, out, cfg, strip_policy)
-        typer.echo(f"report: {path}")

@@ -14,18 +14,15 @@ import shutil
 import signal
 import socket
 import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from types import FrameType
-from typing import Annotated
 from urllib.parse import quote
 
-import typer
-
 from flock.errors import FlockError
-from flock.pipeline.common import guarded
 
 LOOPBACK = "127.0.0.1"
 WEB_PORT = 9090
@@ -400,7 +397,6 @@ __all__ = [
     "has_display",
     "open_native",
     "parse_window_size",
-    "register",
     "repair",
     "repair_hint",
     "repaired_path",
@@ -424,10 +420,10 @@ def show(
     """What ``flock view`` does: repair, screenshot, native viewer or web viewer on 127.0.0.1."""
     if fix:
         fixed = repair(path)
-        typer.echo(f"repaired {path} into {fixed}")
+        print(f"repaired {path} into {fixed}", flush=True)
         path = fixed
     if shot is not None:
-        typer.echo(f"wrote {screenshot(path, shot, size=parse_window_size(window_size))}")
+        print(f"wrote {screenshot(path, shot, size=parse_window_size(window_size))}", flush=True)
         return
     if not web and has_display():
         started = time.monotonic()
@@ -437,47 +433,14 @@ def show(
         if time.monotonic() - started > NATIVE_FALLBACK_S:
             raise FlockError(f"{path}: the native viewer exited with code {code}")
         # It failed at start (a display that cannot be used, say): a browser can still show it.
-        typer.echo(f"flock: the native viewer failed (code {code}); serving the web viewer instead", err=True)
+        print(
+            f"flock: the native viewer failed (code {code}); serving the web viewer instead",
+            file=sys.stderr,
+            flush=True,
+        )
 
     def ready(url: str) -> None:
-        typer.echo(f"serving {path} at {url} (Ctrl-C to stop)")
+        print(f"serving {path} at {url} (Ctrl-C to stop)", flush=True)
 
     serve_web(path, port=port, grpc_port=grpc_port, on_ready=ready)
-    typer.echo("flock: stopped the viewer", err=True)
-
-
-def register(app: typer.Typer) -> None:
-    """Add ``view`` to the CLI."""
-
-    @app.command("view")
-    @guarded
-    def view_cmd(
-        path: Annotated[Path, typer.Argument(help="a Rerun recording (.rrd)", show_default=False)],
-        web: Annotated[
-            bool, typer.Option("--web", help="serve the web viewer on 127.0.0.1 even when a display is set")
-        ] = False,
-        port: Annotated[
-            int, typer.Option("--port", min=1, max=65535, help="web viewer port (HTTP)")
-        ] = WEB_PORT,
-        grpc_port: Annotated[
-            int, typer.Option("--grpc-port", min=1, max=65535, help="port of the viewer's data server (gRPC)")
-        ] = GRPC_PORT,
-        shot: Annotated[
-            Path | None,
-            typer.Option(
-                "--screenshot",
-                help="render the viewer into this PNG and exit (under xvfb-run when no display is set)",
-            ),
-        ] = None,
-        window_size: Annotated[
-            str, typer.Option("--window-size", help="viewer size for --screenshot, WIDTHxHEIGHT")
-        ] = f"{WINDOW_SIZE[0]}x{WINDOW_SIZE[1]}",
-        fix: Annotated[
-            bool,
-            typer.Option(
-                "--repair", help="salvage a damaged recording into NAME.repaired.rrd, then view that"
-            ),
-        ] = False,
-    ) -> None:
-        """Open a recording in Rerun: the native viewer with a display, else the web viewer on 127.0.0.1."""
-        show(path, web=web, port=port, grpc_port=grpc_port, shot=shot, window_size=window_size, fix=fix)
+    print("flock: stopped the viewer", file=sys.stderr, flush=True)

@@ -1,9 +1,9 @@
 """One interface to the world's maths, numba-compiled or plain numpy.
 
 :class:`Dynamics` binds a config to a backend: ``"numba"`` (default, the
-kernels of :mod:`flock.kernels`, compiled on first use and cached on disk) or
-``"numpy"`` (the reference in :mod:`flock.sim`). Both return the same
-:class:`~flock.sim.Transition` and :class:`~flock.sim.Labels`.
+kernels of :mod:`flock.world.kernels`, compiled on first use and cached on disk) or
+``"numpy"`` (the reference in :mod:`flock.world.sim`). Both return the same
+:class:`~flock.world.sim.Transition` and :class:`~flock.world.sim.Labels`.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from typing import Literal
 
 import numpy as np
 
-from flock import sim
 from flock.config import EnvConfig
+from flock.world import sim
 
 Backend = Literal["numba", "numpy"]
 BACKENDS = ("numba", "numpy")
@@ -28,13 +28,13 @@ class Dynamics:
         self.cfg = cfg
         self.backend = backend
         if backend == "numba":
-            from flock import kernels
+            from flock.world import kernels
 
             self._k = kernels
             self._prm = kernels.pack_params(cfg)
 
     def transition(self, pos: np.ndarray, vel: np.ndarray, actions: np.ndarray) -> sim.Transition:
-        """Step (E, N, 2) worlds with discrete actions (E,); see :func:`flock.sim.transition`."""
+        """Step (E, N, 2) worlds with discrete actions (E,); see :func:`flock.world.sim.transition`."""
         if self.backend == "numpy":
             return sim.transition(pos, vel, actions, self.cfg)
         e, n = pos.shape[:2]
@@ -55,7 +55,7 @@ class Dynamics:
         return sim.Transition(out_pos, out_vel, obs, rew[:, 0], rew[:, 1], rew[:, 2])
 
     def label(self, pos: np.ndarray, vel: np.ndarray) -> sim.Labels:
-        """Every action's next world and reward, and a*; see :func:`flock.sim.label`."""
+        """Every action's next world and reward, and a*; see :func:`flock.world.sim.label`."""
         if self.backend == "numpy":
             return sim.label(pos, vel, self.cfg)
         e, n = pos.shape[:2]

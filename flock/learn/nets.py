@@ -5,7 +5,7 @@ blocks of 64, 32 and 16 units, then ``Linear`` to the 9 Q-values (or, for
 behaviour cloning, the 9 logits that initialise the later stages). Inputs are
 standardised by a mean and standard deviation stored as buffers, so they travel
 in the checkpoint. The loss functions here are pure torch maths; the training
-loops live in :mod:`flock.train`.
+loops live in :mod:`flock.learn.train`.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from torch import nn
 from flock.config import Config, DQNConfig
 from flock.errors import FlockError
 from flock.files import replacing
-from flock.sim import N_ACTIONS, OBS_DIM
+from flock.world.sim import N_ACTIONS, OBS_DIM
 
 CHECKPOINT_FORMAT = "flock-checkpoint"
 CHECKPOINT_VERSION = 1

@@ -20,9 +20,9 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from flock import sim
 from flock.config import EnvConfig
-from flock.dynamics import Backend, Dynamics
+from flock.world import sim
+from flock.world.dynamics import Backend, Dynamics
 
 
 def observation_space(cfg: EnvConfig) -> spaces.Box:
@@ -194,7 +194,7 @@ class FlockVectorEnv(VectorEnv):
     def _draw(self, worlds: np.ndarray) -> None:
         """New random worlds for ``worlds``, each from its own generator.
 
-        Same draws as :func:`flock.sim.initial_state` (4N doubles: positions, then
+        Same draws as :func:`flock.world.sim.initial_state` (4N doubles: positions, then
         velocities); only the draw is per world, the arithmetic is batched.
         """
         n = self.config.population

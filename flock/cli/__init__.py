@@ -12,7 +12,8 @@ from typing import Annotated
 
 import typer
 
-from flock.pipeline.common import USER_ERRORS, ParamsOpt, SetOpt, guarded, resolve_config
+from flock.cli.common import ParamsOpt, SetOpt, guarded
+from flock.pipeline.common import USER_ERRORS, resolve_config
 
 __all__ = ["USER_ERRORS", "ParamsOpt", "SetOpt", "app", "guarded", "main", "resolve_config"]
 
@@ -71,11 +72,11 @@ def env_info(
     Console().print(table)
 
 
-# Stage commands live beside their library code, one module per stage.
-from flock.pipeline import generate as _generate  # noqa: E402
-from flock.pipeline import report as _report  # noqa: E402
-from flock.pipeline import train as _train  # noqa: E402
-from flock.pipeline import view as _view  # noqa: E402
+# One module of commands per stage; the library code they call lives in flock.pipeline.
+from flock.cli import generate as _generate  # noqa: E402
+from flock.cli import report as _report  # noqa: E402
+from flock.cli import train as _train  # noqa: E402
+from flock.cli import view as _view  # noqa: E402
 
 _generate.register(app)
 _train.register(app)

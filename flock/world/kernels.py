@@ -1,4 +1,4 @@
-"""Compiled (numba) versions of :mod:`flock.sim` for the hot paths.
+"""Compiled (numba) versions of :mod:`flock.world.sim` for the hot paths.
 
 Same maths as the numpy reference, one world at a time inside a loop over
 worlds, so that a step of E worlds is one call. The position-only parts of the
@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from flock.config import EnvConfig
-from flock.sim import ACTIONS, N_ACTIONS, OBS_DIM, TIE_TOL
+from flock.world.sim import ACTIONS, N_ACTIONS, OBS_DIM, TIE_TOL
 
 _ACTIONS = np.ascontiguousarray(ACTIONS)
 

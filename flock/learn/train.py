@@ -1,7 +1,7 @@
 """Training loops: behaviour cloning, offline Double DQN, online Double DQN.
 
 One readable loop per algorithm; the torch maths (network, losses) lives in
-:mod:`flock.agents`. Every stage writes into its output folder:
+:mod:`flock.learn.nets`. Every stage writes into its output folder:
 
 - ``model.pt``: the policy (weights, the whole config, the step), loadable with
   ``torch.load(..., weights_only=True)``;
@@ -32,7 +32,12 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
-from flock.agents import (
+from flock.config import Config
+from flock.envs.boids import observation_space
+from flock.errors import FlockError
+from flock.evaluate import evaluate, training_levels
+from flock.files import save_figure, write_atomic
+from flock.learn.nets import (
     QNetwork,
     QPolicy,
     all_actions_loss,
@@ -46,13 +51,8 @@ from flock.agents import (
     save_checkpoint,
     td_loss,
 )
-from flock.config import Config
-from flock.env import observation_space
-from flock.errors import FlockError
-from flock.evaluate import evaluate, training_levels
-from flock.files import save_figure, write_atomic
-from flock.policy import Rollout
-from flock.sim import N_ACTIONS, OBS_DIM
+from flock.records import Rollout
+from flock.world.sim import N_ACTIONS, OBS_DIM
 
 
 class Logger(Protocol):
@@ -291,9 +291,9 @@ def train_bc(
 ) -> dict[str, Any]:
     """Cross-entropy on a* with early stopping on validation agreement with a*; returns metrics.
 
-    ``train`` and ``val`` are :class:`flock.data.Transitions` (split by episode).
+    ``train`` and ``val`` are :class:`flock.data.dataset.Transitions` (split by episode).
     ``targets`` (len(train), 9), when given, are soft action probabilities to fit
-    instead of the one-hot a* (see :func:`flock.expert.soft_targets`).
+    instead of the one-hot a* (see :func:`flock.world.expert.soft_targets`).
     """
     bc = cfg.bc
     if len(train.obs) == 0 or len(val.obs) == 0:
@@ -455,7 +455,7 @@ def _all_actions_update(
     """One Double DQN step that backs up all nine actions of each state; returns the loss.
 
     ``batch`` is (obs (B, 11), actions (B,), rewards (B, 9), next_obs (B, 9, 11)): every
-    action's reward and next observation, as :func:`flock.expert.action_outcomes`
+    action's reward and next observation, as :func:`flock.world.expert.action_outcomes`
     recomputes them from stored worlds.
     """
     obs, actions, rewards, next_obs = batch
@@ -498,7 +498,7 @@ def train_offline(
 
     With ``offline.all_actions`` each minibatch state backs up all nine actions:
     ``outcomes`` holds their rewards (M, 9) and next observations (M, 9, 11), recomputed
-    from the stored worlds (:func:`flock.expert.outcomes_for_rows`). Otherwise
+    from the stored worlds (:func:`flock.data.outcomes.outcomes_for_rows`). Otherwise
     only the dataset's own transitions are used.
     """
     off = cfg.offline
@@ -647,7 +647,7 @@ def train_online(
     """
     from gymnasium.vector import AutoresetMode
 
-    from flock.env import FlockVectorEnv
+    from flock.envs.boids import FlockVectorEnv
 
     dq, on = cfg.dqn, cfg.online
     run, dev, rng = _start("online", cfg, out, on.seed, logger, device)

@@ -3,7 +3,7 @@
 Every function is batched over worlds: positions and velocities are float64
 arrays ``(E, N, 2)``, member 0 is the learning agent. The rules, the update
 orders, the observation and the reward are those of ``shared/SPEC.md``
-sections 1-4. :mod:`flock.kernels` holds compiled versions of the same maths
+sections 1-4. :mod:`flock.world.kernels` holds compiled versions of the same maths
 for the hot paths; the tests check both against each other and against AgentPy.
 
 The one loop here is over members in the ``sequential`` order, where each boid's

@@ -9,14 +9,14 @@ and returns every per-step array that datasets, metrics and recordings need.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from flock import sim
 from flock.config import EnvConfig
-from flock.dynamics import Backend
+from flock.records import Rollout
+from flock.world import sim
+from flock.world.dynamics import Backend
 
 
 @runtime_checkable
@@ -53,35 +53,6 @@ class ExpertPolicy:
         return np.asarray(info["expert_action"], dtype=np.int64)
 
 
-@dataclass
-class Rollout:
-    """One episode in each of E worlds; T = episode steps, index t is the state before step t."""
-
-    seeds: np.ndarray  # (E,)
-    obs: np.ndarray  # (T+1, E, 11) float32
-    actions: np.ndarray  # (T, E) int64, the action taken
-    expert_actions: np.ndarray  # (T, E) int64, a* of obs[t]
-    reynolds_velocity: np.ndarray  # (T, E, 2)
-    rewards: np.ndarray  # (T, E)
-    eps_f: np.ndarray  # (T, E)
-    eps_g: np.ndarray  # (T, E)
-    positions: np.ndarray  # (T+1, E, N, 2)
-    velocities: np.ndarray  # (T+1, E, N, 2)
-
-    @property
-    def num_steps(self) -> int:
-        return self.actions.shape[0]
-
-    @property
-    def num_worlds(self) -> int:
-        return self.actions.shape[1]
-
-    @property
-    def returns(self) -> np.ndarray:
-        """Episodic reward (E,)."""
-        return self.rewards.sum(0)
-
-
 def rollout(
     policy: Policy,
     seeds: int | Sequence[int],
@@ -97,7 +68,7 @@ def rollout(
     With ``epsilon > 0`` each action is replaced, with that probability, by a
     uniform random one drawn from a generator seeded with ``seed``.
     """
-    from flock.env import FlockVectorEnv
+    from flock.envs.boids import FlockVectorEnv
 
     if not 0.0 <= epsilon <= 1.0:
         raise ValueError(f"epsilon: must lie in [0, 1], got {epsilon}")
@@ -140,21 +111,3 @@ def rollout(
     out.positions[t_max] = env.positions
     out.velocities[t_max] = env.velocities
     return out
-
-
-def make_policy(spec: str, seed: int | None = None, device: str = "cpu") -> Policy:
-    """A policy from its name on the command line: ``expert``, ``random`` or a checkpoint path."""
-    if spec == "expert":
-        return ExpertPolicy()
-    if spec == "random":
-        return RandomPolicy(seed)
-    from pathlib import Path
-
-    from flock.errors import FlockError
-
-    path = Path(spec)
-    if not path.exists():
-        raise FlockError(f"{spec}: not a policy (expert, random) nor an existing checkpoint")
-    from flock.agents import load_policy  # torch: only when a checkpoint is asked for
-
-    return load_policy(path, device=device)

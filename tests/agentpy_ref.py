@@ -14,7 +14,7 @@ import agentpy as ap
 import numpy as np
 
 from flock.config import EnvConfig
-from flock.sim import ACTIONS, FLOCKING_TERMS
+from flock.world.sim import ACTIONS, FLOCKING_TERMS
 
 
 def _normalize(v: np.ndarray) -> np.ndarray:

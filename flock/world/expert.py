@@ -10,19 +10,11 @@ source of behaviour cloning's soft targets and of the all-action backups.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
-from pathlib import Path
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from flock.config import EnvConfig
-from flock.dynamics import Backend, Dynamics
-from flock.errors import FlockError
-from flock.sim import N_ACTIONS, Labels
-
-if TYPE_CHECKING:
-    from flock.data import Transitions
+from flock.world.dynamics import Backend, Dynamics
+from flock.world.sim import N_ACTIONS, Labels
 
 
 def label(
@@ -97,35 +89,3 @@ def lookahead_values(
     return np.concatenate(
         [search(positions[i : i + chunk], velocities[i : i + chunk], depth) for i in range(0, m, chunk)]
     )
-
-
-def dataset_action_outcomes(
-    paths: str | Path | Iterable[str | Path], cfg: EnvConfig
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`action_outcomes` of every stored state: ``(episode, step, rewards, next_obs)``, in the loader's order."""
-    from flock.data import iter_episodes
-
-    episodes, steps, rewards, next_obs = [], [], [], []
-    for ep in iter_episodes(paths, world=True):
-        t = ep.num_steps
-        r, o = action_outcomes(ep.positions[:t], ep.velocities[:t], cfg)
-        rewards.append(r)
-        next_obs.append(o)
-        episodes.append(np.full(t, ep.episode, np.int64))
-        steps.append(ep.step)
-    return np.concatenate(episodes), np.concatenate(steps), np.concatenate(rewards), np.concatenate(next_obs)
-
-
-def outcomes_for_rows(
-    paths: str | Path | Iterable[str | Path], rows: Transitions, cfg: EnvConfig
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`action_outcomes` of these loaded rows (any split or order), matched by (episode, step)."""
-    episode, step, rewards, next_obs = dataset_action_outcomes(paths, cfg)
-    span = int(step.max(initial=0)) + 1
-    keys = episode * span + step
-    order = np.argsort(keys, kind="stable")
-    want = rows.episode * span + rows.step
-    at = np.searchsorted(keys[order], want)
-    if at.max(initial=0) >= len(keys) or not np.array_equal(keys[order][at], want):
-        raise FlockError("the dataset's world states do not cover its transitions")
-    return rewards[order][at], next_obs[order][at]

@@ -45,13 +45,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from flock import sim
 from flock.errors import FlockError
+from flock.world import sim
 
 if TYPE_CHECKING:  # pragma: no cover
     import torch
 
-    from flock.policy import Rollout
+    from flock.records import Rollout
 
 SCHEMA_VERSION = 1
 SCHEMA_PACKAGE = f"flock.v{SCHEMA_VERSION}"
@@ -1075,12 +1075,12 @@ def load(
 
 
 def load_rollout(paths: str | Path | Iterable[str | Path], episodes: Sequence[int] | None = None) -> Rollout:
-    """Stored episodes as a :class:`~flock.policy.Rollout`, one world per episode, in the order asked.
+    """Stored episodes as a :class:`~flock.rollout.Rollout`, one world per episode, in the order asked.
 
     ``episodes`` are episode indices (all episodes when None); they must all be
     present, and be of the same length and population.
     """
-    from flock.policy import Rollout
+    from flock.records import Rollout
 
     if episodes is None:
         chosen = list(iter_episodes(paths))

@@ -1,11 +1,11 @@
-"""A :class:`flock.viz.Recorder` in a child process, so recording runs beside the simulation.
+"""A :class:`flock.viz.recorder.Recorder` in a child process, so recording runs beside the simulation.
 
 Importing rerun costs about a quarter of a second of CPU, and encoding a thousand
 episodes another tenth, while ``flock generate`` of a thousand episodes takes about a
 second, most of it starting up. ``flock generate`` therefore hands its rollouts to a
 recorder in a child process (the parent never imports rerun) through a queue whose
 feeder thread never blocks the simulation. The child writes ``<file>.tmp`` and renames
-it on :meth:`close`, as :class:`~flock.viz.Recorder` does; :meth:`discard` leaves any
+it on :meth:`close`, as :class:`~flock.viz.recorder.Recorder` does; :meth:`discard` leaves any
 existing file alone. Where a core is free the child's work runs beside the parent's
 and costs little wall time; where none is, its CPU time counts in full.
 
@@ -104,7 +104,7 @@ def _serve(path: str, cfg: EnvConfig, name: str, inbox: Any, reply: Any) -> None
     rec = None
     answer: tuple[str, str] | None = None
     try:
-        from flock.viz import Recorder
+        from flock.viz.recorder import Recorder
 
         rec = Recorder(path, cfg, name=name)
         while answer is None:
@@ -156,7 +156,7 @@ def _slim(rollout: Any, kwargs: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
 
 
 class RecorderProcess:
-    """Same use as :class:`flock.viz.Recorder` (``add_rollout``, ``close``, a context manager).
+    """Same use as :class:`flock.viz.recorder.Recorder` (``add_rollout``, ``close``, a context manager).
 
     ``start`` is the multiprocessing start method, ``fork`` or ``spawn`` (default:
     :func:`start_method`). Both write the same file.
@@ -188,12 +188,12 @@ class RecorderProcess:
         self._done = False
 
     def add_rollout(self, rollout: Any, **kwargs: Any) -> None:
-        """Queue a rollout; see :meth:`flock.viz.Recorder.add_rollout` for the keywords."""
+        """Queue a rollout; see :meth:`flock.viz.recorder.Recorder.add_rollout` for the keywords."""
         if self._done:
             raise FlockError(f"{self.path}: recorder is closed")
         if self._reply.poll():  # the child has already failed: it reads nothing more (close says why)
             return
-        from flock.policy import Rollout  # (loaded already where a rollout was made)
+        from flock.records import Rollout  # (loaded already where a rollout was made)
 
         if isinstance(rollout, Rollout):  # anything else goes as it is, for the child to refuse
             rollout, kwargs = _slim(rollout, kwargs)

@@ -1,6 +1,6 @@
 """Every rollout in Rerun: the flock of the paper's Figure 1, frame by frame.
 
-:class:`Recorder` writes rollouts (:class:`flock.policy.Rollout`) into one
+:class:`Recorder` writes rollouts (:class:`flock.rollout.Rollout`) into one
 ``.rrd`` file that ``flock view`` (or ``rerun FILE``) opens. Colours follow the
 paper's Figure 1: boids black, the agent red, its inner radius red, its outer
 radius green, the world border a red rectangle.
@@ -72,12 +72,12 @@ import rerun.blueprint as rrb
 from rerun.blueprint.encodings import VisualizerComponentMapping
 from rerun.components import LineStrip2DBatch, Position2DBatch, ScalarBatch, TextBatch
 
-from flock import sim
 from flock.config import Config, EnvConfig
 from flock.errors import FlockError
+from flock.world import sim
 
 if TYPE_CHECKING:
-    from flock.policy import Rollout
+    from flock.records import Rollout
 
 APPLICATION_ID = "flock"
 STEP, EPISODE, EPISODE_STEP, TRAIN_STEP = "step", "episode", "episode_step", "train_step"

@@ -18,7 +18,7 @@ import numpy as np
 from flock.config import Config
 from flock.errors import FlockError
 from flock.files import save_figure, write_atomic
-from flock.policy import Policy, rollout
+from flock.rollout import Policy, rollout
 
 #: Order and labels of the policies in the table and plots.
 POLICY_LABELS = {

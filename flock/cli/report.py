@@ -1,0 +1,39 @@
+"""The typer commands of flock.pipeline.report: parse, validate, call the library."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from flock.cli.common import ParamsOpt, SetOpt, guarded
+from flock.pipeline.common import resolve_config
+from flock.pipeline.report import run_report
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``report`` to the CLI."""
+
+    @app.command("report")
+    @guarded
+    def report_cmd(
+        root: Annotated[
+            Path, typer.Option("--data", help="the pipeline's output folder (evaluate/, bc/, offline/, ...)")
+        ] = Path("data"),
+        out: Annotated[Path, typer.Option("--out", help="folder for report.md and its figures")] = Path(
+            "data/report"
+        ),
+        strip_policy: Annotated[
+            str | None,
+            typer.Option(
+                "--strip-policy", help="policy of the frame strip (default: the online model, else expert)"
+            ),
+        ] = None,
+        params: ParamsOpt = None,
+        set_: SetOpt = None,
+    ) -> None:
+        """Write the results table, the learning curves (paper Figure 3) and a frame strip (Figure 4)."""
+        cfg = resolve_config(params, set_)
+        path = run_report(root, out, cfg, strip_policy)
+        typer.echo(f"report: {path}")

@@ -1,0 +1,151 @@
+"""The typer commands of flock.pipeline.train: parse, validate, call the library."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from flock.cli.common import ParamsOpt, SetOpt, guarded
+from flock.errors import FlockError
+from flock.files import write_atomic
+from flock.pipeline.common import resolve_config
+from flock.pipeline.train import Stage, _open_recorder, run_evaluate, run_train
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``train`` and ``evaluate`` to the CLI."""
+
+    @app.command("train")
+    @guarded
+    def train_cmd(
+        stage: Annotated[
+            Stage,
+            typer.Option(
+                "--stage",
+                help="bc: clone a*; offline: Double DQN on the data (all nine actions, or +CQL); online: Double DQN in the env",
+            ),
+        ],
+        out: Annotated[
+            Path,
+            typer.Option(
+                "--out", help="output folder (model.pt, checkpoint.pt, metrics.json, curve.csv/png)"
+            ),
+        ],
+        data: Annotated[
+            list[Path] | None,
+            typer.Option(
+                "--data", help="dataset files or folders (bc, offline; optional replay seed for online)"
+            ),
+        ] = None,
+        init: Annotated[
+            Path | None, typer.Option("--init", help="start from this checkpoint (offline, online)")
+        ] = None,
+        steps: Annotated[
+            int | None, typer.Option("--steps", min=1, help="override offline.steps / online.steps")
+        ] = None,
+        cql_alpha: Annotated[
+            float | None,
+            typer.Option("--cql-alpha", min=0.0, help="offline: CQL weight (0 = plain Double DQN)"),
+        ] = None,
+        all_actions: Annotated[
+            bool | None,
+            typer.Option(
+                "--all-actions/--dataset-actions",
+                help="offline: back up all nine actions of every stored state (default: offline.all_actions)",
+            ),
+        ] = None,
+        device: Annotated[str, typer.Option("--device", help="torch device: cpu, cuda, cuda:1 ...")] = "cpu",
+        resume: Annotated[bool, typer.Option("--resume", help="continue from OUT/checkpoint.pt")] = False,
+        progress: Annotated[
+            bool, typer.Option("--progress/--no-progress", help="progress bar on stderr")
+        ] = True,
+        rrd: Annotated[
+            Path | None,
+            typer.Option("--rrd", help="record evaluation rollouts and curves here (default OUT/run.rrd)"),
+        ] = None,
+        record: Annotated[
+            bool, typer.Option("--record/--no-record", help="write the Rerun recording")
+        ] = True,
+        params: ParamsOpt = None,
+        set_: SetOpt = None,
+    ) -> None:
+        """Train a policy: behaviour cloning, offline or online Double DQN."""
+        overrides = list(set_ or [])
+        if steps is not None:
+            if stage is Stage.bc:
+                raise FlockError("--steps is for offline and online; bc runs for bc.epochs")
+            key = "finetune_steps" if stage is Stage.online and init is not None else "steps"
+            overrides.append(f"{stage.value}.{key}={steps}")
+        if cql_alpha is not None:
+            overrides.append(f"offline.cql_alpha={cql_alpha}")
+        if all_actions is not None:
+            overrides.append(f"offline.all_actions={str(all_actions).lower()}")
+        cfg = resolve_config(params, overrides)
+        recorder = _open_recorder(record, rrd or out / "run.rrd", cfg, f"train-{stage.value}")
+        ok = False
+        try:
+            metrics = run_train(
+                stage, cfg, out, data=data, init=init, device=device, resume=resume, progress=progress,
+                on_eval=recorder.on_eval if recorder else None,
+            )  # fmt: skip
+            if recorder:
+                recorder.add_curve(out / "curve.csv")
+            ok = True
+        finally:
+            if recorder:
+                recorder.close(ok)
+        final = metrics["final"]
+        typer.echo(
+            f"{stage.value}: mean reward {final['mean_reward']:.1f}, normalized score {final['normalized_score']:.3f}"
+            f" -> {out / 'model.pt'}"
+        )
+
+    @app.command("evaluate")
+    @guarded
+    def evaluate_cmd(
+        policy: Annotated[
+            str, typer.Option("--policy", help="random, expert, or a checkpoint path")
+        ] = "expert",
+        episodes: Annotated[
+            int | None,
+            typer.Option("--episodes", min=1, help="evaluation episodes (default evaluate.episodes)"),
+        ] = None,
+        seed: Annotated[
+            int | None, typer.Option("--seed", min=0, help="first evaluation seed (default evaluate.seed)")
+        ] = None,
+        json_out: Annotated[
+            Path | None, typer.Option("--json", help="also write the results as JSON here")
+        ] = None,
+        rrd: Annotated[
+            Path | None, typer.Option("--rrd", help="record the evaluation rollouts to this .rrd")
+        ] = None,
+        device: Annotated[str, typer.Option("--device", help="torch device for checkpoints")] = "cpu",
+        params: ParamsOpt = None,
+        set_: SetOpt = None,
+    ) -> None:
+        """Score a policy on the fixed evaluation worlds: reward, normalized score, flocking metrics."""
+        from rich.console import Console
+        from rich.table import Table
+
+        from flock.evaluate import RESULT_KEYS
+
+        cfg = resolve_config(params, set_)
+        result, roll = run_evaluate(policy, cfg, episodes=episodes, seed=seed, device=device)
+        result = {"policy": policy, **result}
+        if json_out is not None:
+            json_out.parent.mkdir(parents=True, exist_ok=True)
+            write_atomic(json_out, json.dumps(result, indent=2) + "\n")
+        if rrd is not None:
+            from flock.viz.recorder import record_rollout
+
+            rrd.parent.mkdir(parents=True, exist_ok=True)
+            record_rollout(roll, rrd, cfg, name=f"evaluate-{Path(policy).stem}", label=f"evaluate {policy}")
+        table = Table(title=f"evaluation of {policy} on {result['episodes']} worlds")
+        table.add_column("metric")
+        table.add_column("value", justify="right")
+        for key in (*RESULT_KEYS, "random_reward", "expert_reward"):
+            table.add_row(key, f"{result[key]:.4g}")
+        Console().print(table)

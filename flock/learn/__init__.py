@@ -1,0 +1,1 @@
+"""Learning: networks, losses, replay, checkpoints, the training drivers and one file per algorithm."""
