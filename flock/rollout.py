@@ -1,8 +1,8 @@
 """Policies and batched rollouts.
 
-A policy maps a batch of observations ``(E, 11)`` and the env's ``info`` (which
-carries the expert label ``expert_action`` for those observations) to actions
-``(E,)``. :func:`rollout` runs one episode in each of a batch of seeded worlds
+A policy (:class:`Policy`) maps a batch of observations ``(E, 11)`` and the env's
+``info`` (which carries the expert label ``expert_action`` for those observations)
+to actions, and is told where episodes start so that it can keep state per world. :func:`rollout` runs one episode in each of a batch of seeded worlds
 and returns every per-step array that datasets, metrics and recordings need.
 """
 
@@ -21,16 +21,37 @@ from flock.world.dynamics import Backend
 
 @runtime_checkable
 class Policy(Protocol):
-    """Anything that picks actions for a batch of worlds."""
+    """Anything that picks actions for a batch of worlds, keeping any state per world.
+
+    ``reset(mask)`` starts new episodes in the worlds where ``mask`` (E,) is true: a
+    recurrent policy clears those worlds' memory there. ``act(obs, info)`` gives the
+    actions for observations (E, obs_dim): int64 indices (E,) for discrete actions,
+    float velocities (E, 2) for continuous ones.
+    """
 
     name: str
 
-    def __call__(self, obs: np.ndarray, info: dict) -> np.ndarray:
-        """Actions (E,) int64 for observations (E, 11)."""
-        ...
+    def reset(self, mask: np.ndarray) -> None: ...
+
+    def act(self, obs: np.ndarray, info: dict) -> np.ndarray: ...
 
 
-class RandomPolicy:
+class StatelessPolicy:
+    """A policy without memory: ``reset`` does nothing, and calling it is ``act``."""
+
+    name = "stateless"
+
+    def reset(self, mask: np.ndarray) -> None:
+        """Nothing to clear."""
+
+    def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        raise NotImplementedError
+
+    def __call__(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
+        return self.act(obs, info if info is not None else {})
+
+
+class RandomPolicy(StatelessPolicy):
     """Uniform random actions from its own seeded generator."""
 
     name = "random"
@@ -38,16 +59,16 @@ class RandomPolicy:
     def __init__(self, seed: int | None = None) -> None:
         self.rng = np.random.default_rng(seed)
 
-    def __call__(self, obs: np.ndarray, info: dict) -> np.ndarray:
+    def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
         return self.rng.integers(0, sim.N_ACTIONS, size=len(obs))
 
 
-class ExpertPolicy:
+class ExpertPolicy(StatelessPolicy):
     """The Reynolds expert a* (SPEC section 4), read from the env's label."""
 
     name = "expert"
 
-    def __call__(self, obs: np.ndarray, info: dict) -> np.ndarray:
+    def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
         if "expert_action" not in info:
             raise ValueError("ExpertPolicy needs an env made with label_expert=True")
         return np.asarray(info["expert_action"], dtype=np.int64)
@@ -92,13 +113,14 @@ def rollout(
         velocities=np.empty((t_max + 1, e, n, 2)),
     )
     obs, info = env.reset(seed=seed_list)
+    policy.reset(np.ones(e, dtype=bool))
     for t in range(t_max):
         out.obs[t] = obs
         out.positions[t] = env.positions
         out.velocities[t] = env.velocities
         out.expert_actions[t] = info["expert_action"]
         out.reynolds_velocity[t] = info["reynolds_velocity"]
-        actions = np.asarray(policy(obs, info), dtype=np.int64)
+        actions = np.asarray(policy.act(obs, info), dtype=np.int64)
         if epsilon > 0:
             explore = rng.random(e) < epsilon
             actions = np.where(explore, rng.integers(0, sim.N_ACTIONS, size=e), actions)

@@ -21,6 +21,7 @@ from torch import nn
 from flock.config import Config, DQNConfig
 from flock.errors import FlockError
 from flock.files import replacing
+from flock.rollout import StatelessPolicy
 from flock.world.sim import N_ACTIONS, OBS_DIM
 
 CHECKPOINT_FORMAT = "flock-checkpoint"
@@ -143,7 +144,7 @@ def cql_penalty(q_all: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
 # -- acting --------------------------------------------------------------------
 
 
-class QPolicy:
+class QPolicy(StatelessPolicy):
     """Greedy policy of a Q-network (or BC logits): argmax over the 9 actions."""
 
     def __init__(self, net: QNetwork, name: str = "q", device: str | torch.device = "cpu") -> None:
@@ -152,7 +153,7 @@ class QPolicy:
         self.device = torch.device(device)
 
     @torch.inference_mode()
-    def __call__(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
+    def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
         x = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device)
         return self.net(x).argmax(1).cpu().numpy().astype(np.int64)
 
