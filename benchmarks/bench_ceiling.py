@@ -74,7 +74,7 @@ def main() -> None:
         seeds = evaluation_seeds(cfg, args.episodes)
         policies = {}
         if args.policy:
-            from flock.learn.nets import load_policy  # torch: only when a checkpoint is asked for
+            from flock.learn.algos import load_policy  # torch: only when a checkpoint is asked for
 
             policies = {str(path): load_policy(path) for path in args.policy}
     except (FlockError, ValueError) as err:

@@ -9,16 +9,10 @@ from conftest import outcomes_from_rollout, transitions_from_rollout
 
 from flock.config import load_config
 from flock.errors import FlockError
-from flock.learn import nets as agents
-from flock.learn import train
-from flock.learn.nets import (
-    all_actions_target,
-    cql_penalty,
-    double_dqn_target,
-    load_checkpoint,
-    load_policy,
-    td_loss,
-)
+from flock.learn import checkpoint, drivers, losses, nets, train
+from flock.learn.algos import ddqn, load_policy
+from flock.learn.checkpoint import load_checkpoint
+from flock.learn.losses import all_actions_target, cql_penalty, double_dqn_target, td_loss
 from flock.rollout import ExpertPolicy, rollout
 
 torch.set_num_threads(1)
@@ -49,7 +43,7 @@ def test_all_actions_target_backs_up_every_action():
 def test_all_actions_target_of_the_taken_action_is_the_double_dqn_target():
     r = rollout(ExpertPolicy(), 3, epsilon=0.5, seed=1)
     tr, (rewards, next_obs) = transitions_from_rollout(r), outcomes_from_rollout(r)
-    online, target = agents.build_network(tiny_cfg().dqn).eval(), agents.build_network(tiny_cfg().dqn).eval()
+    online, target = nets.build_network(tiny_cfg().dqn).eval(), nets.build_network(tiny_cfg().dqn).eval()
     with torch.no_grad():
         flat = torch.from_numpy(next_obs).reshape(-1, 11)
         shape = (len(tr), 9, 9)
@@ -79,17 +73,17 @@ def test_cql_penalty_by_hand():
 def test_bc_loss_is_cross_entropy():
     logits = torch.tensor([[2.0, 0.0, 0.0]])
     expected = -np.log(np.exp(2) / (np.exp(2) + 2))
-    assert agents.bc_loss(logits, torch.tensor([0])).item() == pytest.approx(expected, rel=1e-6)
+    assert losses.bc_loss(logits, torch.tensor([0])).item() == pytest.approx(expected, rel=1e-6)
 
 
 def test_network_is_table_2_and_normalization_travels(tmp_path):
     cfg = load_config(None, [])
-    net = agents.build_network(cfg.dqn)
+    net = nets.build_network(cfg.dqn)
     widths = [b.linear.out_features for b in net.blocks] + [net.head.out_features]
     assert widths == [64, 32, 16, 9]
     assert all(b.negative_slope == 0.01 for b in net.blocks)
     net.set_normalization(np.full(11, 3.0), np.full(11, 2.0))
-    agents.save_checkpoint(tmp_path / "m.pt", net=net, config=cfg, stage="bc", step=3)
+    checkpoint.save_checkpoint(tmp_path / "m.pt", net=net, config=cfg, stage="bc", step=3)
     raw = torch.load(tmp_path / "m.pt", weights_only=True)
     assert raw["step"] == 3 and raw["config"] == cfg.to_dict()
     pol = load_policy(tmp_path / "m.pt")
@@ -108,11 +102,11 @@ def test_bad_checkpoints_get_clear_errors(tmp_path):
     with pytest.raises(FlockError, match="version 99"):
         load_checkpoint(tmp_path / "v99.pt")
     small = load_config(None, ["dqn.hidden=[8, 8]"])
-    agents.save_checkpoint(
-        tmp_path / "small.pt", net=agents.build_network(small.dqn), config=small, stage="bc", step=1
+    checkpoint.save_checkpoint(
+        tmp_path / "small.pt", net=nets.build_network(small.dqn), config=small, stage="bc", step=1
     )
     with pytest.raises(FlockError, match="another architecture"):
-        agents.init_from(agents.build_network(cfg.dqn), tmp_path / "small.pt")
+        checkpoint.init_from(nets.build_network(cfg.dqn), tmp_path / "small.pt")
     with pytest.raises(FlockError, match="no such checkpoint"):
         load_checkpoint(tmp_path / "none.pt")
 
@@ -206,13 +200,13 @@ def test_offline_with_dataset_actions_only_and_without_outcomes(tmp_path, tiny_d
 def test_online_resumes_exactly_after_a_crash_with_an_odd_number_of_worlds(tmp_path, monkeypatch):
     cfg = tiny_cfg("online.num_envs=7", "online.checkpoint_every=100")
     train.train_online(cfg, tmp_path / "straight")
-    real = train.save_checkpoint
+    real = drivers.save_checkpoint
 
     def crash_after_saving(*args, **kwargs):
         real(*args, **kwargs)
         raise RuntimeError("simulated crash")
 
-    monkeypatch.setattr(train, "save_checkpoint", crash_after_saving)
+    monkeypatch.setattr(drivers, "save_checkpoint", crash_after_saving)
     with pytest.raises(RuntimeError, match="simulated crash"):
         train.train_online(cfg, tmp_path / "resumed")
     monkeypatch.undo()
@@ -235,7 +229,7 @@ def test_non_finite_loss_stops_and_keeps_the_checkpoint(tmp_path, tiny_data, tin
     cfg = tiny_cfg()
     train.train_offline(cfg, tiny_data, tmp_path / "off", outcomes=tiny_outcomes)  # leaves a good checkpoint
     good = (tmp_path / "off" / "checkpoint.pt").read_bytes()
-    monkeypatch.setattr(train, "all_actions_loss", lambda q, y: q.sum() * float("nan"))
+    monkeypatch.setattr(ddqn, "all_actions_loss", lambda q, y: q.sum() * float("nan"))
     with pytest.raises(FlockError, match="loss became nan at step 1.*last good checkpoint kept"):
         train.train_offline(cfg, tiny_data, tmp_path / "off", outcomes=tiny_outcomes)
     assert (tmp_path / "off" / "checkpoint.pt").read_bytes() == good

@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 
 from flock.cli import app
 from flock.config import load_config
-from flock.learn import nets as agents
+from flock.learn import checkpoint, nets
 
 runner = CliRunner()
 TINY = ["--no-progress", "--no-record", "--set", "dqn.eval_episodes=2", "--set", "evaluate.episodes=2"]
@@ -52,8 +52,8 @@ def test_bad_arguments_get_one_clear_line(tmp_path, dataset):
         "no such checkpoint",
     )
     small = load_config(None, ["dqn.hidden=[8, 8]"])
-    agents.save_checkpoint(
-        tmp_path / "small.pt", net=agents.build_network(small.dqn), config=small, stage="bc", step=1
+    checkpoint.save_checkpoint(
+        tmp_path / "small.pt", net=nets.build_network(small.dqn), config=small, stage="bc", step=1
     )
     assert_one_line_error(
         invoke(

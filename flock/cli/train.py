@@ -58,7 +58,16 @@ def register(app: typer.Typer) -> None:
             ),
         ] = None,
         device: Annotated[str, typer.Option("--device", help="torch device: cpu, cuda, cuda:1 ...")] = "cpu",
-        resume: Annotated[bool, typer.Option("--resume", help="continue from OUT/checkpoint.pt")] = False,
+        resume: Annotated[
+            bool, typer.Option("--resume", help="continue exactly from OUT/checkpoint.pt (every stage)")
+        ] = False,
+        algo: Annotated[
+            str | None,
+            typer.Option(
+                "--algo",
+                help="algorithm (default per stage: bc -> bc, offline/online -> ddqn); see flock.learn.algos: bc, ddqn, dqn",
+            ),
+        ] = None,
         progress: Annotated[
             bool, typer.Option("--progress/--no-progress", help="progress bar on stderr")
         ] = True,
@@ -88,7 +97,7 @@ def register(app: typer.Typer) -> None:
         ok = False
         try:
             metrics = run_train(
-                stage, cfg, out, data=data, init=init, device=device, resume=resume, progress=progress,
+                stage, cfg, out, data=data, init=init, device=device, resume=resume, progress=progress, algo=algo,
                 on_eval=recorder.on_eval if recorder else None,
             )  # fmt: skip
             if recorder:

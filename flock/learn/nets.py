@@ -4,28 +4,21 @@ The network is the paper's Table 2: ``Linear -> BatchNorm1d -> LeakyReLU(0.01)``
 blocks of 64, 32 and 16 units, then ``Linear`` to the 9 Q-values (or, for
 behaviour cloning, the 9 logits that initialise the later stages). Inputs are
 standardised by a mean and standard deviation stored as buffers, so they travel
-in the checkpoint. The loss functions here are pure torch maths; the training
-loops live in :mod:`flock.learn.train`.
+in the checkpoint. The losses live in :mod:`flock.learn.losses`, checkpoints in
+:mod:`flock.learn.checkpoint`.
 """
 
 from __future__ import annotations
-
-from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from flock.config import Config, DQNConfig
-from flock.errors import FlockError
-from flock.files import replacing
+from flock.config import DQNConfig
 from flock.rollout import StatelessPolicy
 from flock.world.sim import N_ACTIONS, OBS_DIM
 
-CHECKPOINT_FORMAT = "flock-checkpoint"
-CHECKPOINT_VERSION = 1
 BN_MOMENTUM = 0.1
 BN_EPS = 1e-5
 
@@ -89,58 +82,6 @@ def build_network(cfg: DQNConfig) -> QNetwork:
     return QNetwork(cfg.hidden, cfg.negative_slope)
 
 
-# -- losses: pure functions of tensors ---------------------------------------
-
-
-def bc_loss(logits: torch.Tensor, expert_actions: torch.Tensor) -> torch.Tensor:
-    """Cross-entropy of the logits against a* (class indices) or soft targets (probabilities)."""
-    return F.cross_entropy(logits, expert_actions)
-
-
-def double_dqn_target(
-    online_next: torch.Tensor,
-    target_next: torch.Tensor,
-    rewards: torch.Tensor,
-    terminated: torch.Tensor,
-    gamma: float,
-) -> torch.Tensor:
-    """y = r + gamma * (1 - terminated) * Q_target(s', argmax_a Q_online(s', a)).
-
-    Truncation is not termination: a time-limited step bootstraps (SPEC section 5).
-    """
-    best = online_next.argmax(1, keepdim=True)
-    return rewards + gamma * (1.0 - terminated.float()) * target_next.gather(1, best).squeeze(1)
-
-
-def all_actions_target(
-    online_next: torch.Tensor, target_next: torch.Tensor, rewards: torch.Tensor, gamma: float
-) -> torch.Tensor:
-    """The Double DQN target of every action of a state: ``y[b, a]`` (B, 9).
-
-    ``rewards`` (B, 9) are the nine one-step rewards and ``online_next``/``target_next``
-    (B, 9, 9) the two nets' values of each action's next state. Nothing terminates in
-    the flock world (episodes end by truncation), so every action bootstraps.
-    """
-    best = online_next.argmax(2, keepdim=True)
-    return rewards + gamma * target_next.gather(2, best).squeeze(2)
-
-
-def td_loss(q_all: torch.Tensor, actions: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Huber loss between Q(s, a) and the target (PFRL's DoubleDQN default)."""
-    q = q_all.gather(1, actions[:, None]).squeeze(1)
-    return F.smooth_l1_loss(q, target)
-
-
-def all_actions_loss(q_all: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Huber loss between every Q(s, a) (B, 9) and its all-action target (B, 9)."""
-    return F.smooth_l1_loss(q_all, target)
-
-
-def cql_penalty(q_all: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-    """Discrete CQL: mean of logsumexp_a Q(s, a) - Q(s, a_data); pushes down unseen actions."""
-    return (torch.logsumexp(q_all, 1) - q_all.gather(1, actions[:, None]).squeeze(1)).mean()
-
-
 # -- acting --------------------------------------------------------------------
 
 
@@ -156,83 +97,3 @@ class QPolicy(StatelessPolicy):
     def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
         x = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device)
         return self.net(x).argmax(1).cpu().numpy().astype(np.int64)
-
-
-# -- checkpoints -----------------------------------------------------------------
-
-
-def _atomic_save(obj: Any, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with replacing(path) as tmp:
-        torch.save(obj, tmp)
-
-
-def save_checkpoint(
-    path: str | Path, *, net: QNetwork, config: Config, stage: str, step: int, **extra: Any
-) -> None:
-    """Write a checkpoint atomically: weights, the whole config, the step, plus ``extra`` state.
-
-    Everything is tensors and plain Python values, so it loads with
-    ``torch.load(path, weights_only=True)``.
-    """
-    payload = {
-        "format": CHECKPOINT_FORMAT,
-        "version": CHECKPOINT_VERSION,
-        "stage": stage,
-        "step": int(step),
-        "config": config.to_dict(),
-        "model": net.state_dict(),
-        **extra,
-    }
-    _atomic_save(payload, Path(path))
-
-
-def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> dict[str, Any]:
-    """Read and validate a checkpoint; a damaged or foreign file gets a clear :class:`FlockError`."""
-    p = Path(path)
-    if not p.is_file():
-        raise FlockError(f"{p}: no such checkpoint")
-    try:
-        ckpt = torch.load(p, map_location=device, weights_only=True)
-    except Exception as exc:  # torch raises many types for damaged files
-        raise FlockError(f"{p}: not a readable checkpoint ({exc.__class__.__name__})") from None
-    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
-        raise FlockError(f"{p}: not a flock checkpoint")
-    if ckpt.get("version") != CHECKPOINT_VERSION:
-        raise FlockError(
-            f"{p}: checkpoint version {ckpt.get('version')}, this flock reads {CHECKPOINT_VERSION}"
-        )
-    return ckpt
-
-
-def network_from_checkpoint(ckpt: dict[str, Any], path: str | Path = "checkpoint") -> QNetwork:
-    """Rebuild the checkpoint's network from its own config; architecture mismatches are errors."""
-    cfg = Config.from_dict(ckpt["config"])
-    net = build_network(cfg.dqn)
-    try:
-        net.load_state_dict(ckpt["model"])
-    except RuntimeError as exc:
-        first = str(exc).strip().splitlines()[0]
-        raise FlockError(f"{path}: weights do not fit the network of its config ({first})") from None
-    return net
-
-
-def init_from(net: QNetwork, path: str | Path) -> dict[str, Any]:
-    """Copy a checkpoint's weights (and input normalisation) into ``net``; shapes must match."""
-    ckpt = load_checkpoint(path)
-    own = net.state_dict()
-    theirs = ckpt["model"]
-    if set(own) != set(theirs) or any(own[k].shape != theirs[k].shape for k in own):
-        raise FlockError(
-            f"{path}: --init checkpoint has another architecture than dqn.hidden={list(net.hidden)}"
-        )
-    net.load_state_dict(theirs)
-    return ckpt
-
-
-def load_policy(path: str | Path, device: str = "cpu") -> QPolicy:
-    """The greedy policy of a checkpoint of any stage."""
-    ckpt = load_checkpoint(path, device)
-    net = network_from_checkpoint(ckpt, path)
-    net.eval()
-    return QPolicy(net, name=f"{ckpt['stage']}:{Path(path).name}", device=device)

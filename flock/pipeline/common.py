@@ -30,6 +30,6 @@ def make_policy(spec: str, seed: int | None = None, device: str = "cpu") -> Poli
     path = Path(spec)
     if not path.exists():
         raise FlockError(f"{spec}: not a policy (expert, random) nor an existing checkpoint")
-    from flock.learn.nets import load_policy  # torch: only when a checkpoint is asked for
+    from flock.learn.algos import load_policy  # torch: only when a checkpoint is asked for
 
     return load_policy(path, device=device)

@@ -39,19 +39,22 @@ def run_train(
     resume: bool = False,
     progress: bool = True,
     on_eval: Any = None,
+    algo: str | None = None,
 ) -> dict[str, Any]:
-    """Run one training stage into ``out``; the library function behind ``flock train``."""
+    """Run one training stage into ``out`` with ``algo`` (default: the stage's); behind ``flock train``."""
     from flock.data import dataset as datasets
     from flock.data.outcomes import outcomes_for_rows
-    from flock.learn import train
+    from flock.learn import algos, train
 
     stage = Stage(stage)
+    algo = algo or algos.DEFAULT_ALGOS[stage.value]
+    algos.get(algo, stage.value)  # a bad name or stage fails before any work
     _setup_torch(device)
     if init is not None and not Path(init).is_file():
         raise FlockError(f"--init {init}: no such checkpoint")
     if stage in (Stage.bc, Stage.offline) and not data:
         raise FlockError(f"--stage {stage.value} needs --data (a dataset written by flock generate)")
-    kw = dict(device=device, progress=progress, on_eval=on_eval)
+    kw = dict(algo=algo, device=device, progress=progress, on_eval=on_eval, resume=resume)
     if stage is Stage.bc:
         if init is not None:
             raise FlockError("--stage bc trains from scratch; --init is for offline and online")
@@ -65,9 +68,9 @@ def run_train(
             if cfg.offline.all_actions and len(transitions)
             else None
         )
-        return train.train_offline(cfg, transitions, out, init=init, outcomes=outcomes, resume=resume, **kw)
+        return train.train_offline(cfg, transitions, out, init=init, outcomes=outcomes, **kw)
     dataset = datasets.load(data) if data else None
-    return train.train_online(cfg, out, init=init, dataset=dataset, resume=resume, **kw)
+    return train.train_online(cfg, out, init=init, dataset=dataset, **kw)
 
 
 def bc_targets(data: list[Path], tr: Any, cfg: Config) -> np.ndarray:

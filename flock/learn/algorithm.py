@@ -1,0 +1,130 @@
+"""What an algorithm is to the drivers: a small protocol, and a base class with its defaults.
+
+An algorithm holds its networks and optimizers and knows its maths; the drivers
+(:mod:`flock.learn.drivers`) own everything around it: stepping worlds, replay,
+minibatch draws, evaluation cadence, progress, NaN guards, checkpoints and exact
+resume. One algorithm is one file in :mod:`flock.learn.algos` plus one registry line.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+import torch
+
+from flock.config import Config
+from flock.rollout import Policy
+
+
+class Algorithm:
+    """The interface the drivers call, with defaults for the optional parts.
+
+    Required: :meth:`modules`, :attr:`net` (the policy network saved as
+    ``model``), :meth:`policy` and :meth:`update`. The offline driver also calls
+    :meth:`offline_arrays`; the online driver calls :meth:`act`.
+    """
+
+    #: Registry name, written into every checkpoint.
+    name: ClassVar[str] = ""
+    #: Which actions it emits and learns from.
+    action: ClassVar[Literal["discrete", "continuous"]] = "discrete"
+    #: Whether its policy keeps state per world.
+    recurrent: ClassVar[bool] = False
+    #: The stages it can run: ``bc`` and ``offline`` use the offline driver, ``online`` the online one.
+    stages: ClassVar[tuple[str, ...]] = ()
+    #: The names of the losses :meth:`update` returns, in curve order.
+    loss_names: ClassVar[tuple[str, ...]] = ("loss",)
+
+    cfg: Config
+    net: torch.nn.Module
+    #: Minibatch size of one update.
+    batch_size: int
+    #: Total steps (online), or epochs / steps (offline), of this run.
+    total: int
+
+    def modules(self) -> dict[str, Any]:
+        """Everything a checkpoint must hold, by name: objects with ``state_dict``/``load_state_dict``."""
+        raise NotImplementedError
+
+    def policy(self, name: str) -> Policy:
+        """The greedy policy, for evaluation and recording."""
+        raise NotImplementedError
+
+    def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, float]:
+        """One gradient step on a minibatch; returns the named losses."""
+        raise NotImplementedError
+
+    @classmethod
+    def policy_from_checkpoint(cls, ckpt: dict[str, Any], path: Any, device: str) -> Policy:
+        """Rebuild the greedy policy a checkpoint of this algorithm holds (default: the Table 2 Q-network)."""
+        from pathlib import Path
+
+        from flock.learn.checkpoint import network_from_checkpoint
+        from flock.learn.nets import QPolicy
+
+        net = network_from_checkpoint(ckpt, path)
+        net.eval()
+        return QPolicy(net, name=f"{ckpt['stage']}:{Path(path).name}", device=device)
+
+    # -- optional hooks -------------------------------------------------------------
+
+    def ready(self) -> None:
+        """Called once the modules hold their final (initial or resumed) weights, before training."""
+
+    def on_step(self, step: int) -> None:
+        """After the update (if any) of ``step``: target syncs and schedules."""
+
+    def log_values(self) -> dict[str, float]:
+        """Extra values for the curve row at an evaluation (after the losses)."""
+        return {}
+
+    def state(self) -> dict[str, Any]:
+        """Resumable state beyond :meth:`modules` (tensors and plain values)."""
+        return {}
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state` returned."""
+
+    # -- offline driver -------------------------------------------------------------
+
+    #: ``"steps"``: ``total`` uniform minibatches, evaluated every ``eval_every``;
+    #: ``"epochs"``: ``total`` passes in a fresh random order, evaluated after each.
+    schedule: ClassVar[Literal["steps", "epochs"]] = "steps"
+    eval_every: int = 1
+
+    def offline_arrays(self) -> tuple[torch.Tensor, ...]:
+        """The training rows as tensors, indexed together to form a minibatch."""
+        raise NotImplementedError
+
+    def end_round(self, step: int, values: dict[str, float]) -> bool:
+        """After the evaluation of a round (``values`` is its curve row); True stops training."""
+        return False
+
+    def round_values(self) -> dict[str, float]:
+        """Values measured before a round's evaluation (a validation metric, say)."""
+        return {}
+
+    def finish(self, step: int) -> tuple[int, dict[str, Any]]:
+        """Final touches before saving the policy; returns its step and extra metrics."""
+        return step, {}
+
+    # -- online driver ----------------------------------------------------------------
+
+    def reset(self, mask: np.ndarray) -> None:
+        """Episodes start in the worlds where ``mask`` is true: a recurrent actor clears their state."""
+
+    def act(
+        self,
+        obs: np.ndarray,
+        step: int,
+        rng: np.random.Generator,
+        upcoming: tuple[torch.Tensor, ...] | None,
+    ) -> np.ndarray:
+        """Exploring actions for a vector step starting after ``step``.
+
+        ``upcoming`` holds this vector step's minibatches (drawn before acting, stacked),
+        or None when no update follows: an algorithm may share work between acting
+        and its updates.
+        """
+        raise NotImplementedError

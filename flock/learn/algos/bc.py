@@ -1,0 +1,97 @@
+"""Behaviour cloning of the Reynolds expert a*, on the Table 2 network (its logits initialise the later stages).
+
+Cross-entropy on a* (or on soft targets from the nine one-step rewards,
+``bc.label_temperature``), with early stopping on validation agreement with a*:
+the policy kept is the epoch with the best agreement. Settings: the ``bc`` section.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+import torch
+
+from flock.config import Config
+from flock.errors import FlockError
+from flock.learn.algorithm import Algorithm
+from flock.learn.losses import bc_loss
+from flock.learn.nets import QPolicy, build_network
+from flock.world.sim import N_ACTIONS
+
+
+class BC(Algorithm):
+    """Supervised learning of a* by epochs, for the offline driver."""
+
+    name = "bc"
+    stages = ("bc",)
+    schedule = "epochs"
+
+    def __init__(
+        self, cfg: Config, stage: str, *, device: torch.device, train: Any, val: Any,
+        targets: np.ndarray | None = None, **_: Any,
+    ) -> None:  # fmt: skip
+        bc = cfg.bc
+        if len(train.obs) == 0 or len(val.obs) == 0:
+            raise FlockError("bc: the dataset has no transitions to train or validate on")
+        if targets is not None and targets.shape != (len(train.obs), N_ACTIONS):
+            raise FlockError(f"bc: targets of shape {targets.shape} for {len(train.obs)} transitions")
+        self.cfg, self.device = cfg, device
+        self.total, self.batch_size, self.patience = bc.epochs, bc.batch_size, bc.patience
+        self.net = build_network(cfg.dqn)
+        self.net.set_normalization(train.obs.mean(0), train.obs.std(0))
+        self.net.to(device).train()
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=bc.lr)
+        self.x = torch.as_tensor(train.obs, dtype=torch.float32, device=device)
+        self.y = (
+            torch.as_tensor(train.expert_actions, dtype=torch.int64, device=device)
+            if targets is None
+            else torch.as_tensor(targets, dtype=torch.float32, device=device)
+        )
+        self.xv = torch.as_tensor(val.obs, dtype=torch.float32, device=device)
+        self.yv = torch.as_tensor(val.expert_actions, dtype=torch.int64, device=device)
+        self.best_acc, self.best_epoch, self.stale = -1.0, 0, 0
+        self.best_state: dict[str, torch.Tensor] | None = None
+
+    def modules(self) -> dict[str, Any]:
+        return {"optimizer": self.opt}
+
+    def policy(self, name: str) -> QPolicy:
+        return QPolicy(self.net, name, self.device)
+
+    def offline_arrays(self) -> tuple[torch.Tensor, ...]:
+        return self.x, self.y
+
+    def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, float]:
+        x, y = batch
+        loss = bc_loss(self.net(x, train_bn=True), y)
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.opt.step()
+        return {"loss": loss.item()}
+
+    def round_values(self) -> dict[str, float]:
+        with torch.no_grad():
+            return {"val_agreement": float((self.net(self.xv).argmax(1) == self.yv).float().mean())}
+
+    def end_round(self, step: int, values: dict[str, float]) -> bool:
+        acc = values["val_agreement"]
+        if acc > self.best_acc:
+            self.best_acc, self.best_epoch, self.stale = acc, step, 0
+            self.best_state = copy.deepcopy(self.net.state_dict())
+            return False
+        self.stale += 1
+        return self.stale >= self.patience
+
+    def finish(self, step: int) -> tuple[int, dict[str, Any]]:
+        self.net.load_state_dict(self.best_state)
+        return self.best_epoch, {"best_epoch": self.best_epoch, "val_agreement": self.best_acc}
+
+    def state(self) -> dict[str, Any]:
+        return {"best_acc": self.best_acc, "best_epoch": self.best_epoch, "stale": self.stale,
+                "best_state": self.best_state}  # fmt: skip
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        self.best_acc, self.best_epoch, self.stale = state["best_acc"], state["best_epoch"], state["stale"]
+        self.best_state = state["best_state"]

@@ -1,0 +1,233 @@
+"""Double DQN (van Hasselt et al. 2016) with the paper's Table 2 network: offline and online.
+
+The online net picks the next action and the target net evaluates it
+(:meth:`DoubleDQN.td_target`). Offline it trains on a dataset, either backing up
+all nine actions of every stored state (their rewards and next observations
+recomputed from the stored worlds, ``offline.all_actions``) or the dataset's own
+actions with an optional discrete CQL penalty. Online it explores epsilon-greedily
+in the vector env; fine-tuning from a checkpoint uses the ``online.finetune_*``
+settings, since a pre-trained Q collapses under the from-scratch ones.
+
+Settings come from the ``dqn`` section (Table 2) and the stage's section
+(``offline`` or ``online``); they stay in :mod:`flock.config` because
+``params.yaml`` is read before torch is imported.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from flock.config import Config
+from flock.errors import FlockError
+from flock.learn.algorithm import Algorithm
+from flock.learn.checkpoint import init_from
+from flock.learn.losses import all_actions_loss, all_actions_target, cql_penalty, double_dqn_target, td_loss
+from flock.learn.nets import QNetwork, QPolicy, build_network
+from flock.learn.optim import LeanAdam, apply_loss
+from flock.world.sim import N_ACTIONS
+
+
+def epsilon_at(step: int, start: float, end: float, decay_steps: int) -> float:
+    """Linear decay from ``start`` to ``end`` over ``decay_steps``, then constant."""
+    return end + (start - end) * max(0.0, 1.0 - step / decay_steps)
+
+
+def new_q(cfg: Config, init: str | Path | None, mean: np.ndarray, std: np.ndarray) -> QNetwork:
+    """The Table 2 network with this input normalisation, or the weights (and normalisation) of ``init``."""
+    net = build_network(cfg.dqn)
+    net.set_normalization(mean, std)
+    if init is not None:
+        init_from(net, init)
+    return net
+
+
+class DoubleDQN(Algorithm):
+    """Double DQN on the Table 2 Q-network, for the offline and the online driver."""
+
+    name = "ddqn"
+    stages = ("offline", "online")
+
+    def __init__(
+        self,
+        cfg: Config,
+        stage: str,
+        *,
+        device: torch.device,
+        obs_mean: np.ndarray,
+        obs_std: np.ndarray,
+        init: str | Path | None = None,
+        data: Any = None,
+        outcomes: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
+        dq, off, on = cfg.dqn, cfg.offline, cfg.online
+        self.cfg, self.stage, self.device = cfg, stage, device
+        self.gamma = dq.gamma
+        if stage == "offline":
+            self.total, lr, self.cql_alpha, self.train_bn = off.steps, off.lr, off.cql_alpha, True
+            self.batch_size, self.target_update, self.eval_every = (
+                off.batch_size,
+                off.target_update,
+                off.eval_every,
+            )
+            self.all_actions, self.eps_start = off.all_actions, dq.eps_start
+            if off.all_actions and (outcomes is None or len(outcomes[0]) != len(data.obs)):
+                raise FlockError(
+                    "offline.all_actions: needs every stored state's nine outcomes (pass outcomes)"
+                )
+        else:
+            finetune = init is not None
+            self.total = on.finetune_steps if finetune else on.steps
+            lr = on.finetune_lr if finetune else dq.lr
+            self.cql_alpha = on.finetune_cql_alpha if finetune else 0.0
+            self.train_bn = not (finetune and on.finetune_freeze_bn)
+            self.batch_size = on.finetune_batch_size if finetune else dq.batch_size
+            self.eps_start = on.finetune_eps_start if finetune else dq.eps_start
+            self.target_update, self.all_actions = dq.target_update, False
+        self.data, self.outcomes = data, outcomes
+        self.net = new_q(cfg, init, obs_mean, obs_std)
+        self.net.to(device).train()
+        self.target = copy.deepcopy(self.net)
+        self.lean = LeanAdam(self.net, lr)
+        self.epsilon: float | None = None
+        self._online_next: torch.Tensor | None = None
+        self._target_next: torch.Tensor | None = None
+        self._done = 0
+
+    def modules(self) -> dict[str, Any]:
+        return {"target": self.target, "optimizer": self.lean.opt}
+
+    def ready(self) -> None:
+        # TorchScript views share the parameters: fewer Python dispatches per update.
+        self.fast, self.fast_target = self.net.compiled(), self.target.compiled()
+        self._greedy = QPolicy(self.fast, self.stage, self.device)
+
+    def policy(self, name: str) -> QPolicy:
+        return QPolicy(self.net, name, self.device)
+
+    def log_values(self) -> dict[str, float]:
+        return {} if self.epsilon is None else {"epsilon": self.epsilon}
+
+    # -- the maths --------------------------------------------------------------------
+
+    def td_target(
+        self,
+        online_next: torch.Tensor,
+        target_next: torch.Tensor,
+        rewards: torch.Tensor,
+        terminated: torch.Tensor,
+    ) -> torch.Tensor:
+        """The one-action target: the online net picks, the target net evaluates."""
+        return double_dqn_target(online_next, target_next, rewards, terminated, self.gamma)
+
+    def all_target(
+        self, online_next: torch.Tensor, target_next: torch.Tensor, rewards: torch.Tensor
+    ) -> torch.Tensor:
+        """The target of every action of a state (B, 9) from each action's next-state values (B, 9, 9)."""
+        return all_actions_target(online_next, target_next, rewards, self.gamma)
+
+    def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, float]:
+        if self.all_actions:
+            return {"loss": self._all_actions_update(batch)}
+        online_next = self._online_next if self._done == 0 else None
+        rows = slice(self._done * self.batch_size, (self._done + 1) * self.batch_size)
+        target_next = None if self._target_next is None else self._target_next[rows]
+        self._done += 1
+        return {"loss": self._dqn_update(batch, online_next, target_next)}
+
+    def _dqn_update(
+        self,
+        batch: tuple[torch.Tensor, ...],
+        online_next: torch.Tensor | None = None,
+        target_next: torch.Tensor | None = None,
+    ) -> float:
+        """One step on (obs, actions, rewards, next_obs, terminated), plus CQL when alpha > 0.
+
+        ``online_next``/``target_next``: the two nets' next-state values, when already computed.
+        """
+        obs, actions, rewards, next_obs, terminated = batch
+        with torch.no_grad():
+            if online_next is None:
+                online_next = self.fast(next_obs, False)
+            if target_next is None:
+                target_next = self.fast_target(next_obs, False)
+            y = self.td_target(online_next, target_next, rewards, terminated)
+        q_all = self.fast(obs, self.train_bn)
+        loss = td_loss(q_all, actions, y)
+        if self.cql_alpha > 0:
+            loss = loss + self.cql_alpha * cql_penalty(q_all, actions)
+        return apply_loss(self.lean, loss)
+
+    def _all_actions_update(self, batch: tuple[torch.Tensor, ...]) -> float:
+        """One step backing up all nine actions: batch (obs, actions, rewards (B, 9), next_obs (B, 9, 11))."""
+        obs, actions, rewards, next_obs = batch
+        flat = next_obs.reshape(-1, next_obs.shape[-1])
+        shape = (*rewards.shape, -1)
+        with torch.no_grad():
+            y = self.all_target(
+                self.fast(flat, False).reshape(shape), self.fast_target(flat, False).reshape(shape), rewards
+            )
+        q_all = self.fast(obs, True)
+        loss = all_actions_loss(q_all, y)
+        if self.cql_alpha > 0:
+            loss = loss + self.cql_alpha * cql_penalty(q_all, actions)
+        return apply_loss(self.lean, loss)
+
+    def on_step(self, step: int) -> None:
+        if step % self.target_update == 0:
+            self.target.load_state_dict(self.net.state_dict())
+            self._target_next = None
+
+    # -- offline ------------------------------------------------------------------------
+
+    def offline_arrays(self) -> tuple[torch.Tensor, ...]:
+        d, dev = self.data, self.device
+        obs = torch.as_tensor(d.obs, dtype=torch.float32, device=dev)
+        actions = torch.as_tensor(d.actions, dtype=torch.int64, device=dev)
+        if self.all_actions:
+            rewards, next_obs = self.outcomes  # type: ignore[misc]
+            return (
+                obs, actions,
+                torch.as_tensor(rewards, dtype=torch.float32, device=dev),
+                torch.as_tensor(next_obs, dtype=torch.float32, device=dev),
+            )  # fmt: skip
+        return (
+            obs, actions,
+            torch.as_tensor(d.rewards, dtype=torch.float32, device=dev),
+            torch.as_tensor(d.next_obs, dtype=torch.float32, device=dev),
+            torch.as_tensor(d.terminated, dtype=torch.bool, device=dev),
+        )  # fmt: skip
+
+    # -- online ---------------------------------------------------------------------------
+
+    def act(
+        self, obs: np.ndarray, step: int, rng: np.random.Generator, upcoming: tuple[torch.Tensor, ...] | None
+    ) -> np.ndarray:
+        """Epsilon-greedy actions. With ``upcoming`` minibatches, one forward pass of the online net
+        (BatchNorm on running statistics: rows independent) gives the greedy actions and the first
+        update's next-state values, and one pass of the target net (fixed until its next sync)
+        serves every update of this vector step."""
+        eps = epsilon_at(step, self.eps_start, self.cfg.dqn.eps_end, self.cfg.dqn.eps_decay_steps)
+        self.epsilon = eps
+        self._done, self._online_next, self._target_next = 0, None, None
+        if upcoming is not None:
+            b = self.batch_size
+            with torch.no_grad():
+                q = self.fast(torch.cat([upcoming[3][:b], torch.from_numpy(obs)]), False)
+                self._target_next = self.fast_target(upcoming[3], False)
+            self._online_next = q[:b]
+            actions = q[b:].argmax(1).numpy()
+        else:
+            actions = self._greedy(obs)
+        explore = rng.random(len(obs)) < eps
+        return np.where(explore, rng.integers(0, N_ACTIONS, len(obs)), actions)
+
+    def state(self) -> dict[str, Any]:
+        return {"epsilon": self.epsilon}
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        self.epsilon = state.get("epsilon")

@@ -1,0 +1,120 @@
+"""Checkpoints: written atomically, read back with ``weights_only=True``, versioned.
+
+A checkpoint is a dict of tensors and plain values. Version 2 (this flock) holds:
+
+- ``format``, ``version``, ``algo`` (the registry name that wrote it), ``stage``,
+  ``step`` and ``config`` (the whole config);
+- ``model``: the policy network's weights, all a policy or ``--init`` needs;
+- ``modules``: the state of everything else the algorithm holds (target nets,
+  optimizers, ...), by name;
+- resumable checkpoints add ``resume``: the driver's state (RNG states, curve
+  rows, running losses and returns, replay, worlds), so a resumed run writes the
+  same bytes as an uninterrupted one.
+
+Version 1 checkpoints (flock 0.1 before the algorithm registry) still load as
+policies and for ``--init``; their algorithm follows from their stage.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from flock.config import Config
+from flock.errors import FlockError
+from flock.files import replacing
+from flock.learn.nets import QNetwork, build_network
+
+CHECKPOINT_FORMAT = "flock-checkpoint"
+CHECKPOINT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
+#: The algorithm of a version-1 checkpoint, by its stage.
+V1_ALGOS = {"bc": "bc", "offline": "ddqn", "online": "ddqn"}
+
+
+def atomic_save(obj: Any, path: Path) -> None:
+    """``torch.save`` to a temporary name, then rename into place."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with replacing(path) as tmp:
+        torch.save(obj, tmp)
+
+
+def save_checkpoint(
+    path: str | Path,
+    *,
+    net: torch.nn.Module,
+    config: Config,
+    stage: str,
+    step: int,
+    algo: str | None = None,
+    modules: dict[str, Any] | None = None,
+    **extra: Any,
+) -> None:
+    """Write a checkpoint atomically: the policy's weights, config, step, the algorithm's modules and ``extra``.
+
+    ``modules`` maps names to objects with a ``state_dict()`` (networks, optimizers).
+    """
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "algo": algo or V1_ALGOS.get(stage, stage),
+        "stage": stage,
+        "step": int(step),
+        "config": config.to_dict(),
+        "model": net.state_dict(),
+        "modules": {name: m.state_dict() for name, m in (modules or {}).items()},
+        **extra,
+    }
+    atomic_save(payload, Path(path))
+
+
+def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> dict[str, Any]:
+    """Read and validate a checkpoint; a damaged or foreign file gets a clear :class:`FlockError`.
+
+    A version-1 checkpoint comes back with its ``algo`` filled in from its stage.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FlockError(f"{p}: no such checkpoint")
+    try:
+        ckpt = torch.load(p, map_location=device, weights_only=True)
+    except Exception as exc:  # torch raises many types for damaged files
+        raise FlockError(f"{p}: not a readable checkpoint ({exc.__class__.__name__})") from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+        raise FlockError(f"{p}: not a flock checkpoint")
+    version = ckpt.get("version")
+    if version not in READABLE_VERSIONS:
+        raise FlockError(
+            f"{p}: checkpoint version {version}, this flock reads versions "
+            f"{', '.join(map(str, READABLE_VERSIONS))}"
+        )
+    if version == 1:
+        ckpt = {**ckpt, "algo": V1_ALGOS.get(ckpt.get("stage"), "ddqn"), "modules": {}}
+    return ckpt
+
+
+def network_from_checkpoint(ckpt: dict[str, Any], path: str | Path = "checkpoint") -> QNetwork:
+    """Rebuild the checkpoint's Q-network from its own config; architecture mismatches are errors."""
+    cfg = Config.from_dict(ckpt["config"])
+    net = build_network(cfg.dqn)
+    try:
+        net.load_state_dict(ckpt["model"])
+    except RuntimeError as exc:
+        first = str(exc).strip().splitlines()[0]
+        raise FlockError(f"{path}: weights do not fit the network of its config ({first})") from None
+    return net
+
+
+def init_from(net: QNetwork, path: str | Path) -> dict[str, Any]:
+    """Copy a checkpoint's weights (and input normalisation) into ``net``; shapes must match."""
+    ckpt = load_checkpoint(path)
+    own = net.state_dict()
+    theirs = ckpt["model"]
+    if set(own) != set(theirs) or any(own[k].shape != theirs[k].shape for k in own):
+        raise FlockError(
+            f"{path}: --init checkpoint has another architecture than dqn.hidden={list(net.hidden)}"
+        )
+    net.load_state_dict(theirs)
+    return ckpt

@@ -1,0 +1,62 @@
+"""The losses and targets of every algorithm: pure functions of tensors, tested by hand."""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+
+def bc_loss(logits: torch.Tensor, expert_actions: torch.Tensor) -> torch.Tensor:
+    """Cross-entropy of the logits against a* (class indices) or soft targets (probabilities)."""
+    return F.cross_entropy(logits, expert_actions)
+
+
+def double_dqn_target(
+    online_next: torch.Tensor,
+    target_next: torch.Tensor,
+    rewards: torch.Tensor,
+    terminated: torch.Tensor,
+    gamma: float,
+) -> torch.Tensor:
+    """y = r + gamma * (1 - terminated) * Q_target(s', argmax_a Q_online(s', a)).
+
+    Truncation is not termination: a time-limited step bootstraps (SPEC section 5).
+    """
+    best = online_next.argmax(1, keepdim=True)
+    return rewards + gamma * (1.0 - terminated.float()) * target_next.gather(1, best).squeeze(1)
+
+
+def dqn_target(
+    target_next: torch.Tensor, rewards: torch.Tensor, terminated: torch.Tensor, gamma: float
+) -> torch.Tensor:
+    """y = r + gamma * (1 - terminated) * max_a Q_target(s', a): the target net picks and evaluates."""
+    return rewards + gamma * (1.0 - terminated.float()) * target_next.max(1).values
+
+
+def all_actions_target(
+    online_next: torch.Tensor, target_next: torch.Tensor, rewards: torch.Tensor, gamma: float
+) -> torch.Tensor:
+    """The Double DQN target of every action of a state: ``y[b, a]`` (B, 9).
+
+    ``rewards`` (B, 9) are the nine one-step rewards and ``online_next``/``target_next``
+    (B, 9, 9) the two nets' values of each action's next state. Nothing terminates in
+    the flock world (episodes end by truncation), so every action bootstraps.
+    """
+    best = online_next.argmax(2, keepdim=True)
+    return rewards + gamma * target_next.gather(2, best).squeeze(2)
+
+
+def td_loss(q_all: torch.Tensor, actions: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Huber loss between Q(s, a) and the target (PFRL's DoubleDQN default)."""
+    q = q_all.gather(1, actions[:, None]).squeeze(1)
+    return F.smooth_l1_loss(q, target)
+
+
+def all_actions_loss(q_all: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Huber loss between every Q(s, a) (B, 9) and its all-action target (B, 9)."""
+    return F.smooth_l1_loss(q_all, target)
+
+
+def cql_penalty(q_all: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    """Discrete CQL: mean of logsumexp_a Q(s, a) - Q(s, a_data); pushes down unseen actions."""
+    return (torch.logsumexp(q_all, 1) - q_all.gather(1, actions[:, None]).squeeze(1)).mean()

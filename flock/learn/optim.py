@@ -1,0 +1,66 @@
+"""Adam over one flat parameter buffer, for networks small enough that per-tensor work dominates."""
+
+from __future__ import annotations
+
+import torch
+
+
+class LeanAdam:
+    """Adam over one flat copy of a network's parameters: one fused kernel per update.
+
+    At a few hundred microseconds per update, the per-tensor work of ``Optimizer.step``
+    (hooks, grouping, one step counter and kernel launch per tensor) is a fifth of the
+    time. Here the parameters and their gradients become views of two flat buffers
+    (autograd accumulates into the gradient views in place), so torch's fused Adam
+    kernel runs once, on one tensor, called through ``torch.optim.adam.adam``. ``opt`` is
+    an ordinary ``torch.optim.Adam`` over the flat parameter, for checkpoints and
+    hyperparameters. Build it after the module is on its device and before any
+    TorchScript view of it.
+    """
+
+    def __init__(self, module: torch.nn.Module, lr: float) -> None:
+        params = [p for p in module.parameters() if p.requires_grad]
+        flat = torch.cat([p.detach().reshape(-1) for p in params])
+        self.flat = torch.nn.Parameter(flat)
+        self.flat.grad = torch.zeros_like(flat)
+        offset = 0
+        for p in params:
+            n = p.numel()
+            p.data = self.flat.data[offset : offset + n].view_as(p)
+            p.grad = self.flat.grad[offset : offset + n].view_as(p)
+            offset += n
+        fused = flat.device.type in ("cpu", "cuda")
+        self.opt = torch.optim.Adam([self.flat], lr=lr, fused=fused)
+        self._state: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
+
+    def zero_grad(self) -> None:
+        self.flat.grad.zero_()
+
+    def step(self) -> None:
+        group = self.opt.param_groups[0]
+        if not group.get("fused"):
+            self.opt.step()
+            return
+        if self._state is None:  # the first step creates the state (also after a restore)
+            self.opt.step()
+            st = self.opt.state[self.flat]
+            self._state = (st["exp_avg"], st["exp_avg_sq"], st["step"])
+            return
+        from torch.optim.adam import adam
+
+        exp_avg, exp_avg_sq, steps = self._state
+        beta1, beta2 = group["betas"]
+        adam(
+            [self.flat], [self.flat.grad], [exp_avg], [exp_avg_sq], [], [steps],
+            fused=True, amsgrad=False, beta1=beta1, beta2=beta2, lr=group["lr"],
+            weight_decay=group["weight_decay"], eps=group["eps"], maximize=False,
+            capturable=False, differentiable=False, grad_scale=None, found_inf=None, has_complex=False,
+        )  # fmt: skip
+
+
+def apply_loss(opt: LeanAdam, loss: torch.Tensor) -> float:
+    """One optimizer step on ``loss``; returns its value."""
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+    return loss.item()
