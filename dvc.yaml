@@ -52,7 +52,9 @@ stages:
       - evaluate
     outs:
       - data/bc/model.pt
+      - data/bc/checkpoint.pt
       - data/bc/config.yaml
+      - data/bc/timing.json
       - data/bc/curve.png
       - data/bc/run.rrd
     metrics:
@@ -94,6 +96,7 @@ stages:
       - data/offline/model.pt
       - data/offline/checkpoint.pt
       - data/offline/config.yaml
+      - data/offline/timing.json
       - data/offline/curve.png
       - data/offline/run.rrd
     metrics:
@@ -144,6 +147,7 @@ stages:
       - data/online/model.pt
       - data/online/checkpoint.pt
       - data/online/config.yaml
+      - data/online/timing.json
       - data/online/curve.png
       - data/online/run.rrd
     metrics:
@@ -187,6 +191,7 @@ stages:
       - data/online_scratch/model.pt
       - data/online_scratch/checkpoint.pt
       - data/online_scratch/config.yaml
+      - data/online_scratch/timing.json
       - data/online_scratch/curve.png
       - data/online_scratch/run.rrd
     metrics:
@@ -194,6 +199,50 @@ stages:
           cache: false
     plots:
       - data/online_scratch/curve.csv:
+          cache: false
+          x: step
+          y: eval_reward
+
+  online_scratch_dqn:
+    desc: vanilla DQN (the target net picks and evaluates) from scratch, otherwise the paper's setting
+    cmd: flock train --stage online --algo dqn --out data/online_scratch_dqn --no-progress
+    deps:
+      - flock/__init__.py
+      - flock/cli
+      - flock/config.py
+      - flock/errors.py
+      - flock/files.py
+      - flock/world
+      - flock/records.py
+      - flock/envs
+      - flock/rollout.py
+      - flock/metrics.py
+      - flock/evaluate.py
+      - flock/data
+      - flock/learn
+      - flock/viz
+      - flock/pipeline
+    params:
+      - env
+      - dqn
+      - evaluate
+      - online.steps
+      - online.num_envs
+      - online.learning_starts
+      - online.checkpoint_every
+      - online.seed
+    outs:
+      - data/online_scratch_dqn/model.pt
+      - data/online_scratch_dqn/checkpoint.pt
+      - data/online_scratch_dqn/config.yaml
+      - data/online_scratch_dqn/timing.json
+      - data/online_scratch_dqn/curve.png
+      - data/online_scratch_dqn/run.rrd
+    metrics:
+      - data/online_scratch_dqn/metrics.json:
+          cache: false
+    plots:
+      - data/online_scratch_dqn/curve.csv:
           cache: false
           x: step
           y: eval_reward
@@ -207,11 +256,13 @@ stages:
       - flock evaluate --policy data/offline/model.pt --json data/evaluate/offline.json --rrd data/evaluate/offline.rrd
       - flock evaluate --policy data/online/model.pt --json data/evaluate/online.json --rrd data/evaluate/online.rrd
       - flock evaluate --policy data/online_scratch/model.pt --json data/evaluate/online_scratch.json --rrd data/evaluate/online_scratch.rrd
+      - flock evaluate --policy data/online_scratch_dqn/model.pt --json data/evaluate/online_scratch_dqn.json --rrd data/evaluate/online_scratch_dqn.rrd
     deps:
       - data/bc/model.pt
       - data/offline/model.pt
       - data/online/model.pt
       - data/online_scratch/model.pt
+      - data/online_scratch_dqn/model.pt
       - flock/__init__.py
       - flock/cli
       - flock/config.py
@@ -237,6 +288,7 @@ stages:
       - data/evaluate/offline.rrd
       - data/evaluate/online.rrd
       - data/evaluate/online_scratch.rrd
+      - data/evaluate/online_scratch_dqn.rrd
     metrics:
       - data/evaluate/random.json:
           cache: false
@@ -250,6 +302,8 @@ stages:
           cache: false
       - data/evaluate/online_scratch.json:
           cache: false
+      - data/evaluate/online_scratch_dqn.json:
+          cache: false
 
   report:
     desc: results table, learning curves (paper Figure 3) and a 200-step frame strip (Figure 4)
@@ -261,10 +315,12 @@ stages:
       - data/evaluate/offline.json
       - data/evaluate/online.json
       - data/evaluate/online_scratch.json
+      - data/evaluate/online_scratch_dqn.json
       - data/bc/curve.csv
       - data/offline/curve.csv
       - data/online/curve.csv
       - data/online_scratch/curve.csv
+      - data/online_scratch_dqn/curve.csv
       - data/online/model.pt
       - flock/__init__.py
       - flock/cli

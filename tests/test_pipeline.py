@@ -10,8 +10,8 @@ import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-STAGES = ["generate", "bc", "offline", "online", "online_scratch", "evaluate", "report"]
-POLICIES = ["random", "expert", "bc", "offline", "online", "online_scratch"]
+STAGES = ["generate", "bc", "offline", "online", "online_scratch", "online_scratch_dqn", "evaluate", "report"]
+POLICIES = ["random", "expert", "bc", "offline", "online", "online_scratch", "online_scratch_dqn"]
 
 pytestmark = pytest.mark.slow
 
@@ -68,8 +68,8 @@ def test_pipeline_builds_then_rebuilds_only_what_changed(project, monkeypatch):
     assert sorted(ran) == sorted(STAGES)
     data = project / "data"
     assert len(list((data / "dataset").glob("shard-*.mcap"))) == 2
-    for stage in ("bc", "offline", "online", "online_scratch"):
-        for name in ("model.pt", "metrics.json", "curve.csv", "curve.png", "run.rrd"):
+    for stage in ("bc", "offline", "online", "online_scratch", "online_scratch_dqn"):
+        for name in ("model.pt", "metrics.json", "curve.csv", "curve.png", "run.rrd", "checkpoint.pt"):
             assert (data / stage / name).is_file(), (stage, name)
     for policy in POLICIES:
         result = json.loads((data / "evaluate" / f"{policy}.json").read_text())
@@ -93,6 +93,12 @@ def test_pipeline_builds_then_rebuilds_only_what_changed(project, monkeypatch):
     params["offline"]["steps"] = 150
     (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     assert sorted(reproduce(project)) == sorted(["offline", "online", "evaluate", "report"])
+
+    # A change to the world's code reruns every stage that runs it (the from-scratch runs and
+    # the evaluations included): the deps are code folders, not hand-picked files.
+    with open(project / "flock" / "world" / "sim.py", "a") as f:
+        f.write("\n# touched by the pipeline test\n")
+    assert sorted(reproduce(project)) == sorted(STAGES)
 
 
 def test_dag_lists_the_stages_in_order(project):

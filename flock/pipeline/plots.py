@@ -29,6 +29,7 @@ POLICY_LABELS = {
     "offline": "offline Double DQN, all nine actions backed up",
     "online": "online fine-tuning (from offline)",
     "online_scratch": "online Double DQN from scratch (paper)",
+    "online_scratch_dqn": "online vanilla DQN from scratch (--algo dqn)",
 }
 
 
@@ -58,7 +59,7 @@ def plot_learning_curves(curves: dict[str, Path], levels: tuple[float, float], p
     plt = _mpl()
     panels = (
         (
-            ["online_scratch", "online"],
+            ["online_scratch", "online_scratch_dqn", "online"],
             "environment steps",
             "online Double DQN (paper Figure 3) and fine-tuning",
         ),

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from flock.errors import FlockError
 
-STAGES = ("bc", "offline", "online", "online_scratch")
+STAGES = ("bc", "offline", "online", "online_scratch", "online_scratch_dqn")
 
 
 def run_report(root: Path, out: Path, cfg, strip_policy: str | None = None) -> Path:
