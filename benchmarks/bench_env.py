@@ -5,8 +5,9 @@
 Measures env-steps/s (one env step = the action world, the Reynolds world and the
 reward) of: AgentPy's bare model, an env built on it (the baseline), FlockEnv as
 ``gym.make`` returns it, FlockVectorEnv at E = 1, 64, 1024, 4096, the plain-numpy
-reference at E = 1024, and a* labelling plus stepping against a one-step
-look-ahead over the AgentPy env. Reports ratios against the baseline measured in
+reference at E = 1024, FlockVectorEnv at E = 1024 with continuous actions and
+with per-world radii (SPEC 8's ranges), and a* labelling plus stepping against a
+one-step look-ahead over the AgentPy env. Reports ratios against the baseline measured in
 the same run, and the kernels' first-call compile time (fresh cache) and cached
 load time, each in a fresh process.
 """
@@ -136,6 +137,29 @@ def main() -> None:
 
         results[f"vector_e{e}"] = rate(vector, window)
 
+    cont = FlockVectorEnv(1024, continuous=True)
+    cont.reset(seed=0)
+    va = rng.uniform(-1, 1, (100, 1024, 2)).astype(np.float32)
+
+    def continuous() -> int:
+        for t in range(20):
+            cont.step(va[t % 100])
+        return 20 * 1024
+
+    results["continuous_e1024"] = rate(continuous, window)
+
+    radii = np.stack([rng.uniform(2, 4, 1024), rng.uniform(6, 14, 1024)], axis=1)
+    mixed = FlockVectorEnv(1024, radii=radii)
+    mixed.reset(seed=0)
+    a_mixed = rng.integers(0, 9, (100, 1024))
+
+    def mixed_radii() -> int:
+        for t in range(20):
+            mixed.step(a_mixed[t % 100])
+        return 20 * 1024
+
+    results["radii_e1024"] = rate(mixed_radii, window)
+
     numpy_dyn = Dynamics(cfg, "numpy")
     p, v = np.repeat(pos0[None], 1024, 0), np.repeat(vel0[None], 1024, 0)
     a1024 = rng.integers(0, 9, 1024)
@@ -163,6 +187,8 @@ def main() -> None:
         "flockenv": results["flockenv"] / base,
         **{f"vector_e{e}": results[f"vector_e{e}"] / base for e in (1, 64, 1024, 4096)},
         "numpy_e1024": results["numpy_e1024"] / base,
+        "continuous_e1024": results["continuous_e1024"] / base,
+        "radii_e1024": results["radii_e1024"] / base,
         "label_e1024": results["label_e1024"] / look,
     }
     print(f"{'measure':<28}{'per second':>14}{'x baseline':>12}{'target':>9}")
@@ -171,6 +197,7 @@ def main() -> None:
     print(f"{'AgentPy 1-step look-ahead':<28}{look:>14,.1f}{'(baseline for a*)':>21}")
     rows = [("FlockEnv (gym.make)", "flockenv")]
     rows += [(f"FlockVectorEnv E={e}", f"vector_e{e}") for e in (1, 64, 1024, 4096)]
+    rows += [("continuous actions E=1024", "continuous_e1024"), ("per-world radii E=1024", "radii_e1024")]
     rows += [("numpy reference E=1024", "numpy_e1024"), ("a* label + step E=1024", "label_e1024")]
     for label, key in rows:
         target = TARGETS.get(key)

@@ -79,7 +79,11 @@ class LearningAgent(Boid):
 
 
 class FlockModel(ap.Model):
-    """AgentPy's boids model with the learning agent first; parameters are an EnvConfig's fields."""
+    """AgentPy's boids model with the learning agent first; parameters are an EnvConfig's fields.
+
+    ``inner_radius`` and ``outer_radius`` are its radius parameters: a config with
+    other radii gives the oracle of a world with those radii.
+    """
 
     def setup(self) -> None:
         self.space = ap.Space(self, shape=[self.p.size] * 2)
@@ -163,10 +167,14 @@ class AgentPyFlockEnv:
         return self.cfg.w_f * eps_f + self.cfg.w_g * eps_g, eps_f, eps_g
 
     def step(self, action: int) -> tuple[np.ndarray, float, float, float]:
-        """Advance by ``action``; returns (obs, reward, eps_f, eps_g)."""
+        """Advance by the discrete ``action``; returns (obs, reward, eps_f, eps_g)."""
+        return self.step_velocity(ACTIONS[action])
+
+    def step_velocity(self, velocity: np.ndarray) -> tuple[np.ndarray, float, float, float]:
+        """Advance with the agent moving by ``velocity`` (a continuous action, as given)."""
         pre = self.model.state()
         ref = self._next(pre, self.model.reynolds_velocity())
-        obs = self._next(pre, ACTIONS[action])
+        obs = self._next(pre, np.asarray(velocity, dtype=np.float64))
         return (obs, *self._reward(obs, ref))
 
     def expert_step(self) -> tuple[int, np.ndarray]:

@@ -9,7 +9,7 @@ pytest.importorskip("agentpy", reason="agentpy is a test dependency: pip install
 from agentpy_ref import AgentPyFlockEnv, make_model  # noqa: E402
 
 from flock.config import EnvConfig  # noqa: E402
-from flock.envs.boids import FlockEnv  # noqa: E402
+from flock.envs.boids import FlockEnv, FlockVectorEnv  # noqa: E402
 from flock.world import sim  # noqa: E402
 
 
@@ -67,3 +67,59 @@ def test_expert_rewards_equal_a_lookahead_over_agentpy():
         best, rewards = AgentPyFlockEnv(cfg, pos[e], vel[e]).expert_step()
         np.testing.assert_allclose(lab.rewards[e], rewards, atol=1e-9)
         assert lab.rewards[e, lab.expert_action[e]] >= rewards.max() - 1e-9
+
+
+@pytest.mark.parametrize("radii", [(2.0, 14.0), (4.0, 6.0), (2.5, 7.5)])
+def test_worlds_with_their_own_radii_equal_agentpy_with_those_radius_parameters(radii):
+    """A vector env of mixed radii: each world against AgentPy given that world's radii."""
+    cfg = EnvConfig()
+    mixed = np.array([radii, (3.0, 10.0), (radii[0], 10.0), (3.0, radii[1])])
+    pos, vel = dense_worlds(4, cfg, seed=int(radii[0] * 10))
+    pos[1::2] = random_worlds(2, cfg, seed=3)[0]
+    venv = FlockVectorEnv(4, radii=mixed)
+    venv.reset(options={"positions": pos, "velocities": vel})
+    refs = [
+        AgentPyFlockEnv(EnvConfig(inner_radius=ri, outer_radius=ro), pos[e], vel[e])
+        for e, (ri, ro) in enumerate(mixed)
+    ]
+    actions = np.random.default_rng(4).integers(0, 9, (cfg.episode_steps, 4))
+    worst = 0.0
+    for a in actions:
+        obs, rew, _, _, info = venv.step(a)
+        for e, ref in enumerate(refs):
+            ref_obs, ref_r, ref_ef, ref_eg = ref.step(int(a[e]))
+            p, v = ref.model.state()
+            worst = max(worst, np.abs(p - venv.positions[e]).max(), np.abs(v - venv.velocities[e]).max())
+            np.testing.assert_allclose(obs[e], ref_obs.astype(np.float32), atol=1e-5)
+            got = [rew[e], info["eps_f"][e], info["eps_g"][e]]
+            np.testing.assert_allclose(got, [ref_r, ref_ef, ref_eg], atol=1e-9)
+    assert worst < 1e-9
+
+
+def test_expert_rewards_at_other_radii_equal_a_lookahead_over_agentpy():
+    cfg = EnvConfig()
+    pos, vel = dense_worlds(4, cfg, seed=10)
+    radii = np.array([(2.0, 14.0), (4.0, 6.0), (2.0, 6.0), (4.0, 14.0)])
+    lab = sim.label(pos, vel, cfg, radii)
+    for e, (ri, ro) in enumerate(radii):
+        _, rewards = AgentPyFlockEnv(
+            EnvConfig(inner_radius=ri, outer_radius=ro), pos[e], vel[e]
+        ).expert_step()
+        np.testing.assert_allclose(lab.rewards[e], rewards, atol=1e-9)
+
+
+def test_continuous_actions_equal_agentpy_given_the_velocity():
+    cfg = EnvConfig()
+    rng = np.random.default_rng(6)
+    for pos, vel, _ in trajectories(cfg, 4, seed=6, worlds=dense_worlds):
+        ref = AgentPyFlockEnv(cfg, pos, vel)
+        env = FlockEnv(cfg, continuous=True)
+        env.reset(options={"positions": pos, "velocities": vel})
+        for _ in range(cfg.episode_steps):
+            u = rng.uniform(-1.3, 1.3, 2).astype(np.float32)
+            ref_obs, ref_r, _, _ = ref.step_velocity(np.clip(u.astype(np.float64), -1, 1))
+            obs, r, *_ = env.step(u)
+            np.testing.assert_allclose(obs, ref_obs.astype(np.float32), atol=1e-5)
+            assert abs(r - ref_r) < 1e-9
+        p, v = ref.model.state()
+        assert np.abs(p - env.positions).max() < 1e-9 and np.abs(v - env.velocities).max() < 1e-9

@@ -6,6 +6,11 @@ imported::
 
     env = gymnasium.make("flock/Flock-v0")
     venv = gymnasium.make_vec("flock/Flock-v0", num_envs=1024)
+
+Both take ``continuous=True`` (gymnasium's ``LunarLanderContinuous`` convention):
+the action is then the agent's velocity, ``Box(-1, 1, (2,), float32)``, clipped
+per coordinate (SPEC 7). Both take ``radii=``: the worlds' (inner, outer) radii,
+by default the config's; the worlds of one vector env may differ.
 """
 
 from __future__ import annotations
@@ -23,14 +28,40 @@ from gymnasium.vector.utils import batch_space
 from flock.config import EnvConfig
 from flock.world import sim
 from flock.world.dynamics import Backend, Dynamics
+from flock.world.spaces import ACTION_HIGH, ACTION_LOW, ActionKind, agent_velocities
+
+# One (1, 2) velocity a discrete action, writable (the kernels' argument type), for FlockEnv.step.
+_ACTION_ROWS = tuple(sim.ACTIONS[[k]] for k in range(sim.N_ACTIONS))
 
 
-def observation_space(cfg: EnvConfig) -> spaces.Box:
-    """The 11-value Box of SPEC section 2, with finite bounds."""
-    ro, ri = cfg.outer_radius, cfg.inner_radius
+def observation_space(cfg: EnvConfig, radii: np.ndarray | None = None) -> spaces.Box:
+    """The 11-value Box of SPEC section 2, with finite bounds.
+
+    ``radii``: the (inner, outer) radii the observations may come from (any array
+    of rows (inner, outer)); the bounds of ``c`` and ``s`` cover the largest.
+    Default: the config's.
+    """
+    if radii is None:
+        ro, ri = cfg.outer_radius, cfg.inner_radius
+    else:
+        r = np.asarray(radii, dtype=np.float64).reshape(-1, 2)
+        ri, ro = float(r[:, 0].max()), float(r[:, 1].max())
     low = np.array([0, 0, -1, -1, -1, -1, -ro, -ro, -ri, -ri, 0], dtype=np.float32)
     high = np.array([cfg.size, cfg.size, 1, 1, 1, 1, ro, ro, ri, ri, cfg.population - 1], dtype=np.float32)
     return spaces.Box(low, high, dtype=np.float32)
+
+
+def action_space(continuous: bool = False) -> spaces.Space:
+    """``Discrete(9)``, or with ``continuous`` the agent's velocity ``Box(-1, 1, (2,), float32)``."""
+    if continuous:
+        return spaces.Box(ACTION_LOW, ACTION_HIGH, (2,), dtype=np.float32)
+    return spaces.Discrete(sim.N_ACTIONS)
+
+
+def _action_kind(continuous: bool) -> ActionKind:
+    if not isinstance(continuous, (bool, np.bool_)):
+        raise ValueError(f"continuous: must be True or False, got {continuous!r}")
+    return "continuous" if continuous else "discrete"
 
 
 def _check_world(name: str, x: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -71,7 +102,10 @@ class FlockEnv(gym.Env):
     (cohesion, separation, alignment, border) in the ``update`` order of the config.
 
     **Action space**: ``Discrete(9)``; action ``k = 3*(vx+1) + (vy+1)`` sets the
-    agent's velocity to ``(vx, vy)`` in ``{-1, 0, 1}^2`` (not normalised).
+    agent's velocity to ``(vx, vy)`` in ``{-1, 0, 1}^2`` (not normalised). With
+    ``continuous=True``: ``Box(-1, 1, (2,), float32)``, the agent's velocity itself,
+    clipped to ``[-1, 1]`` per coordinate; a non-finite action is a ValueError. The
+    nine discrete velocities give exactly the discrete actions' results.
 
     **Observation space**: ``Box(11,)`` float32 of the agent: position ``p``,
     velocity ``v``, mean velocity ``a`` of the neighbours within ``R_o``, their
@@ -89,6 +123,9 @@ class FlockEnv(gym.Env):
 
     **Episode end**: truncation after ``episode_steps`` (50) steps, never termination.
 
+    **Radii**: ``radii`` is the world's ``(inner, outer)``: the config's, or the
+    ``radii=`` given (the same world as ``EnvConfig(inner_radius=, outer_radius=)``).
+
     The current world is ``positions`` and ``velocities`` (float64, ``(N, 2)``).
     """
 
@@ -99,19 +136,42 @@ class FlockEnv(gym.Env):
         config: EnvConfig | None = None,
         backend: Backend = "numba",
         max_episode_steps: int | None = None,
+        *,
+        continuous: bool = False,
+        radii: tuple[float, float] | np.ndarray | None = None,
         **overrides: Any,
     ) -> None:
         cfg = _config(config, max_episode_steps, overrides)
         self.config = cfg
         self.dynamics = Dynamics(cfg, backend)
-        self.observation_space = observation_space(cfg)
-        self.action_space = spaces.Discrete(sim.N_ACTIONS)
+        self.action_kind: ActionKind = _action_kind(continuous)
+        self.continuous = self.action_kind == "continuous"
+        self._radii = sim.world_radii(cfg, 1, radii)
+        self.observation_space = observation_space(cfg, self._radii)
+        self.action_space = action_space(self.continuous)
         self.positions = np.zeros((cfg.population, 2))
         self.velocities = np.zeros((cfg.population, 2))
         self.steps = 0
 
+    @property
+    def radii(self) -> tuple[float, float]:
+        """This world's ``(inner, outer)`` radii."""
+        return float(self._radii[0, 0]), float(self._radii[0, 1])
+
+    def set_radii(self, radii: tuple[float, float] | np.ndarray) -> np.ndarray:
+        """Give the world other ``(inner, outer)`` radii from the next step on; returns its observation under them.
+
+        The observation space widens if the new radii need it. Raises ValueError on
+        radii the config would refuse (non-finite, ``inner > outer``, ``outer <= 0``).
+        """
+        self._radii = sim.check_radii(radii, 1).copy()
+        self.observation_space = _widened(self.observation_space, self.config, self._radii)
+        return self._obs()
+
     def _obs(self) -> np.ndarray:
-        return sim.observe(self.positions[None], self.velocities[None], self.config)[0].astype(np.float32)
+        return sim.observe(self.positions[None], self.velocities[None], self.config, self._radii)[0].astype(
+            np.float32
+        )
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
@@ -123,10 +183,19 @@ class FlockEnv(gym.Env):
         self.steps = 0
         return self._obs(), {}
 
-    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
-        if not self.action_space.contains(action):
-            raise ValueError(f"action: must be an integer in [0, {sim.N_ACTIONS}), got {action!r}")
-        tr = self.dynamics.transition(self.positions[None], self.velocities[None], np.array([action]))
+    def step(self, action: int | np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        if self.continuous:
+            arr = np.asarray(action)
+            if arr.shape != (2,):
+                raise ValueError(f"action: expected a velocity of shape (2,), got {action!r}")
+            agent_vel = agent_velocities(arr[None], "continuous", 1)
+        else:
+            if not self.action_space.contains(action):
+                raise ValueError(f"action: must be an integer in [0, {sim.N_ACTIONS}), got {action!r}")
+            agent_vel = _ACTION_ROWS[int(action)]
+        tr = self.dynamics.transition_velocities(
+            self.positions[None], self.velocities[None], agent_vel, self._radii
+        )
         self.positions, self.velocities = tr.positions[0], tr.velocities[0]
         self.steps += 1
         info = {"eps_f": float(tr.eps_f[0]), "eps_g": float(tr.eps_g[0])}
@@ -153,6 +222,16 @@ class FlockVectorEnv(VectorEnv):
     nine candidate worlds computed for the label, so labelling costs one expert
     evaluation a step.
     ``info`` always carries ``eps_f`` and ``eps_g`` (E,).
+
+    Actions: ``Discrete(9)`` per world (an int array (E,)), or with
+    ``continuous=True`` the agent's velocity ``Box(-1, 1, (2,), float32)`` per world
+    (an array (E, 2), clipped; non-finite is a ValueError). The expert labels stay
+    the discrete a* for both kinds.
+
+    Radii: ``radii`` (E, 2) holds each world's (inner, outer), used by every step,
+    observation and label of that world: the config's for every world, or the
+    constructor's ``radii=`` (anything that broadcasts to (E, 2)), or set later with
+    :meth:`set_radii`. They are part of :meth:`get_state`.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -165,6 +244,9 @@ class FlockVectorEnv(VectorEnv):
         label_expert: bool = False,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         max_episode_steps: int | None = None,
+        *,
+        continuous: bool = False,
+        radii: np.ndarray | None = None,
         **overrides: Any,
     ) -> None:
         if not isinstance(num_envs, int) or num_envs < 1:
@@ -178,8 +260,11 @@ class FlockVectorEnv(VectorEnv):
         self.num_envs = num_envs
         self.dynamics = Dynamics(cfg, backend)
         self.label_expert = label_expert
-        self.single_observation_space = observation_space(cfg)
-        self.single_action_space = spaces.Discrete(sim.N_ACTIONS)
+        self.action_kind: ActionKind = _action_kind(continuous)
+        self.continuous = self.action_kind == "continuous"
+        self._radii = sim.world_radii(cfg, num_envs, radii)
+        self.single_observation_space = observation_space(cfg, self._radii)
+        self.single_action_space = action_space(self.continuous)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         n = cfg.population
@@ -189,6 +274,32 @@ class FlockVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator] = []
         self._needs_reset = np.zeros(num_envs, dtype=bool)
         self._labels: sim.Labels | None = None
+
+    @property
+    def radii(self) -> np.ndarray:
+        """Each world's (inner, outer) radii, (E, 2) float64 (a read-only view; change them with :meth:`set_radii`)."""
+        view = self._radii.view()
+        view.flags.writeable = False
+        return view
+
+    def set_radii(self, radii: np.ndarray) -> tuple[np.ndarray, dict]:
+        """Give the worlds new (inner, outer) radii (anything that broadcasts to (E, 2)), from the next step on.
+
+        Returns the current worlds' observations (E, 11) float32 and info under the
+        new radii (the expert labels when ``label_expert``), as ``reset`` would. The
+        observation spaces widen if the new radii need it. Raises ValueError on
+        radii the config would refuse (non-finite, ``inner > outer``, ``outer <= 0``).
+        """
+        self._set_radii(radii)
+        obs, info = self._observe()
+        return obs.astype(np.float32), info
+
+    def _set_radii(self, radii: np.ndarray) -> None:
+        self._radii = sim.check_radii(radii, self.num_envs).copy()
+        widened = _widened(self.single_observation_space, self.config, self._radii)
+        if widened is not self.single_observation_space:
+            self.single_observation_space = widened
+            self.observation_space = batch_space(widened, self.num_envs)
 
     # -- state helpers -------------------------------------------------------
     def _draw(self, worlds: np.ndarray) -> None:
@@ -206,13 +317,13 @@ class FlockVectorEnv(VectorEnv):
         self.steps[worlds] = 0
 
     def _observe(self) -> tuple[np.ndarray, dict]:
-        obs = sim.observe(self.positions, self.velocities, self.config)
+        obs = sim.observe(self.positions, self.velocities, self.config, self._radii)
         return obs, self._label_info()
 
     def _label_info(self) -> dict:
         if not self.label_expert:
             return {}
-        self._labels = self.dynamics.label(self.positions, self.velocities)
+        self._labels = self.dynamics.label(self.positions, self.velocities, self._radii)
         return {
             "expert_action": self._labels.expert_action,
             "reynolds_velocity": self._labels.reynolds_velocity,
@@ -221,10 +332,11 @@ class FlockVectorEnv(VectorEnv):
         }
 
     def get_state(self) -> dict[str, Any]:
-        """Copies of the worlds' positions, velocities, step counts and generator states (checkpoints)."""
+        """Copies of the worlds' positions, velocities, radii, step counts and generator states (checkpoints)."""
         return {
             "positions": self.positions.copy(),
             "velocities": self.velocities.copy(),
+            "radii": self._radii.copy(),
             "steps": self.steps.copy(),
             "needs_reset": self._needs_reset.copy(),
             "rngs": [g.bit_generator.state for g in self._rngs],
@@ -234,8 +346,11 @@ class FlockVectorEnv(VectorEnv):
         """Continue from a :meth:`get_state` result (after a seeded reset); returns the worlds' info.
 
         The info is what ``reset`` or ``step`` would have returned with it (the expert
-        labels when ``label_expert``), so a resumed run sees the same labels.
+        labels when ``label_expert``), so a resumed run sees the same labels. A state
+        without ``radii`` (saved before worlds had their own) keeps the current radii.
         """
+        if "radii" in state:
+            self._set_radii(state["radii"])
         self.positions = np.array(state["positions"], dtype=np.float64)
         self.velocities = np.array(state["velocities"], dtype=np.float64)
         self.steps = np.array(state["steps"], dtype=np.int64)
@@ -270,13 +385,8 @@ class FlockVectorEnv(VectorEnv):
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         actions = np.asarray(actions)
-        if actions.shape != (self.num_envs,) or not np.issubdtype(actions.dtype, np.integer):
-            raise ValueError(
-                f"actions: expected {self.num_envs} integers, got shape {actions.shape} {actions.dtype}"
-            )
-        if ((actions < 0) | (actions >= sim.N_ACTIONS)).any():
-            raise ValueError(f"actions: must lie in [0, {sim.N_ACTIONS})")
-        if self._labels is not None:
+        agent_vel = agent_velocities(actions, self.action_kind, self.num_envs)  # validates
+        if self._labels is not None and not self.continuous:
             idx = np.arange(self.num_envs)
             lab = self._labels
             self.positions = lab.positions[idx, actions]
@@ -284,7 +394,7 @@ class FlockVectorEnv(VectorEnv):
             obs = lab.obs[idx, actions]
             reward, eps_f, eps_g = lab.rewards[idx, actions], lab.eps_f[idx, actions], lab.eps_g[idx, actions]
         else:
-            tr = self.dynamics.transition(self.positions, self.velocities, actions)
+            tr = self.dynamics.transition_velocities(self.positions, self.velocities, agent_vel, self._radii)
             self.positions, self.velocities, obs = tr.positions, tr.velocities, tr.obs
             reward, eps_f, eps_g = tr.reward, tr.eps_f, tr.eps_g
         self.steps += 1
@@ -308,10 +418,20 @@ class FlockVectorEnv(VectorEnv):
                 info["_final_obs"] = restart.copy()
             self._draw(worlds)
             obs = obs.copy()
-            obs[worlds] = sim.observe(self.positions[worlds], self.velocities[worlds], self.config)
+            obs[worlds] = sim.observe(
+                self.positions[worlds], self.velocities[worlds], self.config, self._radii[worlds]
+            )
         if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
             self._needs_reset = truncated.copy()
         info.update(self._label_info())
         info["eps_f"] = eps_f
         info["eps_g"] = eps_g
         return obs.astype(np.float32), reward, terminated, truncated, info
+
+
+def _widened(space: spaces.Box, cfg: EnvConfig, radii: np.ndarray) -> spaces.Box:
+    """``space``, or a wider observation Box if ``radii`` need larger ``c`` and ``s`` bounds."""
+    need = observation_space(cfg, radii)
+    if (need.low >= space.low).all() and (need.high <= space.high).all():
+        return space
+    return spaces.Box(np.minimum(space.low, need.low), np.maximum(space.high, need.high), dtype=np.float32)

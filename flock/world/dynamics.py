@@ -4,6 +4,8 @@
 kernels of :mod:`flock.world.kernels`, compiled on first use and cached on disk) or
 ``"numpy"`` (the reference in :mod:`flock.world.sim`). Both return the same
 :class:`~flock.world.sim.Transition` and :class:`~flock.world.sim.Labels`.
+Worlds of one call may have different (inner, outer) radii (``radii=``, (E, 2));
+actions are discrete indices or continuous velocities (``kind=``).
 """
 
 from __future__ import annotations
@@ -14,30 +16,92 @@ import numpy as np
 
 from flock.config import EnvConfig
 from flock.world import sim
+from flock.world.spaces import ActionKind, agent_velocities
 
 Backend = Literal["numba", "numpy"]
 BACKENDS = ("numba", "numpy")
 
 
 class Dynamics:
-    """Batched transition and expert labelling for worlds of one config."""
+    """Batched transition and expert labelling for worlds of one config.
+
+    Every method takes ``radii``: each world's (inner, outer) radii, an array that
+    broadcasts to ``(E, 2)``; ``None`` (the default) gives every world the config's.
+    The numba backend checks only their shape (the envs validate radii when they are
+    set; :func:`flock.world.sim.check_radii` does it for other callers), the numpy
+    reference validates them.
+    """
 
     def __init__(self, cfg: EnvConfig, backend: Backend = "numba") -> None:
         if backend not in BACKENDS:
             raise ValueError(f"backend: must be one of {', '.join(BACKENDS)}, got {backend!r}")
         self.cfg = cfg
         self.backend = backend
+        self._default_radii = np.array([[cfg.inner_radius, cfg.outer_radius]], dtype=np.float64)
+        self._default_cache: dict[int, np.ndarray] = {}
         if backend == "numba":
             from flock.world import kernels
 
             self._k = kernels
             self._prm = kernels.pack_params(cfg)
 
-    def transition(self, pos: np.ndarray, vel: np.ndarray, actions: np.ndarray) -> sim.Transition:
-        """Step (E, N, 2) worlds with discrete actions (E,); see :func:`flock.world.sim.transition`."""
-        if self.backend == "numpy":
-            return sim.transition(pos, vel, actions, self.cfg)
+    def _radii(self, num_worlds: int, radii: np.ndarray | None) -> np.ndarray:
+        """(E, 2) C-contiguous float64 radii for the kernels; shapes are checked, values are the caller's.
+
+        The envs validate radii when they are set (:func:`flock.world.sim.check_radii`);
+        here, on the hot path, only what the kernels need to read memory safely is checked.
+        """
+        if radii is None:
+            cached = self._default_cache.get(num_worlds)
+            if cached is None:
+                if len(self._default_cache) > 16:
+                    self._default_cache.clear()
+                cached = self._default_cache[num_worlds] = np.repeat(self._default_radii, num_worlds, axis=0)
+            return cached
+        if (
+            type(radii) is np.ndarray
+            and radii.shape == (num_worlds, 2)
+            and radii.dtype == np.float64
+            and radii.flags.c_contiguous
+            and radii.flags.writeable  # a read-only array is another type to numba: another compile
+        ):
+            return radii
+        arr = np.asarray(radii, dtype=np.float64)
+        try:
+            return np.array(np.broadcast_to(arr, (num_worlds, 2)), dtype=np.float64, order="C")
+        except ValueError:
+            raise ValueError(
+                f"radii: expected (inner, outer) of shape ({num_worlds}, 2), got shape {arr.shape}"
+            ) from None
+
+    def transition(
+        self,
+        pos: np.ndarray,
+        vel: np.ndarray,
+        actions: np.ndarray,
+        radii: np.ndarray | None = None,
+        kind: ActionKind = "discrete",
+    ) -> sim.Transition:
+        """Step (E, N, 2) worlds with ``actions`` of ``kind``: indices (E,) or velocities (E, 2).
+
+        See :func:`flock.world.spaces.agent_velocities` (which validates them) and
+        :func:`flock.world.sim.transition`.
+        """
+        return self.transition_velocities(pos, vel, agent_velocities(actions, kind, pos.shape[0]), radii)
+
+    def transition_velocities(
+        self, pos: np.ndarray, vel: np.ndarray, agent_vel: np.ndarray, radii: np.ndarray | None = None
+    ) -> sim.Transition:
+        """Step (E, N, 2) worlds with the agent moving by ``agent_vel`` (E, 2), taken as given (not clipped)."""
         e, n = pos.shape[:2]
+        radii = self._radii(e, radii)
+        agent_vel = np.ascontiguousarray(agent_vel, np.float64)
+        if not agent_vel.flags.writeable:  # e.g. a view of the read-only ACTIONS table
+            agent_vel = agent_vel.copy()
+        if agent_vel.shape != (e, 2):
+            raise ValueError(f"agent velocities: expected shape ({e}, 2), got {agent_vel.shape}")
+        if self.backend == "numpy":
+            return sim.transition_velocities(pos, vel, agent_vel, self.cfg, radii)
         out_pos = np.empty((e, n, 2))
         out_vel = np.empty((e, n, 2))
         obs = np.empty((e, sim.OBS_DIM))
@@ -45,7 +109,8 @@ class Dynamics:
         self._k.transition_kernel(
             np.ascontiguousarray(pos, np.float64),
             np.ascontiguousarray(vel, np.float64),
-            np.ascontiguousarray(actions, np.int64),
+            agent_vel,
+            radii,
             self._prm,
             out_pos,
             out_vel,
@@ -54,11 +119,12 @@ class Dynamics:
         )
         return sim.Transition(out_pos, out_vel, obs, rew[:, 0], rew[:, 1], rew[:, 2])
 
-    def label(self, pos: np.ndarray, vel: np.ndarray) -> sim.Labels:
+    def label(self, pos: np.ndarray, vel: np.ndarray, radii: np.ndarray | None = None) -> sim.Labels:
         """Every action's next world and reward, and a*; see :func:`flock.world.sim.label`."""
-        if self.backend == "numpy":
-            return sim.label(pos, vel, self.cfg)
         e, n = pos.shape[:2]
+        radii = self._radii(e, radii)
+        if self.backend == "numpy":
+            return sim.label(pos, vel, self.cfg, radii)
         k = sim.N_ACTIONS
         cand_pos = np.empty((e, k, n, 2))
         cand_vel = np.empty((e, k, n, 2))
@@ -69,6 +135,7 @@ class Dynamics:
         self._k.label_kernel(
             np.ascontiguousarray(pos, np.float64),
             np.ascontiguousarray(vel, np.float64),
+            radii,
             self._prm,
             cand_pos,
             cand_vel,

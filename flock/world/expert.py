@@ -6,6 +6,8 @@ nearest the Reynolds velocity, then the lowest index). Datasets store the full
 world at every step, so any of these can be recomputed from a dataset later:
 :func:`action_outcomes` gives every action's reward and next observation, the
 source of behaviour cloning's soft targets and of the all-action backups.
+Every function takes ``radii``, each world's (inner, outer) radii (an array that
+broadcasts to ``(E, 2)``; default: the config's for every world).
 """
 
 from __future__ import annotations
@@ -14,19 +16,29 @@ import numpy as np
 
 from flock.config import EnvConfig
 from flock.world.dynamics import Backend, Dynamics
-from flock.world.sim import N_ACTIONS, Labels
+from flock.world.sim import N_ACTIONS, Labels, check_radii, world_radii
 
 
 def label(
-    positions: np.ndarray, velocities: np.ndarray, cfg: EnvConfig, backend: Backend = "numba"
+    positions: np.ndarray,
+    velocities: np.ndarray,
+    cfg: EnvConfig,
+    backend: Backend = "numba",
+    radii: np.ndarray | None = None,
 ) -> Labels:
     """Every action's next world and one-step reward, the Reynolds velocity and a*, for (E, N, 2) worlds."""
-    return Dynamics(cfg, backend).label(positions, velocities)
+    return Dynamics(cfg, backend).label(positions, velocities, _checked(radii, len(positions)))
 
 
-def expert_action(positions: np.ndarray, velocities: np.ndarray, cfg: EnvConfig) -> np.ndarray:
+def expert_action(
+    positions: np.ndarray, velocities: np.ndarray, cfg: EnvConfig, radii: np.ndarray | None = None
+) -> np.ndarray:
     """a* (E,) for a batch of worlds."""
-    return label(positions, velocities, cfg).expert_action
+    return label(positions, velocities, cfg, radii=radii).expert_action
+
+
+def _checked(radii: np.ndarray | None, num_worlds: int) -> np.ndarray | None:
+    return None if radii is None else check_radii(radii, num_worlds)
 
 
 def soft_targets(rewards: np.ndarray, temperature: float) -> np.ndarray:
@@ -43,7 +55,7 @@ def soft_targets(rewards: np.ndarray, temperature: float) -> np.ndarray:
 
 
 def action_outcomes(
-    positions: np.ndarray, velocities: np.ndarray, cfg: EnvConfig
+    positions: np.ndarray, velocities: np.ndarray, cfg: EnvConfig, radii: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Every action's one-step reward (M, 9) and next observation (M, 9, 11, float32) from (M, N, 2) worlds.
 
@@ -51,7 +63,7 @@ def action_outcomes(
     every action, not just the one taken: behaviour cloning's soft targets and the
     all-action backups of the offline and fine-tuning stages are built from these.
     """
-    labels = Dynamics(cfg).label(positions, velocities)
+    labels = Dynamics(cfg).label(positions, velocities, _checked(radii, len(positions)))
     return labels.rewards, labels.obs.astype(np.float32)
 
 
@@ -62,6 +74,7 @@ def lookahead_values(
     depth: int,
     gamma: float,
     chunk: int = 64,
+    radii: np.ndarray | None = None,
 ) -> np.ndarray:
     """Each first action's best ``depth``-step discounted reward (M, 9) from (M, N, 2) worlds, by exhaustive search.
 
@@ -69,23 +82,33 @@ def lookahead_values(
     values plans on the full world state, which no policy on the 11-feature
     observation sees: it bounds how far above the expert a learner could go
     (``benchmarks/bench_ceiling.py``). The cost is ``9 ** depth`` world steps per
-    state, so worlds are searched ``chunk`` at a time.
+    state, so worlds are searched ``chunk`` at a time. A world keeps its radii
+    along the search.
     """
     if depth < 1:
         raise ValueError(f"depth: must be >= 1, got {depth}")
     dyn = Dynamics(cfg)
-
-    def search(pos: np.ndarray, vel: np.ndarray, d: int) -> np.ndarray:
-        lab = dyn.label(pos, vel)
-        if d == 1:
-            return lab.rewards
-        m, k, n = lab.positions.shape[:3]
-        later = search(lab.positions.reshape(m * k, n, 2), lab.velocities.reshape(m * k, n, 2), d - 1)
-        return lab.rewards + gamma * later.max(-1).reshape(m, k)
-
     m = len(positions)
     if m == 0:
         return np.empty((0, N_ACTIONS))
+    radii = world_radii(cfg, m, radii)
+
+    def search(pos: np.ndarray, vel: np.ndarray, rad: np.ndarray, d: int) -> np.ndarray:
+        lab = dyn.label(pos, vel, rad)
+        if d == 1:
+            return lab.rewards
+        m, k, n = lab.positions.shape[:3]
+        later = search(
+            lab.positions.reshape(m * k, n, 2),
+            lab.velocities.reshape(m * k, n, 2),
+            np.repeat(rad, k, axis=0),
+            d - 1,
+        )
+        return lab.rewards + gamma * later.max(-1).reshape(m, k)
+
     return np.concatenate(
-        [search(positions[i : i + chunk], velocities[i : i + chunk], depth) for i in range(0, m, chunk)]
+        [
+            search(positions[i : i + chunk], velocities[i : i + chunk], radii[i : i + chunk], depth)
+            for i in range(0, m, chunk)
+        ]
     )

@@ -1,11 +1,15 @@
 """Compiled (numba) versions of :mod:`flock.world.sim` for the hot paths.
 
 Same maths as the numpy reference, one world at a time inside a loop over
-worlds, so that a step of E worlds is one call. The position-only parts of the
-rule (neighbour lists, cohesion, separation, border) are computed once per
-state and shared by every candidate next world: the action world, the Reynolds
-world and, for the expert, all nine actions. No ``fastmath``: results match the
-reference to rounding. This module imports numba; import it lazily.
+worlds, so that a step of E worlds is one call. The config's shared numbers are
+one float64 vector (:func:`pack_params`); each world's (inner, outer) radii come
+from an ``(E, 2)`` array, so worlds of one call may differ in radii. The agent's
+move is its velocity ``(E, 2)``, so discrete and continuous actions run through
+the same compiled code. The position-only parts of the rule (neighbour lists,
+cohesion, separation, border) are computed once per state and shared by every
+candidate next world: the action world, the Reynolds world and, for the expert,
+all nine actions. No ``fastmath``: results match the reference to rounding.
+This module imports numba; import it lazily.
 """
 
 from __future__ import annotations
@@ -16,18 +20,32 @@ import numpy as np
 from numba import njit
 
 from flock.config import EnvConfig
-from flock.world.sim import ACTIONS, N_ACTIONS, OBS_DIM, TIE_TOL
+from flock.world.sim import TIE_TOL
+from flock.world.spaces import ACTIONS, N_ACTIONS, OBS_DIM
 
 _ACTIONS = np.ascontiguousarray(ACTIONS)
 
+# Slots of the parameter vector (numba reads module globals as constants).
+_SIZE = 0
+_BORDER_DISTANCE = 1
+_ALIGNMENT = 2
+_COHESION = 3
+_SEPARATION = 4
+_BORDER = 5
+_W_F = 6
+_W_G = 7
+_GROUPING_OFFSET = 8
+_SEQUENTIAL = 9
+
 
 def pack_params(cfg: EnvConfig) -> np.ndarray:
-    """The config as the float64 vector the kernels read."""
+    """The config's numbers shared by every world, as the float64 vector the kernels read.
+
+    The radii are not in it: the kernels take each world's from an ``(E, 2)`` array.
+    """
     return np.array(
         [
             cfg.size,
-            cfg.inner_radius**2,
-            cfg.outer_radius**2,
             cfg.border_distance,
             cfg.alignment_strength,
             cfg.cohesion_strength,
@@ -43,15 +61,16 @@ def pack_params(cfg: EnvConfig) -> np.ndarray:
 
 
 @njit(cache=True, error_model="numpy")
-def _prepare(pos, prm, nbr, cnt, base):
+def _prepare(pos, prm, ri2, ro2, nbr, cnt, base):
     """Neighbour lists within R_o and the position-only rule terms of every member.
 
-    Each pair is visited once; neighbour lists still come out in ascending index
-    order, so sums run in the same order as in a plain double loop.
+    ``ri2``, ``ro2``: this world's squared radii. Each pair is visited once;
+    neighbour lists still come out in ascending index order, so sums run in the
+    same order as in a plain double loop.
     """
     n = pos.shape[0]
-    size, ri2, ro2, bd = prm[0], prm[1], prm[2], prm[3]
-    coh, sep, bs = prm[5], prm[6], prm[7]
+    size, bd = prm[_SIZE], prm[_BORDER_DISTANCE]
+    coh, sep, bs = prm[_COHESION], prm[_SEPARATION], prm[_BORDER]
     for i in range(n):
         cnt[i] = 0
         base[i, 0] = 0.0  # centre-of-mass sums, then cohesion + separation
@@ -100,7 +119,7 @@ def _prepare(pos, prm, nbr, cnt, base):
 @njit(cache=True, error_model="numpy")
 def _rule_velocity(i, vel, seen, prm, nbr, cnt, base, out, k):
     """Boid rule for member i, alignment over ``seen``; writes the unit velocity into out[k]."""
-    al = prm[4]
+    al = prm[_ALIGNMENT]
     c = cnt[i]
     ax = 0.0
     ay = 0.0
@@ -133,9 +152,9 @@ def _advance(pos, vel, prm, nbr, cnt, base, us, cand_pos, cand_vel, acc):
     """
     n = pos.shape[0]
     n_cand = us.shape[0]
-    size = prm[0]
-    al = prm[4]
-    sequential = prm[11] > 0.5
+    size = prm[_SIZE]
+    al = prm[_ALIGNMENT]
+    sequential = prm[_SEQUENTIAL] > 0.5
     for k in range(n_cand):
         cand_vel[0, k, 0] = us[k, 0]
         cand_vel[0, k, 1] = us[k, 1]
@@ -179,10 +198,9 @@ def _advance(pos, vel, prm, nbr, cnt, base, us, cand_pos, cand_vel, acc):
 
 
 @njit(cache=True, error_model="numpy")
-def _observe(cand_pos, cand_vel, k, prm, obs):
-    """The agent's 11 observation values (float64) in candidate world k into ``obs``."""
+def _observe(cand_pos, cand_vel, k, ri2, ro2, obs):
+    """The agent's 11 observation values (float64) in candidate world k into ``obs``; ri2, ro2 squared radii."""
     n = cand_pos.shape[0]
-    ri2, ro2 = prm[1], prm[2]
     px = cand_pos[0, k, 0]
     py = cand_pos[0, k, 1]
     no = 0
@@ -242,18 +260,21 @@ def _reward(obs, ref, prm, out, k):
     eps_f = -s / 6.0
     eps_g = 0.0
     if obs[10] == 0:
-        half = prm[0] / 2.0
+        half = prm[_SIZE] / 2.0
         dx = obs[0] - half
         dy = obs[1] - half
-        eps_g = -(prm[10] + math.sqrt(dx * dx + dy * dy))
-    out[k, 0] = prm[8] * eps_f + prm[9] * eps_g
+        eps_g = -(prm[_GROUPING_OFFSET] + math.sqrt(dx * dx + dy * dy))
+    out[k, 0] = prm[_W_F] * eps_f + prm[_W_G] * eps_g
     out[k, 1] = eps_f
     out[k, 2] = eps_g
 
 
 @njit(cache=True, error_model="numpy")
-def transition_kernel(pos, vel, actions, prm, out_pos, out_vel, out_obs, out_rew):
-    """Step E worlds with discrete actions; out_rew (E, 3) = reward, eps_f, eps_g."""
+def transition_kernel(pos, vel, agent_vel, radii, prm, out_pos, out_vel, out_obs, out_rew):
+    """Step E worlds, the agent moving by agent_vel (E, 2), world e with radii[e] = (inner, outer).
+
+    out_rew (E, 3) = reward, eps_f, eps_g.
+    """
     e_count, n = pos.shape[0], pos.shape[1]
     nbr = np.empty((n, n), np.int64)
     cnt = np.empty(n, np.int64)
@@ -266,24 +287,28 @@ def transition_kernel(pos, vel, actions, prm, out_pos, out_vel, out_obs, out_rew
     for e in range(e_count):
         p = pos[e]
         v = vel[e]
-        _prepare(p, prm, nbr, cnt, base)
-        a = actions[e]
-        us[0, 0] = _ACTIONS[a, 0]
-        us[0, 1] = _ACTIONS[a, 1]
+        ri2 = radii[e, 0] * radii[e, 0]
+        ro2 = radii[e, 1] * radii[e, 1]
+        _prepare(p, prm, ri2, ro2, nbr, cnt, base)
+        us[0, 0] = agent_vel[e, 0]
+        us[0, 1] = agent_vel[e, 1]
         _rule_velocity(0, v, v, prm, nbr, cnt, base, us, 1)
         _advance(p, v, prm, nbr, cnt, base, us, cand_pos, cand_vel, acc)
         for i in range(n):
             for d in range(2):
                 out_pos[e, i, d] = cand_pos[i, 0, d]
                 out_vel[e, i, d] = cand_vel[i, 0, d]
-        _observe(cand_pos, cand_vel, 0, prm, out_obs[e])
-        _observe(cand_pos, cand_vel, 1, prm, ref_obs)
+        _observe(cand_pos, cand_vel, 0, ri2, ro2, out_obs[e])
+        _observe(cand_pos, cand_vel, 1, ri2, ro2, ref_obs)
         _reward(out_obs[e], ref_obs, prm, out_rew, e)
 
 
 @njit(cache=True, error_model="numpy")
-def label_kernel(pos, vel, prm, cand_pos, cand_vel, cand_obs, cand_rew, rv, astar):
-    """All nine candidate next worlds of E states, their rewards (E, 9, 3), the Reynolds velocity and a*."""
+def label_kernel(pos, vel, radii, prm, cand_pos, cand_vel, cand_obs, cand_rew, rv, astar):
+    """All nine candidate next worlds of E states, their rewards (E, 9, 3), the Reynolds velocity and a*.
+
+    World e has radii[e] = (inner, outer).
+    """
     e_count, n = pos.shape[0], pos.shape[1]
     nbr = np.empty((n, n), np.int64)
     cnt = np.empty(n, np.int64)
@@ -299,19 +324,21 @@ def label_kernel(pos, vel, prm, cand_pos, cand_vel, cand_obs, cand_rew, rv, asta
     for e in range(e_count):
         p = pos[e]
         v = vel[e]
-        _prepare(p, prm, nbr, cnt, base)
+        ri2 = radii[e, 0] * radii[e, 0]
+        ro2 = radii[e, 1] * radii[e, 1]
+        _prepare(p, prm, ri2, ro2, nbr, cnt, base)
         _rule_velocity(0, v, v, prm, nbr, cnt, base, rv, e)
         us[N_ACTIONS, 0] = rv[e, 0]
         us[N_ACTIONS, 1] = rv[e, 1]
         _advance(p, v, prm, nbr, cnt, base, us, work_pos, work_vel, acc)
-        _observe(work_pos, work_vel, N_ACTIONS, prm, ref_obs)
+        _observe(work_pos, work_vel, N_ACTIONS, ri2, ro2, ref_obs)
         best = -np.inf
         for k in range(N_ACTIONS):
             for i in range(n):
                 for d in range(2):
                     cand_pos[e, k, i, d] = work_pos[i, k, d]
                     cand_vel[e, k, i, d] = work_vel[i, k, d]
-            _observe(work_pos, work_vel, k, prm, cand_obs[e, k])
+            _observe(work_pos, work_vel, k, ri2, ro2, cand_obs[e, k])
             _reward(cand_obs[e, k], ref_obs, prm, cand_rew[e], k)
             best = max(best, cand_rew[e, k, 0])
         best_dist = np.inf

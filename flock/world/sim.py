@@ -18,22 +18,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from flock.config import EnvConfig
+from flock.world.spaces import (  # noqa: F401  (re-exported: the layout used to live here)
+    ACTIONS,
+    FLOCKING_TERMS,
+    N_ACTIONS,
+    OBS_DIM,
+    OBS_FIELDS,
+    OBS_NAMES,
+    ActionKind,
+    agent_velocities,
+)
 
-#: Action k = 3*(vx+1) + (vy+1) moves the agent by (vx, vy).
-ACTIONS = np.array([(vx, vy) for vx in (-1, 0, 1) for vy in (-1, 0, 1)], dtype=np.float64)
-N_ACTIONS = len(ACTIONS)
-OBS_DIM = 11
-#: Observation layout: name -> slice into the 11 values.
-OBS_FIELDS = {
-    "p": slice(0, 2),
-    "v": slice(2, 4),
-    "a": slice(4, 6),
-    "c": slice(6, 8),
-    "s": slice(8, 10),
-    "n": slice(10, 11),
-}
-#: Indices of (a_x, a_y, s_x, s_y, c_x, c_y) in the observation, for eps_f.
-FLOCKING_TERMS = np.array([4, 5, 8, 9, 6, 7])
 #: Tolerance within which two rewards (or two distances) count as tied.
 TIE_TOL = 1e-12
 
@@ -56,13 +51,61 @@ def initial_state(rng: np.random.Generator, cfg: EnvConfig) -> tuple[np.ndarray,
     return positions, velocities
 
 
-def neighbour_masks(pos: np.ndarray, cfg: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Boolean ``(E, N, N)`` masks: j is an outer / inner neighbour of i (inclusive, j != i)."""
+def check_radii(radii: np.ndarray, num_worlds: int) -> np.ndarray:
+    """``radii`` as an ``(E, 2)`` float64 array of (inner, outer), validated.
+
+    Anything that broadcasts to ``(E, 2)`` is accepted, e.g. one ``(inner, outer)``
+    pair for every world. Each world needs finite radii with
+    ``0 <= inner <= outer`` and ``outer > 0``, as the config's. Raises ValueError.
+    """
+    arr = np.asarray(radii, dtype=np.float64)
+    try:
+        arr = np.broadcast_to(arr, (num_worlds, 2))
+    except ValueError:
+        raise ValueError(
+            f"radii: expected (inner, outer) of shape ({num_worlds}, 2), got shape {arr.shape}"
+        ) from None
+    inner, outer = arr[:, 0], arr[:, 1]
+    bad = ~(np.isfinite(arr).all(-1) & (inner >= 0) & (outer > 0) & (inner <= outer))
+    if bad.any():
+        e = int(np.flatnonzero(bad)[0])
+        raise ValueError(
+            f"radii: each world needs finite 0 <= inner <= outer, outer > 0; world {e} has {arr[e].tolist()}"
+        )
+    return np.ascontiguousarray(arr)
+
+
+def world_radii(cfg: EnvConfig, num_worlds: int, radii: np.ndarray | None = None) -> np.ndarray:
+    """The (inner, outer) radii ``(E, 2)`` of every world: ``radii`` (validated), or the config's."""
+    if radii is None:
+        out = np.empty((num_worlds, 2))
+        out[:, 0] = cfg.inner_radius
+        out[:, 1] = cfg.outer_radius
+        return out
+    return check_radii(radii, num_worlds)
+
+
+def _squared_radii(
+    cfg: EnvConfig, num_worlds: int, radii: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``inner**2`` and ``outer**2``, each ``(E,)``."""
+    r2 = world_radii(cfg, num_worlds, radii) ** 2
+    return r2[:, 0], r2[:, 1]
+
+
+def neighbour_masks(
+    pos: np.ndarray, cfg: EnvConfig, radii: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Boolean ``(E, N, N)`` masks: j is an outer / inner neighbour of i (inclusive, j != i).
+
+    ``radii``: each world's (inner, outer) ``(E, 2)`` (default: the config's for every world).
+    """
     diff = pos[:, None, :, :] - pos[:, :, None, :]
     d2 = (diff * diff).sum(-1)
     not_self = ~np.eye(pos.shape[1], dtype=bool)
-    outer = (d2 <= cfg.outer_radius**2) & not_self
-    inner = (d2 <= cfg.inner_radius**2) & not_self
+    ri2, ro2 = _squared_radii(cfg, pos.shape[0], radii)
+    outer = (d2 <= ro2[:, None, None]) & not_self
+    inner = (d2 <= ri2[:, None, None]) & not_self
     return outer, inner
 
 
@@ -74,7 +117,9 @@ def _mean_over(mask: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.nda
     return mean, count
 
 
-def rule_terms(pos: np.ndarray, vel: np.ndarray, cfg: EnvConfig) -> dict[str, np.ndarray]:
+def rule_terms(
+    pos: np.ndarray, vel: np.ndarray, cfg: EnvConfig, radii: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
     """The position-only parts of the boid rule for every member, from the pre-step state.
 
     Returns ``outer`` (E, N, N), ``count`` (E, N) and the ``cohesion``,
@@ -82,7 +127,7 @@ def rule_terms(pos: np.ndarray, vel: np.ndarray, cfg: EnvConfig) -> dict[str, np
     velocities that change during a sequential step, so it is computed in
     :func:`step_worlds`.
     """
-    outer, inner = neighbour_masks(pos, cfg)
+    outer, inner = neighbour_masks(pos, cfg, radii)
     centre, count = _mean_over(outer, pos)
     cohesion = np.where(count[..., None] > 0, cfg.cohesion_strength * (centre - pos), 0.0)
     away = (inner[..., None] * (pos[:, :, None, :] - pos[:, None, :, :])).sum(2)
@@ -104,22 +149,31 @@ def _boid_velocity(
     )
 
 
-def reynolds_velocity(pos: np.ndarray, vel: np.ndarray, cfg: EnvConfig) -> np.ndarray:
+def reynolds_velocity(
+    pos: np.ndarray, vel: np.ndarray, cfg: EnvConfig, radii: np.ndarray | None = None
+) -> np.ndarray:
     """The continuous unit velocity (E, 2) that the boid rule gives the agent from this state."""
-    return _boid_velocity(vel[:, 0], rule_terms(pos, vel, cfg), 0, vel, cfg)
+    return _boid_velocity(vel[:, 0], rule_terms(pos, vel, cfg, radii), 0, vel, cfg)
 
 
 def step_worlds(
-    pos: np.ndarray, vel: np.ndarray, agent_vel: np.ndarray, cfg: EnvConfig, terms: dict | None = None
+    pos: np.ndarray,
+    vel: np.ndarray,
+    agent_vel: np.ndarray,
+    cfg: EnvConfig,
+    terms: dict | None = None,
+    radii: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One step of every world: the agent moves with ``agent_vel`` (E, 2), boids follow the rule.
 
     ``sequential``: boids update in index order after the agent, each one's alignment
     seeing the velocities already updated in this step. ``synchronous``: every boid
     sees the pre-step velocities (the agent's old one included). Positions then move
-    by the new velocities and are clipped to the world.
+    by the new velocities and are clipped to the world. ``terms`` (from
+    :func:`rule_terms`) already hold the radii; otherwise ``radii`` (E, 2) are each
+    world's (inner, outer), default the config's.
     """
-    terms = rule_terms(pos, vel, cfg) if terms is None else terms
+    terms = rule_terms(pos, vel, cfg, radii) if terms is None else terms
     new_vel = vel.copy()
     new_vel[:, 0] = agent_vel
     seen = new_vel if cfg.update == "sequential" else vel
@@ -129,14 +183,15 @@ def step_worlds(
     return new_pos, new_vel
 
 
-def observe(pos: np.ndarray, vel: np.ndarray, cfg: EnvConfig) -> np.ndarray:
-    """The agent's observation (E, 11) float64: p, v, a, c, s, n (SPEC section 2)."""
+def observe(pos: np.ndarray, vel: np.ndarray, cfg: EnvConfig, radii: np.ndarray | None = None) -> np.ndarray:
+    """The agent's observation (E, 11) float64: p, v, a, c, s, n (SPEC section 2), with each world's radii."""
     p = pos[:, 0]
     d = pos - p[:, None]
     d2 = (d * d).sum(-1)
     others = np.arange(pos.shape[1]) > 0
-    outer = (d2 <= cfg.outer_radius**2) & others
-    inner = (d2 <= cfg.inner_radius**2) & others
+    ri2, ro2 = _squared_radii(cfg, pos.shape[0], radii)
+    outer = (d2 <= ro2[:, None]) & others
+    inner = (d2 <= ri2[:, None]) & others
     a, n = _mean_over(outer, vel)
     c_centre, _ = _mean_over(outer, pos)
     s_centre, n_inner = _mean_over(inner, pos)
@@ -169,14 +224,32 @@ class Transition:
     eps_g: np.ndarray  # (E,)
 
 
-def transition(pos: np.ndarray, vel: np.ndarray, actions: np.ndarray, cfg: EnvConfig) -> Transition:
-    """Step with discrete ``actions`` (E,) and score them against the Reynolds world."""
-    terms = rule_terms(pos, vel, cfg)
-    new_pos, new_vel = step_worlds(pos, vel, ACTIONS[np.asarray(actions)], cfg, terms)
+def transition(
+    pos: np.ndarray,
+    vel: np.ndarray,
+    actions: np.ndarray,
+    cfg: EnvConfig,
+    radii: np.ndarray | None = None,
+    kind: ActionKind = "discrete",
+) -> Transition:
+    """Step with ``actions`` of ``kind`` (see :func:`flock.world.spaces.agent_velocities`) and score them."""
+    return transition_velocities(pos, vel, agent_velocities(actions, kind, pos.shape[0]), cfg, radii)
+
+
+def transition_velocities(
+    pos: np.ndarray, vel: np.ndarray, agent_vel: np.ndarray, cfg: EnvConfig, radii: np.ndarray | None = None
+) -> Transition:
+    """Step with the agent moving by ``agent_vel`` (E, 2) and score it against the Reynolds world.
+
+    ``radii`` (E, 2): each world's (inner, outer), default the config's.
+    """
+    radii = world_radii(cfg, pos.shape[0], radii)
+    terms = rule_terms(pos, vel, cfg, radii)
+    new_pos, new_vel = step_worlds(pos, vel, np.asarray(agent_vel, dtype=np.float64), cfg, terms)
     rv = _boid_velocity(vel[:, 0], terms, 0, vel, cfg)
     ref_pos, ref_vel = step_worlds(pos, vel, rv, cfg, terms)
-    obs = observe(new_pos, new_vel, cfg)
-    reward, eps_f, eps_g = reward_terms(obs, observe(ref_pos, ref_vel, cfg), cfg)
+    obs = observe(new_pos, new_vel, cfg, radii)
+    reward, eps_f, eps_g = reward_terms(obs, observe(ref_pos, ref_vel, cfg, radii), cfg)
     return Transition(new_pos, new_vel, obs, reward, eps_f, eps_g)
 
 
@@ -204,20 +277,21 @@ def expert_choice(rewards: np.ndarray, reynolds_vel: np.ndarray) -> np.ndarray:
     return np.argmax(nearest, axis=-1)
 
 
-def label(pos: np.ndarray, vel: np.ndarray, cfg: EnvConfig) -> Labels:
-    """Evaluate all 9 actions from each state and pick a*."""
+def label(pos: np.ndarray, vel: np.ndarray, cfg: EnvConfig, radii: np.ndarray | None = None) -> Labels:
+    """Evaluate all 9 actions from each state and pick a*; ``radii`` (E, 2) each world's (inner, outer)."""
     e, n = pos.shape[:2]
-    terms = rule_terms(pos, vel, cfg)
+    radii = world_radii(cfg, e, radii)
+    terms = rule_terms(pos, vel, cfg, radii)
     rv = _boid_velocity(vel[:, 0], terms, 0, vel, cfg)
     ref_pos, ref_vel = step_worlds(pos, vel, rv, cfg, terms)
-    obs_ref = observe(ref_pos, ref_vel, cfg)
+    obs_ref = observe(ref_pos, ref_vel, cfg, radii)
 
     def rep(x: np.ndarray) -> np.ndarray:
         return np.repeat(x, N_ACTIONS, axis=0)
 
     rep_terms = {k: rep(v) for k, v in terms.items()}
     cand_pos, cand_vel = step_worlds(rep(pos), rep(vel), np.tile(ACTIONS, (e, 1)), cfg, rep_terms)
-    cand_obs = observe(cand_pos, cand_vel, cfg)
+    cand_obs = observe(cand_pos, cand_vel, cfg, rep(radii))
     rewards, eps_f, eps_g = reward_terms(cand_obs.reshape(e, N_ACTIONS, OBS_DIM), obs_ref[:, None], cfg)
     return Labels(
         expert_action=expert_choice(rewards, rv),

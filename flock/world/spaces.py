@@ -1,0 +1,91 @@
+"""The agent's action and observation layout (SPEC sections 2 and 7), and actions as velocities.
+
+Two kinds of action set the agent's velocity for a step:
+
+- ``"discrete"``: an index ``k = 3*(vx+1) + (vy+1)`` into :data:`ACTIONS`, the
+  velocity ``(vx, vy)`` in ``{-1, 0, 1}^2`` (not normalised);
+- ``"continuous"``: the velocity itself, clipped to ``[-1, 1]`` per coordinate.
+
+The nine table velocities are points of the continuous box and are exact in
+float32 and float64, so a continuous action equal to a table velocity gives
+exactly the discrete action's result. :func:`agent_velocities` turns a batch of
+either kind into the ``(E, 2)`` float64 velocities the world steps with.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+ActionKind = Literal["discrete", "continuous"]
+ACTION_KINDS: tuple[str, ...] = ("discrete", "continuous")
+
+#: Action k = 3*(vx+1) + (vy+1) moves the agent by (vx, vy).
+ACTIONS = np.array([(vx, vy) for vx in (-1, 0, 1) for vy in (-1, 0, 1)], dtype=np.float64)
+ACTIONS.flags.writeable = False
+N_ACTIONS = len(ACTIONS)
+#: Bounds of a continuous action, per coordinate.
+ACTION_LOW, ACTION_HIGH = -1.0, 1.0
+
+OBS_DIM = 11
+#: Observation layout: name -> slice into the 11 values.
+OBS_FIELDS = {
+    "p": slice(0, 2),
+    "v": slice(2, 4),
+    "a": slice(4, 6),
+    "c": slice(6, 8),
+    "s": slice(8, 10),
+    "n": slice(10, 11),
+}
+#: The name of each of the 11 observation values, in order.
+OBS_NAMES = ("p_x", "p_y", "v_x", "v_y", "a_x", "a_y", "c_x", "c_y", "s_x", "s_y", "n")
+#: Indices of (a_x, a_y, s_x, s_y, c_x, c_y) in the observation, for eps_f.
+FLOCKING_TERMS = np.array([4, 5, 8, 9, 6, 7])
+
+
+def check_action_kind(kind: str) -> None:
+    """Raise a ValueError unless ``kind`` is ``"discrete"`` or ``"continuous"``."""
+    if kind not in ACTION_KINDS:
+        raise ValueError(f"action kind: must be one of {', '.join(ACTION_KINDS)}, got {kind!r}")
+
+
+def agent_velocities(
+    actions: np.ndarray, kind: ActionKind = "discrete", num_worlds: int | None = None
+) -> np.ndarray:
+    """The agent's velocity ``(E, 2)`` float64 for a batch of actions.
+
+    ``"discrete"``: integer indices ``(E,)`` in ``[0, 9)``, looked up in :data:`ACTIONS`.
+    ``"continuous"``: velocities ``(E, 2)``, clipped to ``[-1, 1]`` per coordinate; a
+    non-finite value is an error, not a silent clip (SPEC 7). With ``num_worlds``
+    the batch must hold exactly that many actions. Raises ValueError on a bad batch.
+    """
+    arr = np.asarray(actions)
+    if kind == "discrete":
+        if arr.ndim != 1 or arr.dtype.kind not in "iu" or (num_worlds is not None and len(arr) != num_worlds):
+            want = "a 1-d batch of" if num_worlds is None else f"{num_worlds}"
+            raise ValueError(f"actions: expected {want} integers, got shape {arr.shape} {arr.dtype}")
+        try:
+            if len(arr) and arr.min() < 0:
+                raise IndexError
+            return ACTIONS[arr]  # raises IndexError for an index >= N_ACTIONS
+        except IndexError:
+            bad = arr[(arr < 0) | (arr >= N_ACTIONS)]
+            raise ValueError(f"actions: must lie in [0, {N_ACTIONS}), got {bad[:5].tolist()}") from None
+    check_action_kind(kind)
+    if (
+        arr.ndim != 2
+        or arr.shape[1] != 2
+        or arr.dtype.kind not in "fiu"
+        or (num_worlds is not None and len(arr) != num_worlds)
+    ):
+        want = "(E, 2)" if num_worlds is None else f"({num_worlds}, 2)"
+        raise ValueError(f"actions: expected velocities of shape {want}, got shape {arr.shape} {arr.dtype}")
+    vel = arr.astype(np.float64)
+    if not np.isfinite(vel).all():
+        bad = np.flatnonzero(~np.isfinite(vel).all(-1))
+        raise ValueError(
+            f"actions: continuous velocities must be finite, got {vel[bad[0]].tolist()} in world {bad[0]}"
+            f" ({len(bad)} world(s) non-finite)"
+        )
+    return np.clip(vel, ACTION_LOW, ACTION_HIGH, out=vel)
