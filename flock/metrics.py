@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from flock.config import EnvConfig
-from flock.records import Rollout
+from flock.records import Rollout, nearest_discrete
 from flock.world import sim
 
 METRIC_KEYS = (
@@ -57,8 +57,13 @@ def separation_violations(r: Rollout, cfg: EnvConfig) -> float:
 
 
 def expert_agreement(r: Rollout) -> float:
-    """Fraction of steps where the action taken is a*."""
-    return float((r.actions == r.expert_actions).mean())
+    """Fraction of steps where the action taken is a*.
+
+    For continuous actions: where the discrete action nearest to the velocity taken
+    (:func:`flock.records.nearest_discrete`) is a*.
+    """
+    taken = nearest_discrete(r.actions) if r.action_kind == "continuous" else r.actions
+    return float((taken == r.expert_actions).mean())
 
 
 def polarization(r: Rollout) -> float:

@@ -1,30 +1,229 @@
-"""The records that rollouts, datasets, replay and recordings share.
+"""The records that rollouts, datasets, replay and recordings share: one field table, three records.
 
-:class:`Rollout` is one episode in each of E worlds, every per-step array that
-datasets, metrics and recordings need, with index t the state before step t.
+:data:`FIELDS` is the table of every per-step field: its name, its shape per step
+(or per state), its dtype and what it holds, in which units; which fields are
+world state (every member's, stored apart by datasets) and which only stored
+records carry. Three records carry those fields, with different leading axes:
+
+- :class:`Rollout`: ``(T, E)`` per step, ``(T+1, E)`` per state, E worlds;
+  ``seeds`` and every field that is not ``stored``.
+- :class:`Episode`: ``(T,)`` per step, ``(T+1,)`` per state, one stored episode;
+  ``episode``, ``seed``, every field, ``episode_return`` and ``path``.
+- :class:`Transitions`: ``(M,)``, one row a step of some episode; every field but
+  the world state, ``obs`` cut into ``obs`` and ``next_obs``, and ``episode``.
+
+The records are written out as dataclasses (readable, and checked by type
+checkers); ``tests/test_records.py`` fails if one of them and the table drift
+apart. The conversions between them (:func:`rollout_to_episodes`,
+:func:`episodes_to_rollout`, :func:`episodes_to_transitions`,
+:func:`rollout_to_transitions`) are pure numpy.
+
+**Actions** are of one of two kinds (:data:`ACTION_KINDS`): ``"discrete"``, an
+index int64 with shape ``()`` per step, or ``"continuous"``, the agent's velocity
+float32 with shape ``(2,)`` per step (:data:`ACTION_FIELDS`). A record's
+``action_kind`` is read off the shape of its ``actions``, so it cannot
+disagree with them. ``expert_actions`` is the discrete a* in both kinds.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from dataclasses import fields as dataclass_fields
+from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+from flock.world.spaces import ACTION_KINDS, ACTIONS, OBS_DIM, OBS_NAMES, ActionKind, check_action_kind
+
+__all__ = [
+    "ACTION_FIELDS",
+    "ACTION_KINDS",
+    "FIELDS",
+    "FIELDS_BY_NAME",
+    "ActionKind",
+    "Episode",
+    "Field",
+    "Rollout",
+    "Transitions",
+    "action_kind_of",
+    "action_velocities",
+    "check_rollout",
+    "episodes_to_rollout",
+    "episodes_to_transitions",
+    "fields_for",
+    "nearest_discrete",
+    "rollout_to_episodes",
+    "rollout_to_transitions",
+    "truncation_flags",
+]
+
+
+@dataclass(frozen=True)
+class Field:
+    """One per-step field of the records."""
+
+    name: str  #: attribute name in Rollout, Episode and Transitions
+    shape: tuple[int | str, ...]  #: shape of one step's (or state's) value; ``"N"`` = members
+    dtype: str  #: numpy dtype name
+    doc: str  #: one line: what it holds, in which units
+    world: bool = False  #: world state of every member (datasets store it apart; Transitions lack it)
+    states: bool = False  #: one row per state, T+1 of them (row t before step t), not per step (T)
+    stored: bool = False  #: added by datasets (Episode, Transitions); a Rollout does not carry it
+    #: its columns in a table (``flock data export``), one per component; ``{i}`` = the member
+    columns: tuple[str, ...] = ()
+
+    def step_shape(self, members: int) -> tuple[int, ...]:
+        """The per-step shape with ``"N"`` replaced by ``members``."""
+        return tuple(members if d == "N" else int(d) for d in self.shape)
+
+    def rows(self, num_steps: int) -> int:
+        """Rows of one episode of ``num_steps`` steps: T, or T+1 for states."""
+        return num_steps + 1 if self.states else num_steps
+
+
+#: The action taken, by kind: a discrete index or a continuous velocity.
+ACTION_FIELDS: dict[str, Field] = {
+    "discrete": Field(
+        "actions",
+        (),
+        "int64",
+        "action index taken at step t, 0..8: k = 3*(vx+1) + (vy+1) sets the agent's velocity to "
+        "(vx, vy) in {-1,0,1}^2 world units/step",
+        columns=("action",),
+    ),
+    "continuous": Field(
+        "actions",
+        (2,),
+        "float32",
+        "agent velocity taken at step t (vx, vy), each in [-1, 1], world units/step",
+        columns=("action_vx", "action_vy"),
+    ),
+}
+
+#: Every per-step field, in record order (the actions as of a discrete rollout: see :func:`fields_for`).
+FIELDS: tuple[Field, ...] = (
+    Field(
+        "obs",
+        (OBS_DIM,),
+        "float32",
+        "observation before step t (SPEC 2): p, v, a, c, s (world units, world units/step), n (a count)",
+        states=True,
+        columns=tuple(f"obs_{name}" for name in OBS_NAMES),
+    ),
+    ACTION_FIELDS["discrete"],
+    Field(
+        "expert_actions",
+        (),
+        "int64",
+        "Reynolds expert a* of obs[t] (SPEC 4), 0..8, whatever action was taken",
+        columns=("expert_action",),
+    ),
+    Field(
+        "reynolds_velocity",
+        (2,),
+        "float64",
+        "continuous Reynolds (boid-rule) velocity of the agent at step t, world units/step",
+        columns=("reynolds_vx", "reynolds_vy"),
+    ),
+    Field("rewards", (), "float64", "reward w_f*eps_f + w_g*eps_g of step t", columns=("reward",)),
+    Field("eps_f", (), "float64", "flocking error eps_f of step t, squared world units", columns=("eps_f",)),
+    Field("eps_g", (), "float64", "grouping error eps_g of step t, world units", columns=("eps_g",)),
+    Field(
+        "terminated",
+        (),
+        "bool",
+        "the episode ended by termination after step t (never: SPEC 2)",
+        stored=True,
+        columns=("terminated",),
+    ),
+    Field(
+        "truncated",
+        (),
+        "bool",
+        "the episode ended by truncation (time limit) after step t",
+        stored=True,
+        columns=("truncated",),
+    ),
+    Field("step", (), "int64", "step index t within the episode, 0..T-1", stored=True, columns=("step",)),
+    Field(
+        "positions",
+        ("N", 2),
+        "float64",
+        "positions of all members before step t (member 0 the agent), world units in [0, size]",
+        world=True,
+        states=True,
+        columns=("x_{i}", "y_{i}"),
+    ),
+    Field(
+        "velocities",
+        ("N", 2),
+        "float64",
+        "velocities of all members before step t, world units/step",
+        world=True,
+        states=True,
+        columns=("vx_{i}", "vy_{i}"),
+    ),
+)
+FIELDS_BY_NAME: dict[str, Field] = {f.name: f for f in FIELDS}
+
+
+def fields_for(action_kind: ActionKind) -> tuple[Field, ...]:
+    """:data:`FIELDS` with the ``actions`` field of ``action_kind``."""
+    check_action_kind(action_kind)
+    return tuple(ACTION_FIELDS[action_kind] if f.name == "actions" else f for f in FIELDS)
+
+
+def action_kind_of(actions: np.ndarray, lead: int) -> ActionKind:
+    """``"discrete"`` or ``"continuous"``, from the shape of ``actions`` with ``lead`` leading axes."""
+    extra = np.ndim(actions) - lead
+    if extra == 0:
+        return "discrete"
+    if extra == 1 and np.shape(actions)[-1] == 2:
+        return "continuous"
+    raise ValueError(
+        f"actions: shape {np.shape(actions)} is neither {lead} axes (discrete) nor {lead} + (2,)"
+    )
+
+
+def action_velocities(actions: np.ndarray, lead: int) -> np.ndarray:
+    """The agent's velocity ``(..., 2)`` float64 of either kind of action (``lead`` leading axes)."""
+    if action_kind_of(actions, lead) == "discrete":
+        return ACTIONS[np.asarray(actions)]
+    return np.asarray(actions, dtype=np.float64)
+
+
+def nearest_discrete(velocity: np.ndarray) -> np.ndarray:
+    """The index (int64) of the discrete action nearest to each velocity ``(..., 2)``.
+
+    Each coordinate rounds to -1, 0 or 1 (halves to even: 0.5 -> 0), so every velocity
+    in the unit box lands on one of the nine points; a discrete velocity maps to its index.
+    """
+    v = np.clip(np.rint(np.asarray(velocity, dtype=np.float64)), -1, 1).astype(np.int64)
+    return 3 * (v[..., 0] + 1) + (v[..., 1] + 1)
+
+
+# -- the records ------------------------------------------------------------------------
 
 
 @dataclass
 class Rollout:
-    """One episode in each of E worlds; T = episode steps, index t is the state before step t."""
+    """One episode in each of E worlds; T = episode steps, index t is the state before step t.
 
-    seeds: np.ndarray  # (E,)
+    Shapes and dtypes are those of :data:`FIELDS` with leading ``(T, E)`` (or ``(T+1, E)``).
+    """
+
+    seeds: np.ndarray  # (E,) int64, world e starts as FlockEnv().reset(seed=seeds[e])
     obs: np.ndarray  # (T+1, E, 11) float32
-    actions: np.ndarray  # (T, E) int64, the action taken
+    actions: np.ndarray  # (T, E) int64 (discrete) or (T, E, 2) float32 (continuous), the action taken
     expert_actions: np.ndarray  # (T, E) int64, a* of obs[t]
-    reynolds_velocity: np.ndarray  # (T, E, 2)
-    rewards: np.ndarray  # (T, E)
-    eps_f: np.ndarray  # (T, E)
-    eps_g: np.ndarray  # (T, E)
-    positions: np.ndarray  # (T+1, E, N, 2)
-    velocities: np.ndarray  # (T+1, E, N, 2)
+    reynolds_velocity: np.ndarray  # (T, E, 2) float64
+    rewards: np.ndarray  # (T, E) float64
+    eps_f: np.ndarray  # (T, E) float64
+    eps_g: np.ndarray  # (T, E) float64
+    positions: np.ndarray  # (T+1, E, N, 2) float64
+    velocities: np.ndarray  # (T+1, E, N, 2) float64
 
     @property
     def num_steps(self) -> int:
@@ -35,6 +234,181 @@ class Rollout:
         return self.actions.shape[1]
 
     @property
+    def action_kind(self) -> ActionKind:
+        """``"discrete"`` for (T, E) actions, ``"continuous"`` for (T, E, 2)."""
+        return action_kind_of(self.actions, 2)
+
+    @property
     def returns(self) -> np.ndarray:
         """Episodic reward (E,)."""
         return self.rewards.sum(0)
+
+
+@dataclass
+class Episode:
+    """One stored episode, T steps, N members (fresh, writable arrays): :data:`FIELDS` with leading (T,) or (T+1,).
+
+    Read without the world state, ``positions`` and ``velocities`` are empty ``(0, N, 2)``.
+    """
+
+    episode: int  # index of the episode in its dataset
+    seed: int
+    obs: np.ndarray  # (T+1, 11) float32
+    actions: np.ndarray  # (T,) int64 or (T, 2) float32
+    expert_actions: np.ndarray  # (T,) int64
+    reynolds_velocity: np.ndarray  # (T, 2) float64
+    rewards: np.ndarray  # (T,) float64
+    eps_f: np.ndarray  # (T,)
+    eps_g: np.ndarray  # (T,)
+    terminated: np.ndarray  # (T,) bool
+    truncated: np.ndarray  # (T,) bool
+    step: np.ndarray  # (T,) int64
+    positions: np.ndarray  # (T+1, N, 2) float64
+    velocities: np.ndarray  # (T+1, N, 2) float64
+    episode_return: float
+    path: Path | None = None  # the file it was read from
+
+    @property
+    def num_steps(self) -> int:
+        return len(self.actions)
+
+    @property
+    def next_obs(self) -> np.ndarray:
+        return self.obs[1:]
+
+    @property
+    def action_kind(self) -> ActionKind:
+        return action_kind_of(self.actions, 1)
+
+
+@dataclass
+class Transitions:
+    """Transitions of stored episodes, M rows; ``next_obs[i]`` follows ``obs[i]``."""
+
+    obs: np.ndarray  # (M, 11) float32
+    actions: np.ndarray  # (M,) int64 or (M, 2) float32, the behaviour policy's action
+    expert_actions: np.ndarray  # (M,) int64, a*
+    reynolds_velocity: np.ndarray  # (M, 2) float64
+    rewards: np.ndarray  # (M,) float64
+    eps_f: np.ndarray  # (M,) float64
+    eps_g: np.ndarray  # (M,) float64
+    terminated: np.ndarray  # (M,) bool
+    truncated: np.ndarray  # (M,) bool
+    next_obs: np.ndarray  # (M, 11) float32
+    episode: np.ndarray  # (M,) int64, episode index in its dataset
+    step: np.ndarray  # (M,) int64, step index in its episode
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+    @property
+    def num_episodes(self) -> int:
+        """Episodes, counted by their step 0."""
+        return int((self.step == 0).sum())
+
+    @property
+    def action_kind(self) -> ActionKind:
+        return action_kind_of(self.actions, 1)
+
+    def select(self, mask: np.ndarray) -> Any:
+        """The rows where ``mask`` is true (or the rows of an index array), as the same class."""
+        return type(self)(**{f.name: getattr(self, f.name)[mask] for f in dataclass_fields(self)})
+
+    @classmethod
+    def concatenate(cls, parts: Sequence[Transitions]) -> Any:
+        """The rows of ``parts`` one after the other (an instance of ``cls``)."""
+        if not parts:
+            raise ValueError("concatenate: no transitions")
+        return cls(
+            **{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in dataclass_fields(cls)}
+        )
+
+
+# -- checks and conversions ------------------------------------------------------------------
+
+
+def check_rollout(r: Rollout) -> None:
+    """Raise ValueError unless every array of ``r`` has the shape and dtype :data:`FIELDS` gives it."""
+    kind = r.action_kind
+    if r.positions.ndim != 4:
+        raise ValueError(f"positions: expected (T+1, E, N, 2), got shape {r.positions.shape}")
+    t, e, n = r.num_steps, r.num_worlds, r.positions.shape[2]
+    if np.shape(r.seeds) != (e,):
+        raise ValueError(f"seeds: expected shape ({e},), got {np.shape(r.seeds)}")
+    for f in fields_for(kind):
+        if f.stored:
+            continue
+        a = getattr(r, f.name)
+        want = (f.rows(t), e, *f.step_shape(n))
+        if a.shape != want or a.dtype != np.dtype(f.dtype):
+            raise ValueError(f"{f.name}: expected {want} {f.dtype} ({kind} actions), got {a.shape} {a.dtype}")
+
+
+def truncation_flags(t: int) -> tuple[np.ndarray, np.ndarray]:
+    """``terminated``, ``truncated`` of one episode: episodes end by truncation only (SPEC 2)."""
+    truncated = np.zeros(t, bool)
+    truncated[-1:] = True
+    return np.zeros(t, bool), truncated
+
+
+def rollout_to_episodes(r: Rollout, first_episode: int = 0) -> list[Episode]:
+    """World e of ``r`` as :class:`Episode` ``first_episode + e`` (copies), as a dataset stores it."""
+    t = r.num_steps
+    returns = r.returns
+    out = []
+    for e in range(r.num_worlds):
+        terminated, truncated = truncation_flags(t)
+        per_world = {f.name: np.array(getattr(r, f.name)[:, e]) for f in FIELDS if not f.stored}
+        out.append(
+            Episode(
+                episode=first_episode + e,
+                seed=int(r.seeds[e]),
+                **per_world,
+                terminated=terminated,
+                truncated=truncated,
+                step=np.arange(t, dtype=np.int64),
+                episode_return=float(returns[e]),
+            )
+        )
+    return out
+
+
+def episodes_to_rollout(episodes: Sequence[Episode]) -> Rollout:
+    """Episodes of one length, population and action kind as a :class:`Rollout`, one world each, in order.
+
+    Raises ValueError if they cannot be stacked.
+    """
+    if not episodes:
+        raise ValueError("episodes_to_rollout: no episodes")
+    shapes = {(e.num_steps, e.positions.shape[1], e.action_kind) for e in episodes}
+    if len(shapes) > 1:
+        raise ValueError(
+            f"episodes differ in length, population or action kind {sorted(shapes)}: cannot stack them"
+        )
+    return Rollout(
+        seeds=np.array([e.seed for e in episodes], np.int64),
+        **{f.name: np.stack([getattr(e, f.name) for e in episodes], axis=1) for f in FIELDS if not f.stored},
+    )
+
+
+def episodes_to_transitions(episodes: Sequence[Episode], cls: type[Transitions] = Transitions) -> Any:
+    """Every step of ``episodes``, in order, as ``cls`` (:class:`Transitions` or a subclass)."""
+    if not episodes:
+        raise ValueError("episodes_to_transitions: no episodes")
+    lengths = np.array([e.num_steps for e in episodes], np.int64)
+
+    def cat(name: str) -> np.ndarray:
+        return np.concatenate([getattr(e, name) for e in episodes])
+
+    step_fields = {f.name: cat(f.name) for f in FIELDS if not f.world and not f.states}
+    return cls(
+        obs=np.concatenate([e.obs[:-1] for e in episodes]),
+        next_obs=np.concatenate([e.obs[1:] for e in episodes]),
+        episode=np.repeat(np.array([e.episode for e in episodes], np.int64), lengths),
+        **step_fields,
+    )
+
+
+def rollout_to_transitions(r: Rollout, first_episode: int = 0, cls: type[Transitions] = Transitions) -> Any:
+    """The steps of ``r``, episode-major (world 0's T steps first), as the dataset loader returns them."""
+    return episodes_to_transitions(rollout_to_episodes(r, first_episode), cls)

@@ -86,8 +86,14 @@ def rollout(
     """Run ``policy`` for one episode in each world; world e starts as ``FlockEnv().reset(seed=seeds[e])``.
 
     ``seeds`` is a list of per-world seeds, or a count E (seeds 0..E-1).
+    The env's actions are of the policy's ``action_kind`` (``"discrete"`` when it
+    has none; ``"continuous"``: ``FlockVectorEnv(continuous=True)``), and
+    ``Rollout.actions`` has the dtype and shape of its ``single_action_space``:
+    ``(T, E)`` int64 indices or ``(T, E, 2)`` float32 velocities, as the env
+    applied them (continuous velocities clipped to the box).
     With ``epsilon > 0`` each action is replaced, with that probability, by a
-    uniform random one drawn from a generator seeded with ``seed``.
+    uniform random one drawn from a generator seeded with ``seed`` (discrete
+    actions only: a ValueError for a continuous policy).
     """
     from flock.envs.boids import FlockVectorEnv
 
@@ -96,14 +102,25 @@ def rollout(
     seed_list = list(range(seeds)) if isinstance(seeds, (int, np.integer)) else [int(s) for s in seeds]
     if not seed_list:
         raise ValueError("seeds: need at least one world")
+    kind = getattr(policy, "action_kind", "discrete")
+    if kind not in ("discrete", "continuous"):
+        raise ValueError(
+            f"policy {getattr(policy, 'name', policy)!r}: action_kind {kind!r} is not discrete or continuous"
+        )
+    continuous = kind == "continuous"
+    if continuous and epsilon > 0:
+        raise ValueError(
+            f"epsilon: exploration is for discrete actions only, got {epsilon} with a continuous policy"
+        )
     cfg = config or EnvConfig()
-    env = FlockVectorEnv(len(seed_list), cfg, backend=backend, label_expert=True)
+    env = FlockVectorEnv(len(seed_list), cfg, backend=backend, label_expert=True, continuous=continuous)
+    space = env.single_action_space
     rng = np.random.default_rng(seed)
     t_max, e, n = cfg.episode_steps, len(seed_list), cfg.population
     out = Rollout(
         seeds=np.array(seed_list, dtype=np.int64),
         obs=np.empty((t_max + 1, e, sim.OBS_DIM), np.float32),
-        actions=np.empty((t_max, e), np.int64),
+        actions=np.empty((t_max, e, *space.shape), space.dtype),
         expert_actions=np.empty((t_max, e), np.int64),
         reynolds_velocity=np.empty((t_max, e, 2)),
         rewards=np.empty((t_max, e)),
@@ -120,7 +137,15 @@ def rollout(
         out.velocities[t] = env.velocities
         out.expert_actions[t] = info["expert_action"]
         out.reynolds_velocity[t] = info["reynolds_velocity"]
-        actions = np.asarray(policy.act(obs, info), dtype=np.int64)
+        actions = np.asarray(policy.act(obs, info))
+        if continuous:
+            if not np.isfinite(actions).all():  # the env refuses them too; say which policy gave them
+                raise ValueError(
+                    f"policy {getattr(policy, 'name', policy)!r}: non-finite velocity at step {t}"
+                )
+            actions = np.clip(actions, space.low, space.high).astype(space.dtype)
+        else:
+            actions = actions.astype(np.int64)
         if epsilon > 0:
             explore = rng.random(e) < epsilon
             actions = np.where(explore, rng.integers(0, sim.N_ACTIONS, size=e), actions)

@@ -198,6 +198,34 @@ def test_encoding_is_what_protobuf_writes(reference) -> None:
     assert fd._world_messages(3, r)[2] == world
 
 
+def test_continuous_encoding_is_what_protobuf_writes() -> None:
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    pool = descriptor_pool.DescriptorPool()
+    pool.Add(descriptor_pb2.FileDescriptorSet.FromString(fd.schema_data()).file[0])
+    episode_cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(fd.SCHEMA_NAME))
+    r = continuous_rollout(2, seed=3)
+    t = r.num_steps
+    theirs = episode_cls(
+        episode=1,
+        seed=int(r.seeds[1]),
+        num_steps=t,
+        obs_dim=11,
+        obs=r.obs[:, 1].ravel().tolist(),
+        expert_action=r.expert_actions[:, 1].tolist(),
+        reynolds_velocity=r.reynolds_velocity[:, 1].ravel().tolist(),
+        reward=r.rewards[:, 1].tolist(),
+        eps_f=r.eps_f[:, 1].tolist(),
+        eps_g=r.eps_g[:, 1].tolist(),
+        terminated=[False] * t,
+        truncated=[False] * (t - 1) + [True],
+        step=list(range(t)),
+        episode_return=float(r.returns[1]),
+        action_velocity=r.actions[:, 1].ravel().tolist(),
+    ).SerializeToString(deterministic=True)
+    assert fd._episode_messages(0, r)[1] == theirs
+
+
 GENERIC_READER = textwrap.dedent(
     """
     import json, sys
@@ -307,16 +335,235 @@ def test_not_mcap_and_not_flock(tmp_path: Path) -> None:
 
 
 def test_other_schema_version(reference, tmp_path: Path) -> None:
-    meta = {k: "1" for k in fd.DATASET_KEYS} | {"schema_version": 2, "config": "{}", "shard_index": 0}
-    path = fd.write_shard(tmp_path / "v2.mcap", [(0, reference)], meta)
-    with pytest.raises(FlockError, match=r"v2\.mcap: dataset schema version 2; this flock reads version 1"):
+    meta = {k: "1" for k in fd.DATASET_KEYS} | {"schema_version": 3, "config": "{}", "shard_index": 0}
+    path = fd.write_shard(tmp_path / "v3.mcap", [(0, reference)], meta)
+    with pytest.raises(
+        FlockError,
+        match=r"^\S*v3\.mcap: dataset schema version 3; this flock reads versions 1, 2 \(a newer flock wrote it",
+    ) as exc:
         fd.load(path)
+    assert "\n" not in str(exc.value)
+    meta["schema_version"] = 0
+    path = fd.write_shard(tmp_path / "v0.mcap", [(0, reference)], meta)
+    with pytest.raises(
+        FlockError, match=r"v0\.mcap: dataset schema version 0; this flock reads versions 1, 2$"
+    ):
+        fd.check(path)[0].ok or fd.load(path)
+
+
+# -- version 1, written by the flock of before version 2 -------------------------------------
+
+V1 = Path(__file__).parent / "fixtures" / "dataset-v1"
+
+
+def v1_expected() -> dict[str, np.ndarray]:
+    """What the flock that wrote the version-1 fixture read back from it (saved with the fixture)."""
+    with np.load(V1.with_name("dataset-v1-expected.npz")) as z:
+        return dict(z)
+
+
+def assert_same(got: object, expected: dict[str, np.ndarray], prefix: str) -> None:
+    from dataclasses import fields
+
+    names = [f.name for f in fields(got) if f.name != "path"]  # type: ignore[arg-type]
+    assert sorted(names) == sorted(k.removeprefix(prefix) for k in expected if k.startswith(prefix))
+    for name in names:
+        a, b = np.asarray(getattr(got, name)), expected[prefix + name]
+        assert a.dtype == b.dtype and a.shape == b.shape, name
+        np.testing.assert_array_equal(a, b, err_msg=name)
+
+
+def test_version_1_datasets_still_read() -> None:
+    expected = v1_expected()
+    infos = fd.scan(V1)
+    assert [(i.schema_version, i.action_kind) for i in infos] == [(1, "discrete")] * 2
+    tr = fd.load(V1)
+    assert tr.action_kind == "discrete"
+    assert_same(tr, expected, "load.")
+    eps = list(fd.iter_episodes(V1))
+    assert [e.episode for e in eps] == [0, 1, 2, 3]
+    for e in eps:
+        assert_same(e, expected, f"ep{e.episode}.")
+    assert_same(fd.load_rollout(V1), expected, "rollout.")
+    assert all(r.ok for r in fd.check(V1))
+    before = json.loads(V1.with_name("dataset-v1-summary.json").read_text())
+    now = fd.summarize(V1)
+    assert now["action_kind"] == "discrete" and now["datasets"][0]["action_kind"] == "discrete"
+    now["datasets"][0].pop("action_kind")
+    assert {k: v for k, v in now.items() if k != "action_kind"} == before
+
+
+def test_version_1_exports_the_same_table() -> None:
+    import pandas as pd
+
+    before = pd.read_parquet(V1.with_name("dataset-v1-dataframe.parquet"))
+    pd.testing.assert_frame_equal(fd.to_dataframe(V1, world=True), before)
+    assert list(before.columns) == fd.dataframe_columns("discrete", members=10)
+
+
+def test_generate_still_writes_the_version_1_content(tmp_path: Path) -> None:
+    """The command that wrote the fixture, run today: the same arrays, in a version-2 dataset."""
+    cfg = Config(generate=GenerateConfig(episodes=4, shard_episodes=2, batch_worlds=4, epsilon=0.3))
+    out = tmp_path / "now"
+    generate(cfg, out, progress=False, dataset_id="flock-expert-eps0.3-v0")
+    assert [i.schema_version for i in fd.scan(out)] == [fd.SCHEMA_VERSION] * 2
+    expected = v1_expected()
+    assert_same(fd.load(out), expected, "load.")
+    for e in fd.iter_episodes(out):
+        assert_same(e, expected, f"ep{e.episode}.")
+    old, new = (
+        fd.read_shard_info(V1 / "shard-00000.mcap").metadata,
+        fd.read_shard_info(out / "shard-00000.mcap").metadata,
+    )
+    changed = {k for k in old.keys() | new.keys() if old.get(k) != new.get(k)}
+    assert changed <= {"schema_version", "action_kind", "git_commit", "flock_version"}
+
+
+# -- continuous actions ------------------------------------------------------------------------
+
+
+def continuous_rollout(worlds: int, seed: int = 0, steps: int = 50, members: int = 10) -> object:
+    """A continuous rollout built by hand: random velocities and random worlds."""
+    from flock.records import Rollout
+
+    rng = np.random.default_rng(seed)
+    t, e, n = steps, worlds, members
+    return Rollout(
+        seeds=np.arange(100, 100 + e, dtype=np.int64),
+        obs=rng.normal(size=(t + 1, e, 11)).astype(np.float32),
+        actions=rng.uniform(-1, 1, (t, e, 2)).astype(np.float32),
+        expert_actions=rng.integers(0, 9, (t, e)),
+        reynolds_velocity=rng.normal(size=(t, e, 2)),
+        rewards=rng.normal(size=(t, e)),
+        eps_f=rng.normal(size=(t, e)),
+        eps_g=rng.normal(size=(t, e)),
+        positions=rng.uniform(0, 50, (t + 1, e, n, 2)),
+        velocities=rng.normal(size=(t + 1, e, n, 2)),
+    )
+
+
+def continuous_meta(**kw: object) -> dict[str, object]:
+    return (
+        {k: "1" for k in fd.DATASET_KEYS}
+        | {"schema_version": fd.SCHEMA_VERSION, "config": "{}", "num_members": 10}
+        | kw
+    )
+
+
+@pytest.fixture(scope="module")
+def continuous(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list]:
+    """A folder of two continuous shards (3 + 2 episodes) and the rollouts written into it."""
+    out = tmp_path_factory.mktemp("cont")
+    parts = [continuous_rollout(3, seed=1), continuous_rollout(2, seed=2)]
+    meta = continuous_meta(episodes_total=5, shard_episodes=3, num_shards=2)
+    fd.write_shard(out / fd.shard_name(0), [(0, parts[0])], {**meta, "shard_index": 0})
+    fd.write_shard(out / fd.shard_name(1), [(3, parts[1])], {**meta, "shard_index": 1})
+    return out, parts
+
+
+def test_continuous_round_trip_is_exact(continuous) -> None:
+    from dataclasses import fields
+
+    from flock import records
+
+    out, parts = continuous
+    assert [i.action_kind for i in fd.scan(out)] == ["continuous"] * 2
+    eps = list(fd.iter_episodes(out))
+    want = records.rollout_to_episodes(parts[0]) + records.rollout_to_episodes(parts[1], first_episode=3)
+    for got, exp in zip(eps, want, strict=True):
+        assert got.action_kind == "continuous" and got.actions.dtype == np.float32
+        for f in fields(exp):
+            if f.name != "path":
+                a, b = getattr(got, f.name), getattr(exp, f.name)
+                assert np.asarray(a).dtype == np.asarray(b).dtype, f.name
+                np.testing.assert_array_equal(a, b, err_msg=f.name)
+    tr = fd.load(out)
+    ref = records.episodes_to_transitions(want)
+    for f in fields(ref):
+        np.testing.assert_array_equal(getattr(tr, f.name), getattr(ref, f.name), err_msg=f.name)
+    assert tr.actions.shape == (250, 2) and tr.actions.dtype == np.float32
+    back = fd.load_rollout(out, episodes=[4, 0])
+    np.testing.assert_array_equal(back.actions, np.stack([parts[1].actions[:, 1], parts[0].actions[:, 0]], 1))
+    assert back.action_kind == "continuous"
+    import torch
+
+    assert tr.to_torch()["actions"].shape == (250, 2)
+    assert tr.to_torch()["actions"].dtype == torch.float32
+
+
+def test_a_real_continuous_rollout_round_trips(tmp_path: Path) -> None:
+    from flock.rollout import StatelessPolicy
+
+    class Wobble(StatelessPolicy):
+        name, action_kind = "wobble", "continuous"
+
+        def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
+            return np.stack([np.sin(obs[:, 0]), np.cos(obs[:, 1]) * 1.5], 1)
+
+    r = rollout(Wobble(), [1, 2])
+    path = fd.write_shard(tmp_path / "real.mcap", [(0, r)], continuous_meta(shard_index=0))
+    back = fd.load_rollout(path)
+    for name in ("seeds", "obs", "actions", "expert_actions", "reynolds_velocity", "rewards", "positions"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(r, name), err_msg=name)
+    assert back.actions.dtype == np.float32 and np.abs(back.actions).max() == 1.0
+
+
+def test_continuous_metadata_summary_check_and_export(continuous, tmp_path: Path) -> None:
+    out, parts = continuous
+    meta = fd.read_shard_info(out / fd.shard_name(0)).metadata
+    assert meta["schema_version"] == "2" and meta["action_kind"] == "continuous"
+    assert all(r.ok for r in fd.check(out))
+    s = fd.summarize(out)
+    v = np.concatenate([p.actions.swapaxes(0, 1).reshape(-1, 2) for p in parts]).astype(np.float64)
+    assert s["action_kind"] == "continuous" and s["action_histogram"] == [] and s["steps"] == 250
+    np.testing.assert_allclose(s["action_velocity_mean"], v.mean(0), rtol=1e-12)
+    np.testing.assert_allclose(s["action_velocity_std"], v.std(0), rtol=1e-12)
+    from flock.records import nearest_discrete
+
+    expert = np.concatenate([p.expert_actions.T.reshape(-1) for p in parts])
+    assert s["expert_agreement"] == pytest.approx((nearest_discrete(v) == expert).mean())
+    assert sum(s["expert_action_histogram"]) == 250 and s["datasets"][0]["action_kind"] == "continuous"
+    df = fd.to_dataframe(out, world=True)
+    assert list(df.columns) == fd.dataframe_columns("continuous", members=10)
+    np.testing.assert_array_equal(df["action_vy"].to_numpy(), v[:, 1].astype(np.float32))
+    written = fd.export(out, tmp_path / "c.csv", "csv")
+    assert written.read_text().splitlines()[0].count("action_v") == 2
+
+
+def test_kinds_do_not_mix(continuous, dataset: Path) -> None:
+    out, parts = continuous
+    with pytest.raises(FlockError, match="continuous actions, but .* holds discrete ones"):
+        fd.load([out, dataset])
+    with pytest.raises(FlockError, match="continuous actions, but"):
+        fd.summarize([dataset, out])
+    with pytest.raises(ValueError, match="mix continuous and discrete|mix discrete and continuous"):
+        fd.write_shard(Path("/nonexistent/x.mcap"), [(0, parts[0]), (3, fd.load_rollout(dataset))], {})
+    with pytest.raises(ValueError, match="metadata says discrete actions"):
+        fd.write_shard(Path("/nonexistent/x.mcap"), [(0, parts[0])], {"action_kind": "discrete"})
+
+
+def test_continuous_damage_is_reported(tmp_path: Path) -> None:
+    import copy
+
+    r = continuous_rollout(3, seed=5)
+    bad = copy.deepcopy(r)
+    bad.actions[3, 1, 0] = 1.5
+    path = fd.write_shard(tmp_path / "big.mcap", [(0, bad)], continuous_meta(shard_index=0))
+    with pytest.raises(
+        FlockError, match=r"action_velocity has a value outside \[-1.0, 1.0\]\): 1 of 3 episodes"
+    ):
+        fd.load(path)
+    bad.actions[3, 1, 0] = np.nan
+    path = fd.write_shard(tmp_path / "nan.mcap", [(0, bad)], continuous_meta(shard_index=0))
+    with pytest.raises(FlockError, match=r"episode 1: field action_velocity has a value that is not finite"):
+        list(fd.iter_episodes(path))
 
 
 def test_bad_values_are_damage_not_data(reference, tmp_path: Path) -> None:
     import copy
 
     meta = {k: "1" for k in fd.DATASET_KEYS} | {"config": "{}", "shard_index": 0, "num_members": 10}
+    meta["schema_version"] = fd.SCHEMA_VERSION
     bad = copy.deepcopy(reference)
     bad.actions[7, 2] = 12
     path = fd.write_shard(tmp_path / "bad.mcap", [(0, bad)], meta)

@@ -287,7 +287,8 @@ def test_cli_bad_inputs(tmp_path: Path, clean: Path) -> None:
     v9 = fd.write_shard(tmp_path / "v9.mcap", [(0, rollout(ExpertPolicy(), 1))], meta)
     res = invoke("data", "check", v9)
     assert (
-        res.exit_code == 1 and "v9.mcap: dataset schema version 9; this flock reads version 1" in res.stdout
+        res.exit_code == 1
+        and "v9.mcap: dataset schema version 9; this flock reads versions 1, 2" in res.stdout
     )
     assert "1 problem found checking 1 file" in res.stderr
     assert_one_line_error(invoke("data", "info", v9), "v9.mcap: dataset schema version 9")

@@ -252,6 +252,48 @@ def test_episode_boundaries_are_text_logs(tmp_path, expert):
     )
 
 
+class RandomVelocity:
+    """Uniform random velocities in [-1.3, 1.3]^2: the env clips them to the box."""
+
+    name, action_kind = "random-velocity", "continuous"
+
+    def __init__(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self, mask: np.ndarray) -> None:
+        pass
+
+    def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        return self.rng.uniform(-1.3, 1.3, (len(obs), 2))
+
+
+def test_continuous_actions_are_drawn_as_the_velocity_chosen(tmp_path, expert):
+    r = rollout(RandomVelocity(2), seeds=[4, 9])
+    assert r.actions.shape == (T, 2, 2) and r.actions.dtype == np.float32
+    rec = record(tmp_path / "cont.rrd", r, expert)  # both kinds in one recording
+    scale = viz.DEFAULT_ARROW_SCALE
+    vectors = rec.values("/world/agent", "Arrows2D:vectors").reshape(-1, 3 * T + 1, 2)
+    assert len(vectors) == 2 + expert.num_worlds
+    chosen = np.swapaxes(r.actions, 0, 1)  # (E, T, 2), clipped to the box
+    np.testing.assert_allclose(vectors[:2, 1 : 3 * T : 3], scale * chosen, rtol=1e-6)
+    np.testing.assert_allclose(vectors[2:, 1 : 3 * T : 3], scale * sim.ACTIONS[expert.actions.T], atol=1e-6)
+    np.testing.assert_allclose(vectors[:2, 2 : 3 * T : 3], scale * sim.ACTIONS[r.expert_actions.T], atol=1e-6)
+    # the velocity the agent then has is the one it chose (the env takes it as it is)
+    agent_vel = np.swapaxes(r.velocities[1:, :, 0], 0, 1)
+    np.testing.assert_allclose(vectors[:2, 3 : 3 * T : 3], scale * agent_vel[:, : T - 1], atol=1e-5)
+    np.testing.assert_allclose(np.abs(vectors[:2, 1::3]).max(), scale)  # some were clipped
+    text = rec.rows["/episodes"].column("TextLog:text").to_pylist()
+    assert text[0] == ["episode 0 begins: test, seed 4, continuous actions"]
+    assert text[4] == [f"episode 2 begins: test, seed {expert.seeds[0]}"]
+    nearest = (
+        3 * (np.clip(np.rint(r.actions[:, 1]), -1, 1) + 1)[:, 0]
+        + np.clip(np.rint(r.actions[:, 1]), -1, 1)[:, 1]
+        + 1
+    )
+    agreement = (nearest == r.expert_actions[:, 1]).mean()
+    assert text[3][0].endswith(f"a* agreement {agreement:.0%}")
+
+
 def test_blueprint_is_stored(tmp_path, expert):
     path = tmp_path / "run.rrd"
     record(path, expert)

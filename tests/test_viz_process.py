@@ -34,8 +34,22 @@ FRESH = textwrap.dedent(
 )
 
 
+class Wobble:
+    """A continuous policy: a velocity that turns with the agent's position."""
+
+    name, action_kind = "wobble", "continuous"
+
+    def reset(self, mask) -> None:
+        pass
+
+    def act(self, obs, info):
+        import numpy as np
+
+        return np.stack([np.sin(obs[:, 0]), np.cos(obs[:, 1])], 1)
+
+
 def add_rollouts(rec) -> None:
-    """The same rollouts, each way the recorder is fed: whole, some worlds, no world state."""
+    """The same rollouts, each way the recorder is fed: whole, some worlds, no world state, continuous."""
     import dataclasses
 
     r = rollout(ExpertPolicy(), 6, EnvConfig(), epsilon=0.3, seed=1)
@@ -43,6 +57,8 @@ def add_rollouts(rec) -> None:
     rec.add_rollout(r, label="some", episode_ids=[10, 12, 15], worlds=[0, 2, 5], stream="some")
     bare = dataclasses.replace(r, positions=None, velocities=None)
     rec.add_rollout(bare, label="bare", worlds=[1, 3], stream="bare")
+    c = rollout(Wobble(), 3, EnvConfig())
+    rec.add_rollout(c, label="continuous", worlds=[0, 2], stream="continuous")
 
 
 def fresh(path, then: str, start: str = "") -> subprocess.CompletedProcess:

@@ -18,8 +18,19 @@ episode's first step, ``episode * episode_steps`` steps of a nominal 1 s
 (:data:`NS_PER_STEP` ns); ``sequence`` is the episode index.
 
 **Metadata.** Each shard has one MCAP metadata record :data:`METADATA_NAME`
-(string values): the dataset-level keys :data:`DATASET_KEYS`, identical in
-every shard of a dataset, and the shard-level keys :data:`SHARD_KEYS`.
+(string values): the dataset-level keys :data:`DATASET_KEYS` (given by the
+writer's caller) and :data:`DERIVED_KEYS` (taken from the episodes:
+``action_kind``), identical in every shard of a dataset, and the shard-level
+keys :data:`SHARD_KEYS`.
+
+**Versions.** :data:`SCHEMA_VERSION` 2 (package ``flock.v2``) stores either kind
+of action (:mod:`flock.records`): a discrete index in ``action`` or a
+continuous velocity in ``action_velocity``, only one of them filled, as the
+metadata key ``action_kind`` says; ``expert_action`` (the discrete a*) and
+``reynolds_velocity`` are stored for both. Version 1 (``flock.v1``, discrete
+only, no ``action_kind``) has the same messages without ``action_velocity``,
+and still reads (:data:`READ_VERSIONS`); other versions are refused with one
+line naming them.
 
 Writing goes to ``<name>.tmp`` and is renamed when complete, so a shard file
 either is complete or does not exist. Reading validates everything it reads
@@ -45,15 +56,18 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from flock import records
 from flock.errors import FlockError
+from flock.records import Episode, Rollout
 from flock.world import sim
+from flock.world.spaces import OBS_NAMES  # noqa: F401  (re-exported: it used to be defined here)
 
 if TYPE_CHECKING:  # pragma: no cover
     import torch
 
-    from flock.records import Rollout
-
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: Schema versions this flock reads: 1 (discrete actions only) and 2.
+READ_VERSIONS = (1, 2)
 SCHEMA_PACKAGE = f"flock.v{SCHEMA_VERSION}"
 SCHEMA_NAME = f"{SCHEMA_PACKAGE}.Episode"
 WORLD_SCHEMA_NAME = f"{SCHEMA_PACKAGE}.World"
@@ -69,8 +83,6 @@ LOG_TIME_DOC = (
     "log_time = publish_time = episode * episode_steps * 1e9 ns: simulation time of the "
     "episode's first step, one step = a nominal 1 s; sequence = episode"
 )
-#: Names of the 11 observation values (SPEC section 2).
-OBS_NAMES = ("p_x", "p_y", "v_x", "v_y", "a_x", "a_y", "c_x", "c_y", "s_x", "s_y", "n")
 
 #: Metadata keys that describe the whole dataset: equal in all of its shards.
 DATASET_KEYS = (
@@ -92,6 +104,8 @@ DATASET_KEYS = (
     "topics",
     "log_time",
 )
+#: Dataset-level metadata keys that :func:`write_shard` takes from the episodes (version 2 on).
+DERIVED_KEYS = ("action_kind",)
 #: Metadata keys of one shard.
 SHARD_KEYS = (
     "shard_index",
@@ -125,8 +139,24 @@ class _Field:
     name: str
     kind: str  # uint64 | uint32 | double (scalars), r_double | r_float | r_uint32 | r_bool (packed arrays)
     doc: str
+    record: str | None = None  # the flock.records field it stores (None: a message-level value)
+    action_kind: str | None = None  # filled only for this kind of action (None: for both)
 
 
+def _stored(number: int, name: str, kind: str, record: str, action_kind: str | None = None) -> _Field:
+    """A packed array field that stores the records field ``record``; its doc comes from the field table."""
+    f = records.fields_for(action_kind or "discrete")
+    spec = next(x for x in f if x.name == record)
+    dims = ["T+1" if spec.states else "T", *(str(d) for d in spec.shape)]
+    shape = f"({dims[0]},)" if len(dims) == 1 else f"({', '.join(dims)})"
+    only = f"Only when action_kind is {action_kind} (empty otherwise). " if action_kind else ""
+    last = " (row T: after the last step)" if spec.states else ""
+    doc = f"{only}{spec.doc[0].upper()}{spec.doc[1:]}{last}; shape {shape} row-major, read as {spec.dtype}."
+    return _Field(number, name, kind, doc, record, action_kind)
+
+
+#: The Episode message of schema version 2. Version 1 is the same without ``action_velocity``
+#: (and ``action`` always filled): a version-1 message parses as a version-2 one.
 _EPISODE_FIELDS = (
     _Field(1, "episode", "uint64", "Index of the episode in its dataset, 0-based over all shards."),
     _Field(
@@ -134,72 +164,33 @@ _EPISODE_FIELDS = (
     ),
     _Field(3, "num_steps", "uint32", "T, the number of transitions (steps) in this episode."),
     _Field(4, "obs_dim", "uint32", "Values per observation (11)."),
-    _Field(
-        5,
-        "obs",
-        "r_float",
-        "Observations, float32, shape (T+1, 11) row-major: obs[t] before step t, obs[t+1] the next "
-        "observation. Columns p_x p_y (agent position, world units), v_x v_y (agent velocity, world "
-        "units/step), a_x a_y (mean velocity of the neighbours within R_o, world units/step), c_x c_y "
-        "(their centre of mass minus p, world units), s_x s_y (p minus the centre of mass of the "
-        "neighbours within R_i, world units), n (neighbours within R_o, a count).",
-    ),
-    _Field(
-        6,
-        "action",
-        "r_uint32",
-        "Action taken by the behaviour policy at step t, shape (T,), in 0..8: k = 3*(vx+1) + (vy+1) "
-        "sets the agent's velocity to (vx, vy) in {-1,0,1}^2 world units/step.",
-    ),
-    _Field(
-        7,
-        "expert_action",
-        "r_uint32",
-        "Reynolds expert action a* of obs[t], shape (T,), in 0..8, whatever action was taken.",
-    ),
-    _Field(
-        8,
-        "reynolds_velocity",
-        "r_double",
-        "Continuous Reynolds (boid-rule) velocity of the agent at step t, float64, shape (T, 2), "
-        "world units/step.",
-    ),
-    _Field(9, "reward", "r_double", "Reward w_f*eps_f + w_g*eps_g of step t, float64, shape (T,)."),
-    _Field(
-        10, "eps_f", "r_double", "Flocking error eps_f of step t, float64, shape (T,), squared world units."
-    ),
-    _Field(11, "eps_g", "r_double", "Grouping error eps_g of step t, float64, shape (T,), world units."),
-    _Field(12, "terminated", "r_bool", "The episode ended by termination after step t, shape (T,)."),
-    _Field(
-        13, "truncated", "r_bool", "The episode ended by truncation (time limit) after step t, shape (T,)."
-    ),
-    _Field(14, "step", "r_uint32", "Step index t within the episode, shape (T,): 0..T-1."),
+    _stored(5, "obs", "r_float", "obs"),
+    _stored(6, "action", "r_uint32", "actions", "discrete"),
+    _stored(7, "expert_action", "r_uint32", "expert_actions"),
+    _stored(8, "reynolds_velocity", "r_double", "reynolds_velocity"),
+    _stored(9, "reward", "r_double", "rewards"),
+    _stored(10, "eps_f", "r_double", "eps_f"),
+    _stored(11, "eps_g", "r_double", "eps_g"),
+    _stored(12, "terminated", "r_bool", "terminated"),
+    _stored(13, "truncated", "r_bool", "truncated"),
+    _stored(14, "step", "r_uint32", "step"),
     _Field(15, "episode_return", "double", "Sum of reward over the episode."),
+    _stored(16, "action_velocity", "r_float", "actions", "continuous"),
 )
 _WORLD_FIELDS = (
-    _Field(1, "episode", "uint64", "Index of the episode in its dataset (as in flock.v1.Episode)."),
+    _Field(1, "episode", "uint64", f"Index of the episode in its dataset (as in {SCHEMA_PACKAGE}.Episode)."),
     _Field(2, "seed", "uint64", "Env seed of the episode."),
     _Field(3, "num_steps", "uint32", "T, the number of steps in this episode."),
     _Field(4, "num_members", "uint32", "N, members in the world; member 0 is the learning agent."),
-    _Field(
-        5,
-        "positions",
-        "r_double",
-        "Positions of all members, float64, shape (T+1, N, 2) row-major, world units in [0, size]; "
-        "positions[t] is the world before step t, positions[T] after the last step.",
-    ),
-    _Field(
-        6,
-        "velocities",
-        "r_double",
-        "Velocities of all members, float64, shape (T+1, N, 2) row-major, world units/step.",
-    ),
+    _stored(5, "positions", "r_double", "positions"),
+    _stored(6, "velocities", "r_double", "velocities"),
 )
 _MESSAGES = {"Episode": _EPISODE_FIELDS, "World": _WORLD_FIELDS}
 _MESSAGE_DOCS = {
     "Episode": (
         "One episode of a flock dataset: what learning reads. T = num_steps. Arrays are flattened "
-        "row-major. Units: world units (the world is [0, size]^2) and steps. "
+        "row-major. Units: world units (the world is [0, size]^2) and steps. The dataset metadata "
+        "key action_kind says which of action (discrete) and action_velocity (continuous) is filled. "
     ),
     "World": "The world of one episode (all members, every step), to replay and draw it. N = num_members. ",
 }
@@ -318,7 +309,7 @@ def _wire(kind: str) -> int:
 def _encode_batch(spec: tuple[_Field, ...], values: dict[str, Any], count: int) -> list[bytes]:
     """``count`` messages in protobuf wire format, built column by column with numpy.
 
-    ``values[name]`` is an int (the same in every message), an int array (E,) for
+    ``values[name]`` is None (the field is left out), an int (the same in every message), an int array (E,) for
     the varint scalars ``episode`` and ``seed``, or an array (E, ...) whose row k is
     message k's field (packed arrays; fixed width, little-endian). Constant
     arrays may be given as bytes (the payload).
@@ -328,6 +319,8 @@ def _encode_batch(spec: tuple[_Field, ...], values: dict[str, Any], count: int) 
     for f in spec:
         tag = _varint((f.number << 3) | _wire(f.kind))
         v = values[f.name]
+        if v is None:  # an empty field: not written, as protobuf leaves it out
+            continue
         if f.kind in ("uint64", "uint32"):
             if isinstance(v, (int, np.integer)):
                 pieces.append(tag + _varint(int(v)))
@@ -358,50 +351,22 @@ def _encode_batch(spec: tuple[_Field, ...], values: dict[str, Any], count: int) 
 # -- episodes --------------------------------------------------------------------
 
 
-@dataclass
-class Episode:
-    """One stored episode, T steps, N members (fresh, writable arrays)."""
-
-    episode: int
-    seed: int
-    obs: np.ndarray  # (T+1, 11) float32
-    actions: np.ndarray  # (T,) int64
-    expert_actions: np.ndarray  # (T,) int64
-    reynolds_velocity: np.ndarray  # (T, 2) float64
-    rewards: np.ndarray  # (T,) float64
-    eps_f: np.ndarray  # (T,)
-    eps_g: np.ndarray  # (T,)
-    terminated: np.ndarray  # (T,) bool
-    truncated: np.ndarray  # (T,) bool
-    step: np.ndarray  # (T,) int64
-    positions: np.ndarray  # (T+1, N, 2) float64
-    velocities: np.ndarray  # (T+1, N, 2) float64
-    episode_return: float
-    path: Path | None = None
-
-    @property
-    def num_steps(self) -> int:
-        return len(self.actions)
-
-    @property
-    def next_obs(self) -> np.ndarray:
-        return self.obs[1:]
-
-
-#: Fixed-width array fields: name -> (little-endian dtype, shape given T and N).
-_ARRAYS: dict[str, tuple[str, Any]] = {
-    "obs": ("<f4", lambda t, n: (t + 1, sim.OBS_DIM)),
-    "reynolds_velocity": ("<f8", lambda t, n: (t, 2)),
-    "reward": ("<f8", lambda t, n: (t,)),
-    "eps_f": ("<f8", lambda t, n: (t,)),
-    "eps_g": ("<f8", lambda t, n: (t,)),
-    "terminated": ("u1", lambda t, n: (t,)),
-    "truncated": ("u1", lambda t, n: (t,)),
-    "positions": ("<f8", lambda t, n: (t + 1, n, 2)),
-    "velocities": ("<f8", lambda t, n: (t + 1, n, 2)),
-}
 #: Packed varint fields: name -> exclusive upper bound of the values.
 _VARINTS = {"action": sim.N_ACTIONS, "expert_action": sim.N_ACTIONS, "step": 2**32}
+_WIRE_DTYPES = {"r_double": "<f8", "r_float": "<f4", "r_bool": "u1"}
+
+
+def _fixed_width(f: _Field) -> tuple[str, Any]:
+    spec = next(x for x in records.fields_for(f.action_kind or "discrete") if x.name == f.record)
+    return _WIRE_DTYPES[f.kind], lambda t, n: (spec.rows(t), *spec.step_shape(n))
+
+
+#: Fixed-width array fields: name -> (little-endian dtype, shape given T and N), from the field table.
+_ARRAYS: dict[str, tuple[str, Any]] = {
+    f.name: _fixed_width(f) for f in (*_EPISODE_FIELDS, *_WORLD_FIELDS) if f.kind in _WIRE_DTYPES
+}
+#: Protobuf field name -> records field name, for every stored array.
+_RECORD_OF = {f.name: f.record for f in (*_EPISODE_FIELDS, *_WORLD_FIELDS) if f.record is not None}
 
 
 class _BadMessage(ValueError):
@@ -421,8 +386,14 @@ def _parse(kind: str, data: bytes) -> Any:
         raise ValueError(f"not a valid {kind} message ({exc})") from None
 
 
-def _check_sizes(msg: Any, names: Iterable[str], t: int, n: int) -> None:
-    """Byte sizes of the array fields of a parsed message; values are checked later, vectorised."""
+def _check_sizes(msg: Any, names: Iterable[str], t: int, n: int, empty: Iterable[str] = ()) -> None:
+    """Byte sizes of the array fields of a parsed message; values are checked later, vectorised.
+
+    The fields in ``empty`` (the other kind of action) must hold nothing.
+    """
+    for name in empty:
+        if len(getattr(msg, name)):
+            raise ValueError(f"field {name} is filled, but the dataset's actions are of the other kind")
     for name in names:
         buf = getattr(msg, name)
         if name in _VARINTS:
@@ -437,22 +408,36 @@ def _check_sizes(msg: Any, names: Iterable[str], t: int, n: int) -> None:
             raise ValueError(f"field {name} has {len(buf)} bytes, expected {size} for shape {shape(t, n)}")
 
 
-_EPISODE_ARRAYS = ("obs", "action", "expert_action", "reynolds_velocity", "reward", "eps_f", "eps_g",
-                   "terminated", "truncated", "step")  # fmt: skip
-_WORLD_ARRAYS = ("positions", "velocities")
+def _episode_arrays(action_kind: str) -> tuple[str, ...]:
+    """The Episode message's array fields that a dataset of ``action_kind`` fills."""
+    return tuple(f.name for f in _EPISODE_FIELDS if f.record and f.action_kind in (None, action_kind))
+
+
+def _unfilled_arrays(action_kind: str) -> tuple[str, ...]:
+    """The Episode message's array fields of the other kind of action: empty."""
+    return tuple(f.name for f in _EPISODE_FIELDS if f.action_kind not in (None, action_kind))
+
+
+_WORLD_ARRAYS = tuple(f.name for f in _WORLD_FIELDS if f.record)
+_FLAGS = tuple(f.name for f in _EPISODE_FIELDS if f.kind == "r_bool")
+#: Bounds of a stored continuous velocity (the env clips to them).
+_VELOCITY_BOUND = 1.0
 
 
 def _check_values(name: str, values: np.ndarray, ends: np.ndarray) -> None:
     """Range checks on a gathered column; ``ends`` (cumulative row counts) locates the bad message."""
     if name in _VARINTS:
         bad, what = values >= _VARINTS[name], f"a value out of range [0, {_VARINTS[name]})"
-    elif name in ("terminated", "truncated"):
+    elif name in _FLAGS:
         bad, what = values > 1, "a value that is not 0 or 1"
-    elif name == "obs" or name in _WORLD_ARRAYS or name in ("reynolds_velocity", "reward", "eps_f", "eps_g"):
+    else:  # floats
         bad, what = ~np.isfinite(values), "a value that is not finite"
+        if name == "action_velocity" and not bad.any():
+            bad, what = (
+                np.abs(values) > _VELOCITY_BOUND,
+                f"a value outside [-{_VELOCITY_BOUND}, {_VELOCITY_BOUND}]",
+            )
         bad = bad.any(axis=tuple(range(1, bad.ndim))) if bad.ndim > 1 else bad
-    else:
-        return
     if bad.any():
         row = int(np.flatnonzero(bad)[0])
         raise _BadMessage(int(np.searchsorted(ends, row, side="right")), f"field {name} has {what}")
@@ -486,25 +471,14 @@ def _gather(msgs: Sequence[Any], names: Iterable[str], lengths: np.ndarray, n: i
     return out
 
 
-def _episode(ep: Any, world: Any, path: Path | None) -> Episode:
+def _episode(ep: Any, world: Any, path: Path | None, action_kind: str) -> Episode:
     t, n = ep.num_steps, world.num_members
-    c = _gather([ep], _EPISODE_ARRAYS, np.array([t]), n)
-    w = _gather([world], _WORLD_ARRAYS, np.array([t]), n)
+    c = _gather([ep], _episode_arrays(action_kind), np.array([t]), n)
+    c.update(_gather([world], _WORLD_ARRAYS, np.array([t]), n))
     return Episode(
         episode=ep.episode,
         seed=ep.seed,
-        obs=c["obs"],
-        actions=c["action"],
-        expert_actions=c["expert_action"],
-        reynolds_velocity=c["reynolds_velocity"],
-        rewards=c["reward"],
-        eps_f=c["eps_f"],
-        eps_g=c["eps_g"],
-        terminated=c["terminated"],
-        truncated=c["truncated"],
-        step=c["step"],
-        positions=w["positions"],
-        velocities=w["velocities"],
+        **{_RECORD_OF[name]: values for name, values in c.items()},
         episode_return=ep.episode_return,
         path=path,
     )
@@ -558,11 +532,23 @@ def write_shard(path: str | Path, rollouts: Sequence[tuple[int, Rollout]], metad
         if first != expected:
             raise ValueError(f"write_shard: episodes not contiguous ({first} after {expected})")
         expected = first + r.num_worlds
+        records.check_rollout(r)
+    version = metadata.get("schema_version", SCHEMA_VERSION)
+    if str(version) != str(SCHEMA_VERSION) and str(version) in map(str, READ_VERSIONS):
+        raise ValueError(f"write_shard: this flock writes schema version {SCHEMA_VERSION}, not {version}")
+    kinds = sorted({r.action_kind for _, r in rollouts})
+    if len(kinds) > 1:
+        raise ValueError(f"write_shard: rollouts mix {' and '.join(kinds)} actions")
+    if metadata.get("action_kind", kinds[0]) != kinds[0]:
+        raise ValueError(
+            f"write_shard: metadata says {metadata['action_kind']} actions, the rollouts are {kinds[0]}"
+        )
     meta = {
         "schema_version": SCHEMA_VERSION,
         "topics": [TOPIC, WORLD_TOPIC],
         "log_time": LOG_TIME_DOC,
         **metadata,
+        "action_kind": kinds[0],
         "first_episode": rollouts[0][0],
         "num_episodes": expected - rollouts[0][0],
         "num_steps": sum(r.num_steps * r.num_worlds for _, r in rollouts),
@@ -610,30 +596,28 @@ def _per_world(x: np.ndarray) -> np.ndarray:
 
 def _episode_messages(first: int, r: Rollout) -> list[bytes]:
     t, e = r.num_steps, r.num_worlds
-    flags = np.zeros(t, np.uint8)
-    last = flags.copy()
-    last[-1] = 1
-    return _encode_batch(
-        _EPISODE_FIELDS,
-        {
-            "episode": np.arange(first, first + e),
-            "seed": r.seeds,
-            "num_steps": t,
-            "obs_dim": r.obs.shape[-1],
-            "obs": _per_world(r.obs),
-            "action": _per_world(r.actions),
-            "expert_action": _per_world(r.expert_actions),
-            "reynolds_velocity": _per_world(r.reynolds_velocity),
-            "reward": _per_world(r.rewards),
-            "eps_f": _per_world(r.eps_f),
-            "eps_g": _per_world(r.eps_g),
-            "terminated": flags.tobytes(),  # episodes end by truncation only (SPEC section 2)
-            "truncated": last.tobytes(),
-            "step": _encode_varints(np.arange(t)),
-            "episode_return": r.returns,
-        },
-        e,
-    )
+    terminated, truncated = records.truncation_flags(t)
+    stored = {  # the same in every episode (episodes end by truncation only, SPEC section 2)
+        "terminated": terminated.astype(np.uint8).tobytes(),
+        "truncated": truncated.astype(np.uint8).tobytes(),
+        "step": _encode_varints(np.arange(t)),
+    }
+    kind = r.action_kind
+    values: dict[str, Any] = {
+        "episode": np.arange(first, first + e),
+        "seed": r.seeds,
+        "num_steps": t,
+        "obs_dim": r.obs.shape[-1],
+        "episode_return": r.returns,
+    }
+    for f in _EPISODE_FIELDS:
+        if f.record is None:
+            continue
+        if f.action_kind not in (None, kind):
+            values[f.name] = None  # the other kind of action: not written
+        else:
+            values[f.name] = stored[f.name] if f.name in stored else _per_world(getattr(r, f.record))
+    return _encode_batch(_EPISODE_FIELDS, values, e)
 
 
 def _world_messages(first: int, r: Rollout) -> list[bytes]:
@@ -689,9 +673,20 @@ class ShardInfo:
         return self.metadata["dataset_id"]
 
     @property
+    def schema_version(self) -> int:
+        return int(self.metadata["schema_version"])
+
+    @property
+    def action_kind(self) -> str:
+        """``"discrete"`` or ``"continuous"`` (version 1 datasets are discrete)."""
+        return self.metadata.get("action_kind", "discrete")
+
+    @property
     def dataset_key(self) -> str:
         """Identifies the dataset: all of its dataset-level metadata."""
-        return json.dumps({k: self.metadata.get(k, "") for k in DATASET_KEYS}, sort_keys=True)
+        return json.dumps(
+            {k: self.metadata.get(k, "") for k in (*DATASET_KEYS, *DERIVED_KEYS)}, sort_keys=True
+        )
 
 
 def recover_count(path: str | Path) -> tuple[int, int, int | None]:
@@ -758,19 +753,31 @@ def _open_shard(path: Path) -> tuple[Any, Any, ShardInfo]:
             raise FlockError(f"{path}: not a flock dataset (no '{METADATA_NAME}' metadata record)")
         meta = dict(metas[0].metadata)
         version = meta.get("schema_version")
-        if version != str(SCHEMA_VERSION):
+        if version not in [str(v) for v in READ_VERSIONS]:
             raise FlockError(
-                f"{path}: dataset schema version {version}; this flock reads version {SCHEMA_VERSION}"
+                f"{path}: dataset schema version {version}; this flock reads versions "
+                f"{', '.join(map(str, READ_VERSIONS))}"
+                + (
+                    " (a newer flock wrote it: upgrade flock)"
+                    if version and version.isdigit() and int(version) > SCHEMA_VERSION
+                    else ""
+                )
             )
-        missing = [k for k in (*DATASET_KEYS, *SHARD_KEYS) if k not in meta]
+        required = (*DATASET_KEYS, *SHARD_KEYS, *(DERIVED_KEYS if version != "1" else ()))
+        missing = [k for k in required if k not in meta]
         if missing:
             raise FlockError(f"{path}: metadata lacks {', '.join(missing)}")
         bad = [k for k in _INT_KEYS if not meta[k].isdigit()]
         if bad:
             raise FlockError(f"{path}: metadata {bad[0]} is {meta[bad[0]]!r}, not a count")
+        if meta.get("action_kind", "discrete") not in records.ACTION_KINDS:
+            raise FlockError(
+                f"{path}: metadata action_kind is {meta['action_kind']!r}, not one of {', '.join(records.ACTION_KINDS)}"
+            )
         info = ShardInfo(path, meta)
         stats = summary.statistics
-        for topic, schema_name in ((TOPIC, SCHEMA_NAME), (WORLD_TOPIC, WORLD_SCHEMA_NAME)):
+        package = f"flock.v{version}"
+        for topic, schema_name in ((TOPIC, f"{package}.Episode"), (WORLD_TOPIC, f"{package}.World")):
             channels = [c for c in summary.channels.values() if c.topic == topic]
             if len(channels) != 1:
                 raise FlockError(f"{path}: expected one '{topic}' channel, found {len(channels)}")
@@ -802,7 +809,9 @@ def _damaged_at(info: ShardInfo, count: int, what: str) -> FlockError:
 
 def _iter_parsed(info: ShardInfo, reader: Any, topic: str) -> Iterator[tuple[Any, int]]:
     """Parsed, size-checked messages of one topic in order: ``(message, T)``."""
-    kind, names = ("Episode", _EPISODE_ARRAYS) if topic == TOPIC else ("World", _WORLD_ARRAYS)
+    kind = "Episode" if topic == TOPIC else "World"
+    names = _episode_arrays(info.action_kind) if topic == TOPIC else _WORLD_ARRAYS
+    empty = _unfilled_arrays(info.action_kind) if topic == TOPIC else ()
     expected = info.first_episode
     members = int(info.metadata["num_members"])
     count = 0
@@ -822,7 +831,7 @@ def _iter_parsed(info: ShardInfo, reader: Any, topic: str) -> Iterator[tuple[Any
                 raise ValueError(f"obs_dim {msg.obs_dim}, expected {sim.OBS_DIM}")
             if msg.episode != expected:
                 raise ValueError(f"episode {msg.episode} where {expected} was expected")
-            _check_sizes(msg, names, msg.num_steps, members)
+            _check_sizes(msg, names, msg.num_steps, members, empty)
         except ValueError as exc:
             raise _damaged_at(info, count, f"{topic} message {count}: {exc}") from None
         expected += 1
@@ -864,7 +873,7 @@ def iter_shard(path: str | Path, world: bool = True) -> Iterator[Episode]:
             else:
                 w = _EmptyWorld(int(info.metadata["num_members"]))
             try:
-                yield _episode(ep, w, path)
+                yield _episode(ep, w, path, info.action_kind)
             except _BadMessage as exc:
                 raise _damaged_at(info, count, f"episode {ep.episode}: {exc}") from None
             count += 1
@@ -963,30 +972,8 @@ def iter_episodes(paths: str | Path | Iterable[str | Path], world: bool = True) 
         yield from iter_shard(info.path, world=world)
 
 
-@dataclass
-class Transitions:
-    """Transitions of stored episodes, M rows; ``next_obs[i]`` follows ``obs[i]``."""
-
-    obs: np.ndarray  # (M, 11) float32
-    actions: np.ndarray  # (M,) int64, the behaviour policy's action
-    expert_actions: np.ndarray  # (M,) int64, a*
-    reynolds_velocity: np.ndarray  # (M, 2) float64
-    rewards: np.ndarray  # (M,) float64
-    eps_f: np.ndarray  # (M,) float64
-    eps_g: np.ndarray  # (M,) float64
-    terminated: np.ndarray  # (M,) bool
-    truncated: np.ndarray  # (M,) bool
-    next_obs: np.ndarray  # (M, 11) float32
-    episode: np.ndarray  # (M,) int64, episode index in its dataset
-    step: np.ndarray  # (M,) int64, step index in its episode
-
-    def __len__(self) -> int:
-        return len(self.actions)
-
-    @property
-    def num_episodes(self) -> int:
-        """Episodes, counted by their step 0."""
-        return int((self.step == 0).sum())
+class Transitions(records.Transitions):
+    """:class:`flock.records.Transitions` as the loader returns them, with :meth:`to_torch`."""
 
     def to_torch(
         self, device: str = "cpu", float_dtype: torch.dtype | None = None
@@ -1003,15 +990,14 @@ class Transitions:
             out[f.name] = t.to(device)
         return out
 
-    def select(self, mask: np.ndarray) -> Transitions:
-        """The rows where ``mask`` is true (or the rows of an index array)."""
-        return Transitions(**{f.name: getattr(self, f.name)[mask] for f in fields(self)})
 
-
-def _concat(parts: Sequence[Transitions]) -> Transitions:
-    return Transitions(
-        **{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(Transitions)}
-    )
+def _one_kind(infos: Sequence[ShardInfo]) -> str:
+    """The action kind of all ``infos``; FlockError if they mix kinds (their transitions do not stack)."""
+    kinds = {i.action_kind: i for i in infos}
+    if len(kinds) > 1:
+        d, c = kinds["discrete"], kinds["continuous"]
+        raise FlockError(f"{c.path}: continuous actions, but {d.path} holds discrete ones: read them apart")
+    return next(iter(kinds))
 
 
 def _shard_transitions(info: ShardInfo) -> tuple[Transitions, np.ndarray]:
@@ -1022,7 +1008,7 @@ def _shard_transitions(info: ShardInfo) -> tuple[Transitions, np.ndarray]:
     msgs = [m for m, _ in parsed]
     lens = np.array([t for _, t in parsed], dtype=np.int64)
     try:
-        cols = _gather(msgs, _EPISODE_ARRAYS, lens, int(info.metadata["num_members"]))
+        cols = _gather(msgs, _episode_arrays(info.action_kind), lens, int(info.metadata["num_members"]))
     except _BadMessage as exc:
         raise _damaged_at(info, exc.index, f"{TOPIC} message {exc.index}: {exc}") from None
     ends = np.cumsum(lens + 1)
@@ -1030,20 +1016,12 @@ def _shard_transitions(info: ShardInfo) -> tuple[Transitions, np.ndarray]:
     first = last.copy()
     last[ends - 1] = True
     first[ends - lens - 1] = True
-    obs = cols["obs"]
+    obs = cols.pop("obs")
     tr = Transitions(
         obs=obs[~last],
-        actions=cols["action"],
-        expert_actions=cols["expert_action"],
-        reynolds_velocity=cols["reynolds_velocity"],
-        rewards=cols["reward"],
-        eps_f=cols["eps_f"],
-        eps_g=cols["eps_g"],
-        terminated=cols["terminated"],
-        truncated=cols["truncated"],
         next_obs=obs[~first],
         episode=np.repeat(np.array([m.episode for m in msgs], np.int64), lens),
-        step=cols["step"],
+        **{_RECORD_OF[name]: values for name, values in cols.items()},
     )
     return tr, lens
 
@@ -1059,8 +1037,10 @@ def load(
     """
     if not 0.0 <= val_fraction < 1.0:
         raise ValueError(f"val_fraction: must lie in [0, 1), got {val_fraction}")
-    parts = [_shard_transitions(info) for info in scan(paths)]
-    tr = parts[0][0] if len(parts) == 1 else _concat([p[0] for p in parts])
+    infos = scan(paths)
+    _one_kind(infos)
+    parts = [_shard_transitions(info) for info in infos]
+    tr = parts[0][0] if len(parts) == 1 else Transitions.concatenate([p[0] for p in parts])
     if val_fraction == 0.0:
         return tr
     lengths = np.concatenate([p[1] for p in parts])
@@ -1075,13 +1055,11 @@ def load(
 
 
 def load_rollout(paths: str | Path | Iterable[str | Path], episodes: Sequence[int] | None = None) -> Rollout:
-    """Stored episodes as a :class:`~flock.rollout.Rollout`, one world per episode, in the order asked.
+    """Stored episodes as a :class:`~flock.records.Rollout`, one world per episode, in the order asked.
 
     ``episodes`` are episode indices (all episodes when None); they must all be
-    present, and be of the same length and population.
+    present, and be of the same length, population and action kind.
     """
-    from flock.records import Rollout
-
     if episodes is None:
         chosen = list(iter_episodes(paths))
     else:
@@ -1105,25 +1083,10 @@ def load_rollout(paths: str | Path | Iterable[str | Path], episodes: Sequence[in
         if absent:
             raise FlockError(f"episode {absent[0]} is not in the given dataset")
         chosen = [found[e] for e in wanted]
-    shapes = {(e.num_steps, e.positions.shape[1]) for e in chosen}
-    if len(shapes) > 1:
-        raise FlockError(f"episodes differ in length or population {sorted(shapes)}: cannot stack them")
-
-    def stack(get: Any) -> np.ndarray:
-        return np.stack([get(e) for e in chosen], axis=1)
-
-    return Rollout(
-        seeds=np.array([e.seed for e in chosen], np.int64),
-        obs=stack(lambda e: e.obs),
-        actions=stack(lambda e: e.actions),
-        expert_actions=stack(lambda e: e.expert_actions),
-        reynolds_velocity=stack(lambda e: e.reynolds_velocity),
-        rewards=stack(lambda e: e.rewards),
-        eps_f=stack(lambda e: e.eps_f),
-        eps_g=stack(lambda e: e.eps_g),
-        positions=stack(lambda e: e.positions),
-        velocities=stack(lambda e: e.velocities),
-    )
+    try:
+        return records.episodes_to_rollout(chosen)
+    except ValueError as exc:
+        raise FlockError(str(exc)) from None
 
 
 # -- check, info, export -----------------------------------------------------------
@@ -1173,13 +1136,25 @@ def check(paths: str | Path | Iterable[str | Path]) -> list[CheckResult]:
 
 
 def summarize(paths: str | Path | Iterable[str | Path]) -> dict[str, Any]:
-    """Summary of a dataset (with pandas): counts, return statistics, action histograms, agreement, metadata."""
+    """Summary of a dataset (with pandas): counts, return statistics, actions, agreement with a*, metadata.
+
+    ``action_kind`` says which actions the dataset holds. Discrete: ``action_histogram``
+    (steps per action index) and ``expert_agreement``, the fraction of steps whose
+    action is a*. Continuous: ``action_histogram`` is empty, ``action_velocity_mean``
+    and ``action_velocity_std`` (population) give the velocity taken, per coordinate, and
+    ``expert_agreement`` is the fraction of steps whose velocity is nearest to a*'s
+    (:func:`flock.records.nearest_discrete`). ``expert_action_histogram`` counts a* in both.
+    """
     import pandas as pd
 
     infos = scan(paths)
+    kind = _one_kind(infos)
     frames = []
+    velocities = []
     for info in infos:
         tr, lengths = _shard_transitions(info)
+        if kind == "continuous":
+            velocities.append(tr.actions)
         frames.append(
             pd.DataFrame(
                 {
@@ -1188,7 +1163,7 @@ def summarize(paths: str | Path | Iterable[str | Path]) -> dict[str, Any]:
                     "reward": tr.rewards,
                     "eps_f": tr.eps_f,
                     "eps_g": tr.eps_g,
-                    "action": tr.actions,
+                    "action": tr.actions if kind == "discrete" else records.nearest_discrete(tr.actions),
                     "expert_action": tr.expert_actions,
                     "file": info.path.name,
                 }
@@ -1196,12 +1171,22 @@ def summarize(paths: str | Path | Iterable[str | Path]) -> dict[str, Any]:
         )
     df = pd.concat(frames, ignore_index=True)
     per_episode = df.groupby(["file", "episode"], sort=False)["reward"].sum()
-    hist = df["action"].value_counts().reindex(range(sim.N_ACTIONS), fill_value=0)
     ehist = df["expert_action"].value_counts().reindex(range(sim.N_ACTIONS), fill_value=0)
+    actions: dict[str, Any] = {"action_kind": kind}
+    if kind == "discrete":
+        hist = df["action"].value_counts().reindex(range(sim.N_ACTIONS), fill_value=0)
+        actions["action_histogram"] = [int(x) for x in hist.to_numpy()]
+    else:
+        v = np.concatenate(velocities).astype(np.float64)
+        actions["action_histogram"] = []
+        actions["action_velocity_mean"] = [float(x) for x in v.mean(0)]
+        actions["action_velocity_std"] = [float(x) for x in v.std(0)]
     datasets = []
     for key in dict.fromkeys(i.dataset_key for i in infos):
-        meta = next(i.metadata for i in infos if i.dataset_key == key)
+        info = next(i for i in infos if i.dataset_key == key)
+        meta = info.metadata
         entry: dict[str, Any] = {k: meta[k] for k in DATASET_KEYS if k != "config"}
+        entry["action_kind"] = info.action_kind
         entry["config"] = json.loads(meta["config"])
         entry["files"] = sum(1 for i in infos if i.dataset_key == key)
         datasets.append(entry)
@@ -1217,7 +1202,7 @@ def summarize(paths: str | Path | Iterable[str | Path]) -> dict[str, Any]:
         "eps_f_per_step": float(df["eps_f"].mean()),
         "eps_g_per_step": float(df["eps_g"].mean()),
         "expert_agreement": float((df["action"] == df["expert_action"]).mean()),
-        "action_histogram": [int(x) for x in hist.to_numpy()],
+        **actions,
         "expert_action_histogram": [int(x) for x in ehist.to_numpy()],
         "datasets": datasets,
     }
@@ -1226,47 +1211,65 @@ def summarize(paths: str | Path | Iterable[str | Path]) -> dict[str, Any]:
 EXPORT_FORMATS = ("parquet", "csv")
 
 
+#: Columns of :func:`to_dataframe` before the field table's: where each row comes from.
+INDEX_COLUMNS = ("dataset_id", "episode", "step", "seed")
+
+
+def dataframe_columns(action_kind: str = "discrete", members: int | None = None) -> list[str]:
+    """The columns of :func:`to_dataframe` for ``action_kind``; with ``members``, the world's too.
+
+    :data:`INDEX_COLUMNS`, then the columns of every field of the table
+    (:data:`flock.records.FIELDS`) but the world state, then ``next_obs_*``, then
+    ``x_i, y_i, vx_i, vy_i`` of each member i.
+    """
+    table = records.fields_for(action_kind)  # type: ignore[arg-type]
+    cols = list(INDEX_COLUMNS)
+    cols += [c for f in table if not f.world and f.name != "step" for c in f.columns]
+    cols += [f"next_{c}" for c in records.FIELDS_BY_NAME["obs"].columns]
+    if members is not None:
+        world = [f for f in table if f.world]
+        cols += [c.format(i=i) for i in range(members) for f in world for c in f.columns]
+    return cols
+
+
 def to_dataframe(paths: str | Path | Iterable[str | Path], world: bool = False) -> Any:
-    """One row per transition: dataset_id, episode, step, seed, obs_*, action, ..., next_obs_*.
+    """One row per transition, the columns of :func:`dataframe_columns`: dataset_id, episode, step, seed,
+    obs_*, action (or action_vx, action_vy), expert_action, ..., next_obs_*.
 
     With ``world=True`` also ``x_i``, ``y_i``, ``vx_i``, ``vy_i`` of every member i before the step.
     """
     import pandas as pd
 
     infos = scan(paths)
+    kind = _one_kind(infos)
     eps = [ep for info in infos for ep in iter_shard(info.path, world=world)]
     ids = {info.path: info.dataset_id for info in infos}
     lengths = np.array([e.num_steps for e in eps])
-
-    def cat(get: Any) -> np.ndarray:
-        return np.concatenate([get(e) for e in eps])
-
-    obs, next_obs = cat(lambda e: e.obs[:-1]), cat(lambda e: e.obs[1:])
-    rv = cat(lambda e: e.reynolds_velocity)
+    tr = records.episodes_to_transitions(eps)
     cols: dict[str, Any] = {
         "dataset_id": pd.Categorical(np.repeat(np.array([ids[e.path] for e in eps]), lengths)),
-        "episode": np.repeat(np.array([e.episode for e in eps], np.int64), lengths),
-        "step": cat(lambda e: e.step),
+        "episode": tr.episode,
+        "step": tr.step,
         "seed": np.repeat(np.array([e.seed for e in eps], np.int64), lengths),
     }
-    cols.update({f"obs_{name}": obs[:, j] for j, name in enumerate(OBS_NAMES)})
-    cols.update(
-        action=cat(lambda e: e.actions),
-        expert_action=cat(lambda e: e.expert_actions),
-        reynolds_vx=rv[:, 0],
-        reynolds_vy=rv[:, 1],
-        reward=cat(lambda e: e.rewards),
-        eps_f=cat(lambda e: e.eps_f),
-        eps_g=cat(lambda e: e.eps_g),
-        terminated=cat(lambda e: e.terminated),
-        truncated=cat(lambda e: e.truncated),
-    )
-    cols.update({f"next_obs_{name}": next_obs[:, j] for j, name in enumerate(OBS_NAMES)})
+
+    def add(names: Sequence[str], values: np.ndarray) -> None:
+        flat = values.reshape(len(values), -1)
+        for j, name in enumerate(names):
+            cols[name] = flat[:, j] if values.ndim > 1 else values
+
+    for f in records.fields_for(kind):  # type: ignore[arg-type]
+        if not f.world and f.name != "step":
+            add(f.columns, getattr(tr, f.name))
+    add([f"next_{c}" for c in records.FIELDS_BY_NAME["obs"].columns], tr.next_obs)
     if world:
-        pos, vel = cat(lambda e: e.positions[:-1]), cat(lambda e: e.velocities[:-1])
-        for i in range(pos.shape[1]):
-            cols[f"x_{i}"], cols[f"y_{i}"] = pos[:, i, 0], pos[:, i, 1]
-            cols[f"vx_{i}"], cols[f"vy_{i}"] = vel[:, i, 0], vel[:, i, 1]
+        state = {
+            f.name: np.concatenate([getattr(e, f.name)[:-1] for e in eps]) for f in records.FIELDS if f.world
+        }
+        for i in range(state["positions"].shape[1]):
+            for f in records.FIELDS:
+                if f.world:
+                    add([c.format(i=i) for c in f.columns], state[f.name][:, i])
     return pd.DataFrame(cols)
 
 

@@ -15,17 +15,19 @@ Entities, under an optional stream prefix (``/<stream>/world/...``):
 ``world/agent``          Points2D        the agent, red, 1 point a frame
 ``world/agent``          Ellipses2D      its inner radius R_i (red) and outer radius R_o (green), 2 a frame
                                          (one centre a frame, which Rerun repeats for both)
-``world/agent``          Arrows2D        its velocity (red), the action taken (blue, ``action``) and a*
-                                         (orange, ``a*``): 3 a frame, the velocity alone on the final
-                                         frame (one origin a frame, repeated for all three)
+``world/agent``          Arrows2D        its velocity (red), the action taken (blue, ``action``: the
+                                         discrete action's velocity, or the continuous velocity chosen)
+                                         and a* (orange, ``a*``): 3 a frame, the velocity alone on the
+                                         final frame (one origin a frame, repeated for all three)
 ``world/agent``          LineStrips2D    its trail, its last ``trail`` positions: 1 strip a frame
 ``metrics``              Scalars         4 series a frame, :data:`SERIES`: reward, eps_f, eps_g of the step
                                          that led to the frame, and neighbours n of its observation
 ``metrics/alignment``    Scalars         cosine of the agent's velocity and its neighbours' mean velocity;
                                          no value (a gap) on frames without neighbours
 ``metrics/return``       Scalars         the episode's return, on its final frame
-``episodes``             TextLog         a line where each episode begins (label, seed) and where it
-                                         ends (return, mean reward, a* agreement)
+``episodes``             TextLog         a line where each episode begins (label, seed; continuous
+                                         actions are named) and where it ends (return, mean reward, a*
+                                         agreement: for continuous actions, of the nearest discrete one)
 =======================  ==============  ====================================================================
 
 Arrows are drawn ``arrow_scale`` (3) times their length so that a unit velocity
@@ -74,6 +76,7 @@ from rerun.components import LineStrip2DBatch, Position2DBatch, ScalarBatch, Tex
 
 from flock.config import Config, EnvConfig
 from flock.errors import FlockError
+from flock.records import action_kind_of, action_velocities, nearest_discrete
 from flock.world import sim
 
 if TYPE_CHECKING:
@@ -382,7 +385,8 @@ class Recorder:
         t3 = 3 * t_steps
         vectors = np.empty((n_ep, t3 + 1, 2), np.float32)
         vectors[:, 0:t3:3] = agent_vel[:, :t_steps]
-        vectors[:, 1:t3:3] = _ACTIONS32[np.asarray(rollout.actions)[:, sel].T]
+        # the action taken, as a velocity: a discrete index's table velocity, or the continuous velocity
+        vectors[:, 1:t3:3] = action_velocities(np.asarray(rollout.actions)[:, sel], 2).swapaxes(0, 1)
         vectors[:, 2:t3:3] = _ACTIONS32[np.asarray(rollout.expert_actions)[:, sel].T]
         vectors[:, t3] = agent_vel[:, t_steps]
         vectors *= self.arrow_scale
@@ -488,10 +492,16 @@ class Recorder:
         extra: dict[str, int],
     ) -> None:
         seeds = np.asarray(rollout.seeds)[sel] if rollout.seeds is not None else np.full(len(ep_ids), -1)
-        agree = (np.asarray(rollout.actions)[:, sel] == np.asarray(rollout.expert_actions)[:, sel]).mean(0)
+        actions = np.asarray(rollout.actions)[:, sel]
+        continuous = action_kind_of(actions, 2) == "continuous"
+        if continuous:  # agreement of the nearest discrete action
+            actions = nearest_discrete(actions)
+        agree = (actions == np.asarray(rollout.expert_actions)[:, sel]).mean(0)
         firsts = steps[::frames]
+        kind = ", continuous actions" if continuous else ""
         begin = [
-            f"episode {i} begins: {label}, seed {seed}" for i, seed in zip(ep_ids.tolist(), seeds.tolist())
+            f"episode {i} begins: {label}, seed {seed}{kind}"
+            for i, seed in zip(ep_ids.tolist(), seeds.tolist())
         ]
         end = [
             f"episode {i} ends: return {ret:.2f}, mean reward {ret / (frames - 1):.3f}, a* agreement {agr:.0%}"
