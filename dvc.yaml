@@ -14,6 +14,8 @@ stages:
       - flock/records.py
       - flock/envs
       - flock/rollout.py
+      - flock/metrics.py
+      - flock/evaluate.py
       - flock/data
       - flock/learn
       - flock/viz
