@@ -63,3 +63,21 @@ def outcomes_from_rollout(r, cfg: EnvConfig | None = None):
     pos = np.swapaxes(r.positions[:-1], 0, 1).reshape(e * t_max, *r.positions.shape[2:])
     vel = np.swapaxes(r.velocities[:-1], 0, 1).reshape(e * t_max, *r.velocities.shape[2:])
     return action_outcomes(pos, vel, cfg or EnvConfig())
+
+
+@pytest.fixture(scope="module")
+def tiny_rollout():
+    """30 expert episodes with 30% random actions: the training tests' dataset."""
+    from flock.rollout import ExpertPolicy, rollout
+
+    return rollout(ExpertPolicy(), 30, epsilon=0.3, seed=0)
+
+
+@pytest.fixture(scope="module")
+def tiny_data(tiny_rollout):
+    return transitions_from_rollout(tiny_rollout)
+
+
+@pytest.fixture(scope="module")
+def tiny_outcomes(tiny_rollout):
+    return outcomes_from_rollout(tiny_rollout)

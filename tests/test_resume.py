@@ -18,33 +18,16 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import outcomes_from_rollout, transitions_from_rollout
 
 from flock.config import load_config
 from flock.errors import FlockError
 from flock.learn import drivers, train
-from flock.rollout import ExpertPolicy, rollout
 
 torch.set_num_threads(1)
 
 
 class Killed(BaseException):
     """Stands for a kill: nothing in flock catches it."""
-
-
-@pytest.fixture(scope="module")
-def tiny_rollout():
-    return rollout(ExpertPolicy(), seeds=30, epsilon=0.3, seed=1)
-
-
-@pytest.fixture(scope="module")
-def tiny_data(tiny_rollout):
-    return transitions_from_rollout(tiny_rollout)
-
-
-@pytest.fixture(scope="module")
-def tiny_outcomes(tiny_rollout):
-    return outcomes_from_rollout(tiny_rollout)
 
 
 def cfg(*extra: str):

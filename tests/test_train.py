@@ -111,21 +111,6 @@ def test_bad_checkpoints_get_clear_errors(tmp_path):
         load_checkpoint(tmp_path / "none.pt")
 
 
-@pytest.fixture(scope="module")
-def tiny_rollout():
-    return rollout(ExpertPolicy(), 30, epsilon=0.3, seed=0)
-
-
-@pytest.fixture(scope="module")
-def tiny_data(tiny_rollout):
-    return transitions_from_rollout(tiny_rollout)
-
-
-@pytest.fixture(scope="module")
-def tiny_outcomes(tiny_rollout):
-    return outcomes_from_rollout(tiny_rollout)
-
-
 def tiny_cfg(*extra):
     return load_config(
         None,
@@ -261,3 +246,43 @@ def test_replay_buffer_holds_other_fields_and_checks_them():
         buf.add(np.zeros((1, 11), np.float32))
     with pytest.raises(FlockError, match="other fields"):
         train.ReplayBuffer(4).load(buf.state())
+
+
+def test_version_1_checkpoints_load_as_policies_but_do_not_resume(tmp_path):
+    """A model.pt of flock 0.1 before the registry (no algo, no modules) still loads and acts."""
+    cfg = tiny_cfg()
+    net = nets.build_network(cfg.dqn)
+    v1 = {"format": "flock-checkpoint", "version": 1, "stage": "online", "step": 5,
+          "config": cfg.to_dict(), "model": net.state_dict()}  # fmt: skip
+    torch.save(v1, tmp_path / "model.pt")
+    policy = load_policy(tmp_path / "model.pt")
+    obs = np.zeros((3, 11), np.float32)
+    assert policy.act(obs, {}).shape == (3,)
+    assert load_checkpoint(tmp_path / "model.pt")["algo"] == "ddqn"
+    (tmp_path / "run").mkdir()
+    torch.save(v1, tmp_path / "run" / "checkpoint.pt")
+    with pytest.raises(FlockError, match="version 1 checkpoint cannot be resumed"):
+        train.train_online(cfg, tmp_path / "run", resume=True)
+    torch.save({**v1, "version": 7}, tmp_path / "future.pt")
+    with pytest.raises(FlockError, match="checkpoint version 7, this flock reads versions 1, 2"):
+        load_policy(tmp_path / "future.pt")
+
+
+def test_a_checkpoint_names_its_algorithm_and_loading_dispatches_on_it(tmp_path):
+    cfg = tiny_cfg("online.steps=60", "dqn.eval_every=60", "online.checkpoint_every=60")
+    m = train.train_online(cfg, tmp_path / "dqn", algo="dqn")
+    assert m["algo"] == "dqn"
+    ckpt = load_checkpoint(tmp_path / "dqn" / "model.pt")
+    assert ckpt["algo"] == "dqn" and ckpt["version"] == 2
+    assert set(load_checkpoint(tmp_path / "dqn" / "checkpoint.pt")["modules"]) == {"target", "optimizer"}
+    torch.save({**ckpt, "algo": "nope"}, tmp_path / "alien.pt")
+    with pytest.raises(FlockError, match="algorithm 'nope'"):
+        load_policy(tmp_path / "alien.pt")
+    with pytest.raises(FlockError, match="--algo bc runs stage bc, not --stage online"):
+        train.train_online(cfg, tmp_path / "x", algo="bc")
+
+
+def test_dqn_target_is_the_target_nets_max():
+    target_next = torch.tensor([[10.0, 20.0, 30.0], [7.0, 8.0, 9.0]])
+    y = losses.dqn_target(target_next, torch.tensor([1.0, -2.0]), torch.tensor([False, True]), 0.5)
+    assert torch.equal(y, torch.tensor([1.0 + 0.5 * 30.0, -2.0]))

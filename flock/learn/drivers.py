@@ -25,7 +25,7 @@ from flock.errors import FlockError
 from flock.evaluate import evaluate, training_levels
 from flock.learn.algorithm import Algorithm
 from flock.learn.checkpoint import READABLE_VERSIONS, load_checkpoint, save_checkpoint
-from flock.learn.replay import ReplayBuffer
+from flock.learn.replay import ReplayBuffer, transition_fields
 from flock.learn.run import LossMeter, OnEval, RunDir, advance, check_finite, progress, summary
 
 #: Episode returns averaged into the curve's ``train_return``.
@@ -195,19 +195,22 @@ def run_online(
     are written at the end of a vector step, where the worlds and the buffer match
     the step count, so a resumed run continues exactly with any ``num_envs``.
     """
-    from gymnasium.vector import AutoresetMode
-
-    from flock.envs import FlockVectorEnv
+    from flock.envs import AutoresetMode, FlockVectorEnv  # gymnasium's, or flock's shim on gymnasium 1.0
 
     dq, on = run.cfg.dqn, run.cfg.online
-    buffer = ReplayBuffer(dq.buffer_size)
+    buffer = ReplayBuffer(dq.buffer_size, transition_fields(algo.action))
     if dataset is not None and len(dataset.obs):
         keep = slice(-dq.buffer_size, None)
         buffer.add(
             dataset.obs[keep], dataset.actions[keep], dataset.rewards[keep],
             dataset.next_obs[keep], dataset.terminated[keep],
         )  # fmt: skip
-    env = FlockVectorEnv(on.num_envs, run.cfg.env, autoreset_mode=AutoresetMode.SAME_STEP)
+    env = FlockVectorEnv(
+        on.num_envs,
+        run.cfg.env,
+        autoreset_mode=AutoresetMode.SAME_STEP,
+        continuous=algo.action == "continuous",
+    )
     obs, _ = env.reset(seed=on.seed)
     algo.reset(np.ones(on.num_envs, dtype=bool))
     ckpt = resume_state(run, algo) if resume else None

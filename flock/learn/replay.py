@@ -20,6 +20,12 @@ TRANSITION_FIELDS: dict[str, tuple[tuple[int, ...], Any]] = {
 }
 
 
+def transition_fields(action_kind: str = "discrete") -> dict[str, tuple[tuple[int, ...], Any]]:
+    """The replay fields for an action kind: an int64 index, or a float32 velocity (2,)."""
+    action = ((), np.int64) if action_kind == "discrete" else ((2,), np.float32)
+    return {**TRANSITION_FIELDS, "actions": action}
+
+
 class ReplayBuffer:
     """A ring buffer of transitions in preallocated numpy arrays, one per field.
 
