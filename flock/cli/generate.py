@@ -141,20 +141,41 @@ def register(app: typer.Typer) -> None:
     @guarded
     def export_cmd(
         path: Annotated[Path, typer.Argument(help="dataset file or folder")],
-        to: Annotated[str, typer.Option("--to", help="parquet or csv")] = "parquet",
+        to: Annotated[str, typer.Option("--to", help="parquet, csv or minari")] = "parquet",
         out: Annotated[
-            Path | None, typer.Option("--out", help="output file (default: PATH.<format>)")
+            str | None,
+            typer.Option(
+                "--out",
+                help="output file (default: PATH.<format>); with --to minari the Minari dataset id "
+                "(namespace/name-vN, default: flock/<dataset id without flock->) under $MINARI_DATASETS_PATH",
+            ),
         ] = None,
         world: Annotated[
             bool, typer.Option("--world", help="add every member's position and velocity")
         ] = False,
+        force: Annotated[
+            bool, typer.Option("--force", help="with --to minari: replace a Minari dataset of that id")
+        ] = False,
     ) -> None:
-        """Write the transitions as one table for analysis elsewhere."""
+        """Write the transitions as one table for analysis elsewhere, or as a Minari dataset."""
         from flock.data import dataset as fd
 
+        if to == "minari":
+            if world:
+                raise FlockError("--world: not with --to minari (its episodes hold the agent's observations)")
+            from flock.pipeline.minari_export import export_minari
+
+            typer.echo(f"{export_minari(path, out, force=force)}", err=True)
+            return
         if to not in fd.EXPORT_FORMATS:
-            raise FlockError(f"--to {to}: choose one of {', '.join(fd.EXPORT_FORMATS)}")
-        target = out if out is not None else path.with_name(f"{path.name.removesuffix(fd.SHARD_SUFFIX)}.{to}")
+            raise FlockError(f"--to {to}: choose one of {', '.join((*fd.EXPORT_FORMATS, 'minari'))}")
+        if force:
+            raise FlockError("--force: only with --to minari")
+        target = (
+            Path(out)
+            if out is not None
+            else path.with_name(f"{path.name.removesuffix(fd.SHARD_SUFFIX)}.{to}")
+        )
         written = fd.export(path, target, to, world=world)
         typer.echo(f"{written}", err=True)
 
