@@ -365,19 +365,46 @@ def _build_section(section_cls: type, values: dict[str, Any]) -> Any:
 
 
 def load_config(path: str | Path | None = None, overrides: list[str] | None = None) -> Config:
-    """Read ``params.yaml`` (or the defaults when ``path`` is None) and apply ``overrides``."""
-    data: dict[str, Any] = {}
+    """Read ``params.yaml`` (or the defaults when ``path`` is None) and apply ``overrides``.
+
+    Every problem with the file (unreadable, not UTF-8, not YAML, a bad value) is a
+    :class:`ConfigError` that names it.
+    """
     if path is not None:
         import yaml
 
         p = Path(path)
+        if p.is_dir():
+            raise ConfigError(f"{p}: a folder, not a parameters file")
         if not p.is_file():
             raise ConfigError(f"{p}: no such parameters file")
         try:
-            data = yaml.safe_load(p.read_text()) or {}
+            raw = p.read_bytes()
+        except OSError as exc:
+            raise ConfigError(f"{p}: cannot read ({exc.strerror})") from None
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise ConfigError(
+                f"{p}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at position {exc.start})"
+            ) from None
+        try:
+            data = yaml.safe_load(text) or {}
         except yaml.YAMLError as exc:
-            raise ConfigError(f"{p}: not valid YAML ({exc.__class__.__name__})") from None
-    cfg = Config.from_dict(data)
+            mark = getattr(exc, "problem_mark", None)
+            where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+            problem = getattr(exc, "problem", None) or exc.__class__.__name__
+            raise ConfigError(f"{p}: not valid YAML ({where}{problem})") from None
+        if not isinstance(data, dict):
+            raise ConfigError(
+                f"{p}: must be a mapping of sections (env:, dqn:, ...), not a {type(data).__name__}"
+            )
+        try:
+            cfg = Config.from_dict(data)
+        except ConfigError as exc:
+            raise ConfigError(f"{p}: {exc}") from None
+    else:
+        cfg = Config()
     return apply_overrides(cfg, overrides or [])
 
 

@@ -12,13 +12,14 @@ from typing import Annotated
 
 import typer
 
-from flock.cli.common import ParamsOpt, SetOpt, guarded
+from flock.cli.common import FlockGroup, ParamsOpt, SetOpt, guarded
 from flock.pipeline.common import USER_ERRORS, resolve_config
 
 __all__ = ["USER_ERRORS", "ParamsOpt", "SetOpt", "app", "guarded", "main", "resolve_config"]
 
 app = typer.Typer(
     name="flock",
+    cls=FlockGroup,
     help="Teach an agent to flock: Reynolds-expert datasets, behaviour cloning, offline and online Double DQN.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,

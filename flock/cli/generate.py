@@ -22,6 +22,7 @@ from flock.pipeline.generate import (
     generate,
     parse_episodes,
 )
+from flock.pipeline.train import OutputFolders
 
 
 def register(app: typer.Typer) -> None:
@@ -94,7 +95,8 @@ def register(app: typer.Typer) -> None:
             from flock.viz.process import RecorderProcess
 
             rrd_path = rrd if rrd is not None else folder.with_name(folder.name + ".rrd")
-            rrd_path.parent.mkdir(parents=True, exist_ok=True)
+            # an unwritable --rrd is one line now, not after the episodes are written
+            OutputFolders((f"--rrd {rrd_path}", rrd_path.parent)).make()
             recorder = RecorderProcess(rrd_path, cfg, name=f"generate-{ds_id}")
         with recorder if recorder is not None else contextlib.nullcontext():
             paths = generate(
@@ -230,7 +232,8 @@ def register(app: typer.Typer) -> None:
         first = fd.read_shard_info(fd.resolve_paths(paths)[0][0])
         out = rrd if rrd is not None else paths[0].with_name(paths[0].name + ".episodes.rrd")
         cfg = Config.from_dict({"env": json.loads(first.metadata["config"])["env"]})
-        record_rollout(roll, out, cfg, name=f"data-{paths[0].name}", label=str(paths[0]))
+        # named by the dataset's id, not its path: the same data records the same bytes on any machine
+        record_rollout(roll, out, cfg, name=f"data-{first.dataset_id}", label=first.dataset_id)
         typer.echo(f"wrote {len(wanted)} episodes to {out}")
         if open_viewer or shot is not None:
             show(out, web=web, shot=shot)

@@ -12,7 +12,18 @@ from flock.cli.common import ParamsOpt, SetOpt, guarded
 from flock.errors import FlockError
 from flock.files import write_atomic
 from flock.pipeline.common import resolve_config
-from flock.pipeline.train import Stage, _open_recorder, run_evaluate, run_train
+from flock.pipeline.train import OutputFolders, Stage, _open_recorder, run_evaluate, run_train
+
+
+def _portable(policy: str) -> str:
+    """A policy as a recording names it: no machine path (relative to the current folder, else its name)."""
+    path = Path(policy)
+    if not path.is_absolute():
+        return policy
+    try:
+        return str(path.relative_to(Path.cwd()))
+    except ValueError:
+        return path.name
 
 
 def register(app: typer.Typer) -> None:
@@ -93,19 +104,22 @@ def register(app: typer.Typer) -> None:
         if all_actions is not None:
             overrides.append(f"offline.all_actions={str(all_actions).lower()}")
         cfg = resolve_config(params, overrides)
-        recorder = _open_recorder(record, rrd or out / "run.rrd", cfg, f"train-{stage.value}")
-        ok = False
-        try:
-            metrics = run_train(
-                stage, cfg, out, data=data, init=init, device=device, resume=resume, progress=progress, algo=algo,
-                on_eval=recorder.on_eval if recorder else None,
-            )  # fmt: skip
-            if recorder:
-                recorder.add_curve(out / "curve.csv")
-            ok = True
-        finally:
-            if recorder:
-                recorder.close(ok)
+        rrd_path = rrd or out / "run.rrd"
+        folders = [(f"--out {out}", out)] + ([(f"--rrd {rrd_path}", rrd_path.parent)] if record else [])
+        with OutputFolders(*folders):  # made and tried now; removed again if the run fails
+            recorder = _open_recorder(record, rrd_path, cfg, f"train-{stage.value}")
+            ok = False
+            try:
+                metrics = run_train(
+                    stage, cfg, out, data=data, init=init, device=device, resume=resume, progress=progress,
+                    algo=algo, on_eval=recorder.on_eval if recorder else None,
+                )  # fmt: skip
+                if recorder:
+                    recorder.add_curve(out / "curve.csv")
+                ok = True
+            finally:
+                if recorder:
+                    recorder.close(ok)
         final = metrics["final"]
         typer.echo(
             f"{stage.value}: mean reward {final['mean_reward']:.1f}, normalized score {final['normalized_score']:.3f}"
@@ -151,7 +165,9 @@ def register(app: typer.Typer) -> None:
             from flock.viz.recorder import record_rollout
 
             rrd.parent.mkdir(parents=True, exist_ok=True)
-            record_rollout(roll, rrd, cfg, name=f"evaluate-{Path(policy).stem}", label=f"evaluate {policy}")
+            record_rollout(
+                roll, rrd, cfg, name=f"evaluate-{Path(policy).stem}", label=f"evaluate {_portable(policy)}"
+            )
         table = Table(title=f"evaluation of {policy} on {result['episodes']} worlds")
         table.add_column("metric")
         table.add_column("value", justify="right")

@@ -37,7 +37,9 @@ either is complete or does not exist. Reading validates everything it reads
 (magic, summary, chunk CRCs, metadata, sizes, values, episode indices and counts)
 and raises :class:`~flock.errors.FlockError` with one line naming the file
 (for a damaged file, how many episodes are readable); nothing is dropped
-silently.
+silently. A reader that skips the world messages (the loader, ``summarize``,
+``to_dataframe``, ``iter_shard(world=False)``) still checks their chunks' CRCs and
+compression, so it refuses every file that :func:`check` calls damaged.
 """
 
 from __future__ import annotations
@@ -846,17 +848,51 @@ def _open_reader(info: ShardInfo) -> tuple[Any, Any]:
     return f, reader
 
 
+def _verify_unread(info: ShardInfo, reader: Any, stream: Any, topic: str = WORLD_TOPIC) -> None:
+    """Check the CRC and compression of every chunk of ``topic`` without parsing its messages.
+
+    For readers that skip ``topic`` (the world states): a file whose skipped chunks are
+    damaged is refused as :func:`check` refuses it, with the same message. Costs a
+    read and a zstd decompression of those chunks (no protobuf parsing).
+    """
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Chunk
+    from mcap.stream_reader import get_chunk_data_stream
+
+    summary = reader.get_summary()
+    channels = {cid for cid, c in summary.channels.items() if c.topic == topic}
+    try:
+        for index in summary.chunk_indexes:
+            # a chunk without message indexes may hold anything: verify it too
+            if index.message_index_offsets and not channels & index.message_index_offsets.keys():
+                continue
+            stream.seek(index.chunk_start_offset + 1 + 8)
+            chunk = Chunk.read(ReadDataStream(stream))
+            get_chunk_data_stream(chunk, validate_crc=True)
+    except Exception as exc:  # noqa: BLE001 - corrupt chunk: CRC, decompression or record error
+        what = f"corrupt {topic} chunk: {type(exc).__name__}"
+    else:
+        return
+    # Damaged: read the file as check() does, for its exact verdict (and readable count).
+    for _ in iter_shard(info.path, world=True):
+        pass
+    raise _damaged_at(info, 0, what)  # pragma: no cover - the full read found it too
+
+
 def iter_shard(path: str | Path, world: bool = True) -> Iterator[Episode]:
     """Every episode of one shard, in order, validating CRCs, sizes, values and episode indices.
 
     Raises :class:`FlockError` (naming the file and how many episodes are readable)
     as soon as anything is wrong; episodes yielded before the error are valid.
-    With ``world=False`` the world messages are not read (positions/velocities empty).
+    With ``world=False`` the world messages are not parsed (positions/velocities empty), but
+    their chunks' CRCs and compression are verified first.
     """
     path = Path(path)
     f1, r1, info = _open_shard(path)
     with contextlib.ExitStack() as stack:
         stack.callback(f1.close)
+        if not world:
+            _verify_unread(info, r1, f1)
         episodes = _iter_parsed(info, r1, TOPIC)
         if world:
             f2, r2 = _open_reader(info)
@@ -1001,9 +1037,10 @@ def _one_kind(infos: Sequence[ShardInfo]) -> str:
 
 
 def _shard_transitions(info: ShardInfo) -> tuple[Transitions, np.ndarray]:
-    """All transitions of one shard (world messages are not read) and the episode lengths."""
+    """All transitions of one shard and the episode lengths (world chunks verified, not parsed)."""
     f, reader = _open_reader(info)
     with f:
+        _verify_unread(info, reader, f)
         parsed = list(_iter_parsed(info, reader, TOPIC))
     msgs = [m for m, _ in parsed]
     lens = np.array([t for _, t in parsed], dtype=np.int64)

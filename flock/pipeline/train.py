@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 from enum import Enum
 from pathlib import Path
@@ -95,13 +96,26 @@ def run_evaluate(
 
 
 class StageRecording:
-    """A stage's Rerun recording: every evaluation rollout, then the training curves."""
+    """A stage's Rerun recording: every evaluation rollout, then the training curves.
+
+    The file is opened at the first evaluation (or at :meth:`close`), so a run that
+    fails while it checks its inputs (``--init``, ``--resume``, ``--data``) creates nothing.
+    """
 
     def __init__(self, path: Path, cfg: Config, name: str) -> None:
-        from flock.viz.recorder import Recorder
+        self.path = Path(path)
+        self.cfg = cfg
+        self.name = name
+        self._recorder: Any = None
 
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        self.recorder = Recorder(path, cfg, name=name)
+    @property
+    def recorder(self) -> Any:
+        if self._recorder is None:
+            from flock.viz.recorder import Recorder
+
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._recorder = Recorder(self.path, self.cfg, name=self.name)
+        return self._recorder
 
     def on_eval(self, stage: str, step: int, roll: Any) -> None:
         self.recorder.add_rollout(roll, label=f"{stage} eval @ {step}", times={"train_step": int(step)})
@@ -121,10 +135,74 @@ class StageRecording:
     def close(self, ok: bool = True) -> None:
         if ok:
             self.recorder.close()
-        else:
-            self.recorder.discard()
+        elif self._recorder is not None:
+            self._recorder.discard()
 
 
 def _open_recorder(enabled: bool, path: Path, cfg: Config, name: str) -> StageRecording | None:
     """The Rerun recording of a stage's evaluation rollouts, or None when recording is off."""
     return StageRecording(path, cfg, name) if enabled else None
+
+
+class OutputFolders:
+    """The folders a command writes into, made and tried before any work starts.
+
+    On entry each folder is created if missing (with its missing parents) and a probe
+    file is written in it and removed, so that an unwritable ``--out`` is one line
+    before a minute of training, not a traceback after it. If the command then fails,
+    the folders it created are removed again where they are still empty: a failed
+    command leaves the disk as it found it. ``folders`` are ``(label, folder)`` pairs, the
+    label naming the option in messages (``"--out runs/a"``).
+    """
+
+    def __init__(self, *folders: tuple[str, Path]) -> None:
+        named: dict[Path, str] = {}
+        for label, folder in folders:
+            named.setdefault(Path(folder), label)
+        self.folders = list(named.items())
+        self.created: list[Path] = []
+
+    def __enter__(self) -> OutputFolders:
+        return self.make()
+
+    def make(self) -> OutputFolders:
+        """Create and try every folder now (what ``with`` does on entry); FlockError if one cannot be."""
+        try:
+            for folder, label in self.folders:
+                self._make(folder, label)
+        except BaseException:
+            self._remove_created()
+            raise
+        return self
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        if exc_type is not None:
+            self._remove_created()
+
+    def _make(self, folder: Path, label: str) -> None:
+        import tempfile
+
+        missing = [p for p in (folder, *folder.parents) if not p.exists()]
+        existing = folder.parents[len(missing) - 1] if missing else folder
+        if not existing.is_dir():
+            raise FlockError(f"{label}: {existing} is a file, not a folder")
+        for p in reversed(missing):
+            try:
+                p.mkdir()
+            except FileExistsError:
+                continue
+            except OSError as exc:
+                raise FlockError(f"{label}: cannot create folder {p} ({exc.strerror})") from None
+            self.created.append(p)
+        try:
+            fd, probe = tempfile.mkstemp(prefix=".flock-probe-", dir=folder)
+        except OSError as exc:
+            raise FlockError(f"{label}: cannot write in {folder} ({exc.strerror})") from None
+        os.close(fd)
+        os.unlink(probe)
+
+    def _remove_created(self) -> None:
+        for p in reversed(self.created):
+            with contextlib.suppress(OSError):
+                p.rmdir()  # only when empty: never what the run wrote
+        self.created = []

@@ -265,7 +265,17 @@ class Recorder:
         self._rec, self.forced_on = _open_stream(name, self.recording_id)
         self._rec.set_log_time_enabled(False)
         self._rec.set_log_tick_enabled(False)
-        self._rec.save(self.tmp_path)
+        try:
+            self._rec.save(self.tmp_path)
+        except RuntimeError as exc:  # Rerun cannot create the file: read-only, full, no permission
+            with contextlib.suppress(Exception):
+                self._rec.disconnect()
+            reason = re.sub(
+                r"^Failed to create file: |, path: .*$", "", str(exc).splitlines()[0] if str(exc) else ""
+            )
+            raise FlockError(
+                f"{self.path}: cannot write the recording ({reason or type(exc).__name__})"
+            ) from None
         self._rec.send_recording_name(name)
         self._rec.flush()  # the name first, before any data (its chunk goes through Rerun's batcher)
         self._streams: list[str] = []  # roots with a world, in order of first use
