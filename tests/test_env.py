@@ -5,11 +5,10 @@ import numpy as np
 import pytest
 from conftest import dense_worlds
 from gymnasium.utils.env_checker import check_env
-from gymnasium.vector import AutoresetMode
 
 import flock
 from flock.config import EnvConfig
-from flock.envs.boids import FlockEnv, FlockVectorEnv
+from flock.envs.boids import AutoresetMode, FlockEnv, FlockVectorEnv
 
 
 def run(env, seed, actions):

@@ -170,7 +170,8 @@ KILLER = textwrap.dedent(
         def add(*args):
             calls["n"] += 1
             if calls["n"] == 4:
-                args[0].flush()
+                if hasattr(args[0], "flush"):  # mcap >= 1.5
+                    args[0].flush()
                 os.kill(os.getpid(), signal.SIGKILL)
             real(*args)
         fd._add_messages = add

@@ -52,10 +52,10 @@ class Recording:
             else:
                 batches[chunk.entity_path].append(batch)
         self.rows: dict[str, pa.Table] = {}
-        for entity, parts in batches.items():
+        for entity, parts in batches.items():  # Schema.equals, not a set: pyarrow 18 cannot hash a schema
             table = (
                 pa.Table.from_batches(parts)
-                if len({b.schema for b in parts}) == 1
+                if all(b.schema.equals(parts[0].schema, check_metadata=True) for b in parts)
                 else pa.concat_tables([pa.Table.from_batches([b]) for b in parts], promote_options="default")
             )
             self.rows[entity] = table.sort_by("step") if "step" in table.column_names else table

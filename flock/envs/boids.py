@@ -16,19 +16,33 @@ by default the config's; the worlds of one vector env may differ.
 from __future__ import annotations
 
 from dataclasses import replace
+from enum import Enum
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
-from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector import VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from flock.config import EnvConfig
 from flock.world import sim
 from flock.world.dynamics import Backend, Dynamics
 from flock.world.spaces import ACTION_HIGH, ACTION_LOW, ActionKind, agent_velocities
+
+# gymnasium 1.0 (which d3rlpy 2.8 pins) has no AutoresetMode: its vector envs always reset on the next step.
+try:
+    from gymnasium.vector import AutoresetMode
+except ImportError:
+
+    class AutoresetMode(Enum):  # type: ignore[no-redef]
+        """gymnasium >= 1.1's ``gymnasium.vector.AutoresetMode``, same names and values."""
+
+        NEXT_STEP = "NextStep"
+        SAME_STEP = "SameStep"
+        DISABLED = "Disabled"
+
 
 # One (1, 2) velocity a discrete action, writable (the kernels' argument type), for FlockEnv.step.
 _ACTION_ROWS = tuple(sim.ACTIONS[[k]] for k in range(sim.N_ACTIONS))
