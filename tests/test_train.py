@@ -11,6 +11,7 @@ from flock.config import load_config
 from flock.errors import FlockError
 from flock.learn import checkpoint, drivers, losses, nets, train
 from flock.learn.algos import ddqn, load_policy
+from flock.learn.algos.dqn import dqn_target
 from flock.learn.checkpoint import load_checkpoint
 from flock.learn.losses import all_actions_target, cql_penalty, double_dqn_target, td_loss
 from flock.rollout import ExpertPolicy, rollout
@@ -284,5 +285,5 @@ def test_a_checkpoint_names_its_algorithm_and_loading_dispatches_on_it(tmp_path)
 
 def test_dqn_target_is_the_target_nets_max():
     target_next = torch.tensor([[10.0, 20.0, 30.0], [7.0, 8.0, 9.0]])
-    y = losses.dqn_target(target_next, torch.tensor([1.0, -2.0]), torch.tensor([False, True]), 0.5)
+    y = dqn_target(target_next, torch.tensor([1.0, -2.0]), torch.tensor([False, True]), 0.5)
     assert torch.equal(y, torch.tensor([1.0 + 0.5 * 30.0, -2.0]))

@@ -26,13 +26,6 @@ def double_dqn_target(
     return rewards + gamma * (1.0 - terminated.float()) * target_next.gather(1, best).squeeze(1)
 
 
-def dqn_target(
-    target_next: torch.Tensor, rewards: torch.Tensor, terminated: torch.Tensor, gamma: float
-) -> torch.Tensor:
-    """y = r + gamma * (1 - terminated) * max_a Q_target(s', a): the target net picks and evaluates."""
-    return rewards + gamma * (1.0 - terminated.float()) * target_next.max(1).values
-
-
 def all_actions_target(
     online_next: torch.Tensor, target_next: torch.Tensor, rewards: torch.Tensor, gamma: float
 ) -> torch.Tensor:

@@ -10,7 +10,13 @@ from __future__ import annotations
 import torch
 
 from flock.learn.algos.ddqn import DoubleDQN
-from flock.learn.losses import dqn_target
+
+
+def dqn_target(
+    target_next: torch.Tensor, rewards: torch.Tensor, terminated: torch.Tensor, gamma: float
+) -> torch.Tensor:
+    """y = r + gamma * (1 - terminated) * max_a Q_target(s', a): the target net picks and evaluates."""
+    return rewards + gamma * (1.0 - terminated.float()) * target_next.max(1).values
 
 
 class DQN(DoubleDQN):
