@@ -81,3 +81,34 @@ def tiny_data(tiny_rollout):
 @pytest.fixture(scope="module")
 def tiny_outcomes(tiny_rollout):
     return outcomes_from_rollout(tiny_rollout)
+
+
+def continuous_rollout(worlds: int, seed: int = 0, steps: int = 50, members: int = 10) -> object:
+    """A continuous rollout built by hand: random velocities and random worlds."""
+    from flock.records import Rollout
+
+    rng = np.random.default_rng(seed)
+    t, e, n = steps, worlds, members
+    return Rollout(
+        seeds=np.arange(100, 100 + e, dtype=np.int64),
+        obs=rng.normal(size=(t + 1, e, 11)).astype(np.float32),
+        actions=rng.uniform(-1, 1, (t, e, 2)).astype(np.float32),
+        expert_actions=rng.integers(0, 9, (t, e)),
+        reynolds_velocity=rng.normal(size=(t, e, 2)),
+        rewards=rng.normal(size=(t, e)),
+        eps_f=rng.normal(size=(t, e)),
+        eps_g=rng.normal(size=(t, e)),
+        positions=rng.uniform(0, 50, (t + 1, e, n, 2)),
+        velocities=rng.normal(size=(t + 1, e, n, 2)),
+    )
+
+
+def continuous_meta(**kw: object) -> dict[str, object]:
+    """Shard metadata for hand-built continuous rollouts; ``kw`` overrides."""
+    from flock.data import dataset as fd
+
+    return (
+        {k: "1" for k in fd.DATASET_KEYS}
+        | {"schema_version": fd.SCHEMA_VERSION, "config": "{}", "num_members": 10}
+        | kw
+    )

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import continuous_meta, continuous_rollout
 
 from flock.config import Config, GenerateConfig
 from flock.data import dataset as fd
@@ -420,34 +421,6 @@ def test_generate_still_writes_the_version_1_content(tmp_path: Path) -> None:
 
 
 # -- continuous actions ------------------------------------------------------------------------
-
-
-def continuous_rollout(worlds: int, seed: int = 0, steps: int = 50, members: int = 10) -> object:
-    """A continuous rollout built by hand: random velocities and random worlds."""
-    from flock.records import Rollout
-
-    rng = np.random.default_rng(seed)
-    t, e, n = steps, worlds, members
-    return Rollout(
-        seeds=np.arange(100, 100 + e, dtype=np.int64),
-        obs=rng.normal(size=(t + 1, e, 11)).astype(np.float32),
-        actions=rng.uniform(-1, 1, (t, e, 2)).astype(np.float32),
-        expert_actions=rng.integers(0, 9, (t, e)),
-        reynolds_velocity=rng.normal(size=(t, e, 2)),
-        rewards=rng.normal(size=(t, e)),
-        eps_f=rng.normal(size=(t, e)),
-        eps_g=rng.normal(size=(t, e)),
-        positions=rng.uniform(0, 50, (t + 1, e, n, 2)),
-        velocities=rng.normal(size=(t + 1, e, n, 2)),
-    )
-
-
-def continuous_meta(**kw: object) -> dict[str, object]:
-    return (
-        {k: "1" for k in fd.DATASET_KEYS}
-        | {"schema_version": fd.SCHEMA_VERSION, "config": "{}", "num_members": 10}
-        | kw
-    )
 
 
 @pytest.fixture(scope="module")

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import continuous_meta, continuous_rollout
 from typer.testing import CliRunner
 
 from flock.cli import app
@@ -246,31 +247,10 @@ def test_missing_damaged_and_incomplete_datasets(
 
 
 def test_continuous_dataset_is_refused(minari: object, _where: Path, tmp_path: Path) -> None:
-    from flock.records import Rollout
-
-    rng = np.random.default_rng(0)
-    t, e, n = 50, 2, 10
-    roll = Rollout(
-        seeds=np.arange(e, dtype=np.int64),
-        obs=rng.normal(size=(t + 1, e, 11)).astype(np.float32),
-        actions=rng.uniform(-1, 1, (t, e, 2)).astype(np.float32),
-        expert_actions=rng.integers(0, 9, (t, e)),
-        reynolds_velocity=rng.normal(size=(t, e, 2)),
-        rewards=rng.normal(size=(t, e)),
-        eps_f=rng.normal(size=(t, e)),
-        eps_g=rng.normal(size=(t, e)),
-        positions=rng.uniform(0, 50, (t + 1, e, n, 2)),
-        velocities=rng.normal(size=(t + 1, e, n, 2)),
+    roll = continuous_rollout(2)
+    meta = continuous_meta(
+        config=json.dumps({"env": {}}), episodes_total=2, shard_episodes=2, num_shards=1, shard_index=0
     )
-    meta = {k: "1" for k in fd.DATASET_KEYS} | {
-        "schema_version": fd.SCHEMA_VERSION,
-        "config": json.dumps({"env": {}}),
-        "num_members": n,
-        "episodes_total": e,
-        "shard_episodes": e,
-        "num_shards": 1,
-        "shard_index": 0,
-    }
     folder = tmp_path / "cont"
     folder.mkdir()
     fd.write_shard(folder / fd.shard_name(0), [(0, roll)], meta)
