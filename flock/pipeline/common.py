@@ -33,3 +33,25 @@ def make_policy(spec: str, seed: int | None = None, device: str = "cpu") -> Poli
     from flock.learn.algos import load_policy  # torch: only when a checkpoint is asked for
 
     return load_policy(path, device=device)
+
+
+#: The file a seeded run folder holds its final score in: ``flock evaluate --json`` of its model.pt.
+EVALUATION_FILE = "evaluation.json"
+
+
+def write_evaluation(run_folder: Path, cfg: Config, device: str = "cpu") -> dict:
+    """Score ``run_folder/model.pt`` on the evaluation worlds (``cfg.evaluate``) into ``evaluation.json``.
+
+    The JSON is the one ``flock evaluate --json`` writes, so results over seeds are read
+    from the same 1000 evaluation episodes as the single-seed table (SPEC section 10).
+    """
+    import json
+
+    from flock.evaluate import evaluate
+    from flock.files import write_atomic
+
+    model = Path(run_folder) / "model.pt"
+    result, _ = evaluate(make_policy(str(model), seed=cfg.evaluate.seed, device=device), cfg)
+    result = {"policy": str(model), **result}
+    write_atomic(Path(run_folder) / EVALUATION_FILE, json.dumps(result, indent=2) + "\n")
+    return result
