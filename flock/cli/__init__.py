@@ -74,6 +74,7 @@ def env_info(
 
 
 # One module of commands per stage; the library code they call lives in flock.pipeline.
+from flock.cli import aggregate as _aggregate  # noqa: E402
 from flock.cli import generate as _generate  # noqa: E402
 from flock.cli import report as _report  # noqa: E402
 from flock.cli import train as _train  # noqa: E402
@@ -83,6 +84,7 @@ _generate.register(app)
 _train.register(app)
 _view.register(app)
 _report.register(app)
+_aggregate.register(app)
 
 
 def main() -> None:
