@@ -297,7 +297,9 @@ class OnlineConfig:
         "keep BatchNorm on the checkpoint's running statistics when fine-tuning", True
     )
     checkpoint_every: int = _help("environment steps between checkpoints", 50_000)
-    seed: int = _help("seed of the training worlds, the weights and the exploration", 0)
+    seed: int = _help(
+        "seed of the weights and the exploration; training world e is seeded seed * num_envs + e", 0
+    )
 
     def __post_init__(self) -> None:
         for name in ("steps", "finetune_steps", "num_envs", "checkpoint_every"):

@@ -166,6 +166,7 @@ def test_online_resume_continues_exactly(tmp_path):
     ckpt = torch.load(tmp_path / "resumed" / "checkpoint.pt", weights_only=True)
     assert ckpt["step"] == 120
     ckpt["config"] = cfg.to_dict()  # same run, longer budget
+    ckpt["resume"]["configs"] = [cfg.to_dict()]
     torch.save(ckpt, tmp_path / "resumed" / "checkpoint.pt")
     train.train_online(cfg, tmp_path / "resumed", resume=True)
     a = torch.load(tmp_path / "straight" / "model.pt", weights_only=True)["model"]
@@ -232,9 +233,32 @@ def test_replay_buffer_wraps_around():
     for k in range(7):
         buf.add(np.full((1, 11), k, np.float32), np.array([k]), np.array([k], np.float32),
                 np.full((1, 11), k + 1, np.float32), np.array([False]))  # fmt: skip
-    assert buf.size == 5 and sorted(buf.arrays["actions"].tolist()) == [2, 3, 4, 5, 6]
+    assert buf.size == 5 and sorted(buf.arrays["actions"][0].tolist()) == [2, 3, 4, 5, 6]
     obs, act, rew, nxt, term = buf.sample(np.random.default_rng(0), 64)
-    assert torch.equal(obs[:, 0], act.float()) and torch.equal(nxt[:, 0], act.float() + 1)
+    assert obs.shape == (1, 64, 11)
+    assert torch.equal(obs[..., 0], act.float()) and torch.equal(nxt[..., 0], act.float() + 1)
+
+
+def test_replay_buffer_members_fill_and_draw_their_own_rows():
+    """Member k holds the k-th block of each add and draws from its own generator."""
+    buf = train.ReplayBuffer(6, members=3)
+    for t in range(4):  # 2 rows per member per add; member k's rows are 100 * k + t
+        rows = np.repeat(100 * np.arange(3) + t, 2).astype(np.float32)
+        buf.add(np.repeat(rows[:, None], 11, 1), rows.astype(np.int64), rows, np.repeat(rows[:, None], 11, 1),
+                np.zeros(6, bool))  # fmt: skip
+    assert buf.size == 6 and buf.pos == 2
+    gens = [np.random.default_rng(s) for s in (5, 6, 7)]
+    obs, act, *_ = buf.sample(gens, 4, count=2)
+    assert obs.shape == (3, 8, 11) and act.shape == (3, 8)
+    for k, seed in enumerate((5, 6, 7)):
+        idx = np.random.default_rng(seed).integers(0, 6, 8)
+        assert act[k].tolist() == buf.arrays["actions"][k][idx].tolist()
+        assert set((act[k] // 100).tolist()) == {k}
+    buf.add_shared(np.zeros((1, 11), np.float32), np.array([7]), np.array([7.0], np.float32),
+                   np.zeros((1, 11), np.float32), np.array([False]))  # fmt: skip
+    assert buf.arrays["actions"][:, 2].tolist() == [7, 7, 7]
+    with pytest.raises(ValueError, match="2 generators for 3 members"):
+        buf.sample(gens[:2], 4)
 
 
 def test_replay_buffer_holds_other_fields_and_checks_them():
@@ -242,7 +266,7 @@ def test_replay_buffer_holds_other_fields_and_checks_them():
     buf = train.ReplayBuffer(4, fields)
     buf.add(np.zeros((3, 11), np.float32), np.ones((3, 9), np.float32), np.ones((3, 9, 11), np.float32))
     obs, rew, nxt = buf.sample(np.random.default_rng(0), 5, count=2)
-    assert obs.shape == (10, 11) and rew.shape == (10, 9) and nxt.shape == (10, 9, 11)
+    assert obs.shape == (1, 10, 11) and rew.shape == (1, 10, 9) and nxt.shape == (1, 10, 9, 11)
     with pytest.raises(ValueError, match="expected 3 fields"):
         buf.add(np.zeros((1, 11), np.float32))
     with pytest.raises(FlockError, match="other fields"):
@@ -265,7 +289,7 @@ def test_version_1_checkpoints_load_as_policies_but_do_not_resume(tmp_path):
     with pytest.raises(FlockError, match="version 1 checkpoint cannot be resumed"):
         train.train_online(cfg, tmp_path / "run", resume=True)
     torch.save({**v1, "version": 7}, tmp_path / "future.pt")
-    with pytest.raises(FlockError, match="checkpoint version 7, this flock reads versions 1, 2"):
+    with pytest.raises(FlockError, match="checkpoint version 7, this flock reads versions 1, 2, 3"):
         load_policy(tmp_path / "future.pt")
 
 
@@ -274,8 +298,8 @@ def test_a_checkpoint_names_its_algorithm_and_loading_dispatches_on_it(tmp_path)
     m = train.train_online(cfg, tmp_path / "dqn", algo="dqn")
     assert m["algo"] == "dqn"
     ckpt = load_checkpoint(tmp_path / "dqn" / "model.pt")
-    assert ckpt["algo"] == "dqn" and ckpt["version"] == 2
-    assert set(load_checkpoint(tmp_path / "dqn" / "checkpoint.pt")["modules"]) == {"target", "optimizer"}
+    assert ckpt["algo"] == "dqn" and ckpt["version"] == 3
+    assert set(load_checkpoint(tmp_path / "dqn" / "checkpoint.pt")["modules"]) == {"net", "target", "optimizer"}
     torch.save({**ckpt, "algo": "nope"}, tmp_path / "alien.pt")
     with pytest.raises(FlockError, match="algorithm 'nope'"):
         load_policy(tmp_path / "alien.pt")

@@ -20,9 +20,15 @@ from flock.rollout import Policy
 class Algorithm:
     """The interface the drivers call, with defaults for the optional parts.
 
-    Required: :meth:`modules`, :attr:`net` (the policy network saved as
-    ``model``), :meth:`policy` and :meth:`update`. The offline driver also calls
-    :meth:`offline_arrays`; the online driver calls :meth:`act`.
+    Required: :meth:`modules`, :meth:`member`, :meth:`policy` and :meth:`update`.
+    The offline driver also calls :meth:`offline_arrays`; the online driver calls
+    :meth:`act`.
+
+    An algorithm trains one member per seed of :attr:`seeds` at once (an ensemble:
+    stacked weights, per-member statistics and optimizer state), each member as a
+    single-seed run of its seed would. Batches carry a leading member axis (S, B, ...)
+    and :meth:`update` returns each loss per member (S,). An algorithm that cannot be
+    batched sets :attr:`batched` to False and runs one seed at a time.
     """
 
     #: Registry name, written into every checkpoint.
@@ -36,8 +42,12 @@ class Algorithm:
     #: The names of the losses :meth:`update` returns, in curve order.
     loss_names: ClassVar[tuple[str, ...]] = ("loss",)
 
+    #: Whether one instance can train several seeds at once.
+    batched: ClassVar[bool] = True
+
     cfg: Config
-    net: torch.nn.Module
+    #: The training seeds, one member each.
+    seeds: list[int]
     #: Minibatch size of one update.
     batch_size: int
     #: Total steps (online), or epochs / steps (offline), of this run.
@@ -47,12 +57,16 @@ class Algorithm:
         """Everything a checkpoint must hold, by name: objects with ``state_dict``/``load_state_dict``."""
         raise NotImplementedError
 
-    def policy(self, name: str) -> Policy:
-        """The greedy policy, for evaluation and recording."""
+    def member(self, k: int) -> torch.nn.Module:
+        """Member ``k``'s policy network, as its model file holds it."""
         raise NotImplementedError
 
-    def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, float]:
-        """One gradient step on a minibatch; returns the named losses."""
+    def policy(self, name: str, k: int = 0) -> Policy:
+        """Member ``k``'s greedy policy, for evaluation and recording."""
+        raise NotImplementedError
+
+    def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, torch.Tensor]:
+        """One gradient step on a minibatch of every member; returns the named losses, per member (S,)."""
         raise NotImplementedError
 
     @classmethod
@@ -76,7 +90,7 @@ class Algorithm:
         """After the update (if any) of ``step``: target syncs and schedules."""
 
     def log_values(self) -> dict[str, float]:
-        """Extra values for the curve row at an evaluation (after the losses)."""
+        """Extra values for the curve rows at an evaluation (after the losses), the same for every member."""
         return {}
 
     def state(self) -> dict[str, Any]:
@@ -102,7 +116,7 @@ class Algorithm:
         return False
 
     def round_values(self) -> dict[str, float]:
-        """Values measured before a round's evaluation (a validation metric, say)."""
+        """Values measured before a round's evaluation (a validation metric, say; unbatched algorithms)."""
         return {}
 
     def finish(self, step: int) -> tuple[int, dict[str, Any]]:
@@ -118,13 +132,14 @@ class Algorithm:
         self,
         obs: np.ndarray,
         step: int,
-        rng: np.random.Generator,
+        rngs: list[np.random.Generator],
         upcoming: tuple[torch.Tensor, ...] | None,
     ) -> np.ndarray:
         """Exploring actions for a vector step starting after ``step``.
 
-        ``upcoming`` holds this vector step's minibatches (drawn before acting, stacked),
-        or None when no update follows: an algorithm may share work between acting
-        and its updates.
+        ``obs`` holds member k's worlds in its k-th block of rows; ``rngs`` one generator
+        per member. ``upcoming`` holds this vector step's minibatches (drawn before
+        acting, stacked: (S, count * B, ...)), or None when no update follows: an
+        algorithm may share work between acting and its updates.
         """
         raise NotImplementedError

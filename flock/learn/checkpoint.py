@@ -1,15 +1,19 @@
 """Checkpoints: written atomically, read back with ``weights_only=True``, versioned.
 
-A checkpoint is a dict of tensors and plain values. Version 2 (this flock) holds:
+A checkpoint is a dict of tensors and plain values. Version 3 (this flock) holds:
 
 - ``format``, ``version``, ``algo`` (the registry name that wrote it), ``stage``,
   ``step`` and ``config`` (the whole config);
 - ``model``: the policy network's weights, all a policy or ``--init`` needs;
 - ``modules``: the state of everything else the algorithm holds (target nets,
   optimizers, ...), by name;
-- resumable checkpoints add ``resume``: the driver's state (RNG states, curve
-  rows, running losses and returns, replay, worlds), so a resumed run writes the
-  same bytes as an uninterrupted one.
+- resumable checkpoints add ``resume``: the driver's state for every seed trained
+  together (seeds, configs, RNG states, curve rows, running losses and returns,
+  replay, worlds), so a resumed run writes the same bytes as an uninterrupted one;
+  ``model`` is then the first seed's policy.
+
+Version 2 differs only in its resume state (one seed, no ensemble in ``modules``):
+its policies load, its runs cannot be resumed.
 
 Version 1 checkpoints (flock 0.1 before the algorithm registry) still load as
 policies and for ``--init``; their algorithm follows from their stage.
@@ -28,8 +32,8 @@ from flock.files import replacing
 from flock.learn.nets import QNetwork, build_network
 
 CHECKPOINT_FORMAT = "flock-checkpoint"
-CHECKPOINT_VERSION = 2
-READABLE_VERSIONS = (1, 2)
+CHECKPOINT_VERSION = 3
+READABLE_VERSIONS = (1, 2, 3)
 #: The algorithm of a version-1 checkpoint, by its stage.
 V1_ALGOS = {"bc": "bc", "offline": "ddqn", "online": "ddqn"}
 

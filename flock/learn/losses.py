@@ -1,4 +1,9 @@
-"""The losses and targets of every algorithm: pure functions of tensors, tested by hand."""
+"""The losses and targets of every algorithm: pure functions of tensors, tested by hand.
+
+Batches may carry leading member dimensions (an ensemble's (S, B, ...)): targets act
+on the last axis, and losses average over the batch axis only, so each member gets
+its own loss (S,) and summing them trains every member on its own gradient.
+"""
 
 from __future__ import annotations
 
@@ -22,8 +27,8 @@ def double_dqn_target(
 
     Truncation is not termination: a time-limited step bootstraps (SPEC section 5).
     """
-    best = online_next.argmax(1, keepdim=True)
-    return rewards + gamma * (1.0 - terminated.float()) * target_next.gather(1, best).squeeze(1)
+    best = online_next.argmax(-1, keepdim=True)
+    return rewards + gamma * (1.0 - terminated.float()) * target_next.gather(-1, best).squeeze(-1)
 
 
 def all_actions_target(
@@ -35,21 +40,21 @@ def all_actions_target(
     (B, 9, 9) the two nets' values of each action's next state. Nothing terminates in
     the flock world (episodes end by truncation), so every action bootstraps.
     """
-    best = online_next.argmax(2, keepdim=True)
-    return rewards + gamma * target_next.gather(2, best).squeeze(2)
+    best = online_next.argmax(-1, keepdim=True)
+    return rewards + gamma * target_next.gather(-1, best).squeeze(-1)
 
 
 def td_loss(q_all: torch.Tensor, actions: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Huber loss between Q(s, a) and the target (PFRL's DoubleDQN default)."""
-    q = q_all.gather(1, actions[:, None]).squeeze(1)
-    return F.smooth_l1_loss(q, target)
+    q = q_all.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
+    return F.smooth_l1_loss(q, target, reduction="none").mean(-1)
 
 
 def all_actions_loss(q_all: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Huber loss between every Q(s, a) (B, 9) and its all-action target (B, 9)."""
-    return F.smooth_l1_loss(q_all, target)
+    return F.smooth_l1_loss(q_all, target, reduction="none").flatten(-2).mean(-1)
 
 
 def cql_penalty(q_all: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
     """Discrete CQL: mean of logsumexp_a Q(s, a) - Q(s, a_data); pushes down unseen actions."""
-    return (torch.logsumexp(q_all, 1) - q_all.gather(1, actions[:, None]).squeeze(1)).mean()
+    return (torch.logsumexp(q_all, -1) - q_all.gather(-1, actions.unsqueeze(-1)).squeeze(-1)).mean(-1)

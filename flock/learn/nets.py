@@ -10,6 +10,8 @@ in the checkpoint. The losses live in :mod:`flock.learn.losses`, checkpoints in
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -77,12 +79,161 @@ class QNetwork(nn.Module):
         return torch.jit.script(self)
 
 
+class EnsembleBlock(nn.Module):
+    """S ``Block``s side by side: (S, B, n_in) -> (S, B, n_out), each member on its own weights.
+
+    The matmul is one ``baddbmm``; BatchNorm is written out with reductions over each
+    member's own batch axis, so a member computes the same bits whatever the number of
+    members. (``F.batch_norm`` over the S * n_out channels side by side does not: its
+    rounding depends on the width, and the pre-BatchNorm bias, whose gradient is pure
+    rounding noise that Adam scales up to full steps, then drifts apart. TorchScript
+    does not keep the bits either, so an ensemble runs eagerly.)
+    """
+
+    def __init__(self, members: int, n_in: int, n_out: int, negative_slope: float) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(torch.zeros(members, n_out, n_in))
+        self.bias = nn.Parameter(torch.zeros(members, n_out))
+        self.norm_weight = nn.Parameter(torch.ones(members, n_out))
+        self.norm_bias = nn.Parameter(torch.zeros(members, n_out))
+        self.register_buffer("running_mean", torch.zeros(members, n_out))
+        self.register_buffer("running_var", torch.ones(members, n_out))
+        self.negative_slope = negative_slope
+        self.momentum = BN_MOMENTUM
+        self.eps = BN_EPS
+
+    def forward(self, x: torch.Tensor, train_bn: bool) -> torch.Tensor:
+        h = torch.baddbmm(self.bias.unsqueeze(1), x, self.weight.transpose(1, 2))
+        if train_bn:
+            var, mean = torch.var_mean(h, 1, correction=0, keepdim=True)
+            with torch.no_grad():
+                n = h.shape[1]
+                self.running_mean.lerp_(mean.squeeze(1), self.momentum)
+                self.running_var.lerp_(var.squeeze(1) * (n / max(n - 1, 1)), self.momentum)
+        else:
+            mean, var = self.running_mean.unsqueeze(1), self.running_var.unsqueeze(1)
+        scale = torch.rsqrt(var + self.eps) * self.norm_weight.unsqueeze(1)
+        return F.leaky_relu(torch.addcmul(self.norm_bias.unsqueeze(1), h - mean, scale), self.negative_slope)
+
+
+class QEnsemble(nn.Module):
+    """S independent Table 2 networks as one module: (S, B, 11) -> (S, B, 9).
+
+    The layout of critic ensembles in offline-RL libraries: stacked weights and
+    batched matmuls, normalisation statistics per member, so S small networks train
+    in one pass at little more than the cost of one (one seed per member). Built
+    from, and split back into, ordinary :class:`QNetwork` s (:meth:`stack`,
+    :meth:`member`), which is what model files hold.
+    """
+
+    def __init__(
+        self, members: int, hidden: tuple[int, ...] = (64, 32, 16), negative_slope: float = 0.01
+    ) -> None:
+        super().__init__()
+        self.members = members
+        self.hidden = tuple(hidden)
+        self.negative_slope = negative_slope
+        self.register_buffer("obs_mean", torch.zeros(members, 1, OBS_DIM))
+        self.register_buffer("obs_std", torch.ones(members, 1, OBS_DIM))
+        widths = (OBS_DIM, *self.hidden)
+        self.blocks = nn.ModuleList(
+            EnsembleBlock(members, a, b, negative_slope) for a, b in zip(widths[:-1], widths[1:])
+        )
+        self.head_weight = nn.Parameter(torch.zeros(members, N_ACTIONS, widths[-1]))
+        self.head_bias = nn.Parameter(torch.zeros(members, N_ACTIONS))
+
+    def forward(self, obs: torch.Tensor, train_bn: bool = False) -> torch.Tensor:
+        x = (obs - self.obs_mean) / self.obs_std
+        for block in self.blocks:
+            x = block(x, train_bn)
+        return torch.baddbmm(self.head_bias.unsqueeze(1), x, self.head_weight.transpose(1, 2))
+
+    @classmethod
+    def stack(cls, nets: list[QNetwork]) -> QEnsemble:
+        """One member per network, holding a copy of its weights and statistics."""
+        first = nets[0]
+        ens = cls(len(nets), first.hidden, first.blocks[0].negative_slope)
+        for k, net in enumerate(nets):
+            ens.load_member(k, net)
+        return ens.to(first.obs_mean.device)
+
+    @torch.no_grad()
+    def load_member(self, k: int, net: QNetwork) -> None:
+        """Copy ``net`` into member ``k``."""
+        self.obs_mean[k, 0].copy_(net.obs_mean)
+        self.obs_std[k, 0].copy_(net.obs_std)
+        for mine, theirs in zip(self.blocks, net.blocks):
+            mine.weight[k].copy_(theirs.linear.weight)
+            mine.bias[k].copy_(theirs.linear.bias)
+            mine.norm_weight[k].copy_(theirs.norm.weight)
+            mine.norm_bias[k].copy_(theirs.norm.bias)
+            mine.running_mean[k].copy_(theirs.norm.running_mean)
+            mine.running_var[k].copy_(theirs.norm.running_var)
+        self.head_weight[k].copy_(net.head.weight)
+        self.head_bias[k].copy_(net.head.bias)
+
+    @torch.no_grad()
+    def member(self, k: int) -> QNetwork:
+        """Member ``k`` as an ordinary :class:`QNetwork` (a copy), the network a model file holds."""
+        net = QNetwork(self.hidden, self.negative_slope).to(self.obs_mean.device)
+        net.obs_mean.copy_(self.obs_mean[k, 0])
+        net.obs_std.copy_(self.obs_std[k, 0])
+        for mine, theirs in zip(self.blocks, net.blocks):
+            theirs.linear.weight.copy_(mine.weight[k])
+            theirs.linear.bias.copy_(mine.bias[k])
+            theirs.norm.weight.copy_(mine.norm_weight[k])
+            theirs.norm.bias.copy_(mine.norm_bias[k])
+            theirs.norm.running_mean.copy_(mine.running_mean[k])
+            theirs.norm.running_var.copy_(mine.running_var[k])
+        net.head.weight.copy_(self.head_weight[k])
+        net.head.bias.copy_(self.head_bias[k])
+        return net.train(self.training)
+
+
+class SingleQ(nn.Module):
+    """One :class:`QNetwork` seen as an ensemble of one: (1, B, 11) -> (1, B, 9).
+
+    A run of one seed trains through this view, on TorchScript and ``F.batch_norm``:
+    faster than a :class:`QEnsemble` of one, and the same bits as flock's runs before
+    seed batching. Its results equal a one-member ensemble's to float tolerance.
+    """
+
+    members = 1
+
+    def __init__(self, net: torch.nn.Module) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, obs: torch.Tensor, train_bn: bool = False) -> torch.Tensor:
+        return self.net(obs[0], train_bn).unsqueeze(0)
+
+    def member(self, k: int) -> QNetwork:
+        """A copy of the network (``k`` is 0)."""
+        return copy.deepcopy(self.net)
+
+    def compiled(self) -> SingleQ:
+        """The same view over a TorchScript view of the network (sharing its parameters)."""
+        return SingleQ(torch.jit.script(self.net))
+
+
 def build_network(cfg: DQNConfig) -> QNetwork:
     """The Table 2 network for a config."""
     return QNetwork(cfg.hidden, cfg.negative_slope)
 
 
 # -- acting --------------------------------------------------------------------
+
+
+class EnsemblePolicy(StatelessPolicy):
+    """The greedy policies of an ensemble's members, one per block of worlds: obs (S * W, 11) -> (S * W,)."""
+
+    def __init__(self, net: torch.nn.Module, members: int, name: str = "q") -> None:
+        self.net, self.members, self.name = net, members, name
+
+    @torch.inference_mode()
+    def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
+        x = torch.as_tensor(np.asarray(obs, dtype=np.float32)).reshape(self.members, -1, OBS_DIM)
+        return self.net(x, False).argmax(-1).reshape(-1).cpu().numpy().astype(np.int64)
 
 
 class QPolicy(StatelessPolicy):

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import torch
 
+#: Elements per padding block of ``LeanAdam(pad=True)``.
+PAD = 64
+
 
 class LeanAdam:
     """Adam over one flat copy of a network's parameters: one fused kernel per update.
@@ -18,9 +21,14 @@ class LeanAdam:
     TorchScript view of it.
     """
 
-    def __init__(self, module: torch.nn.Module, lr: float) -> None:
+    def __init__(self, module: torch.nn.Module, lr: float, pad: bool = False) -> None:
         params = [p for p in module.parameters() if p.requires_grad]
         flat = torch.cat([p.detach().reshape(-1) for p in params])
+        if pad:
+            # Whole SIMD blocks: the fused kernel's scalar tail rounds differently from its vector
+            # body, so an element's bits would depend on where it sits (for an ensemble member: on
+            # the number of members).
+            flat = torch.cat([flat, flat.new_zeros(-len(flat) % PAD)])
         self.flat = torch.nn.Parameter(flat)
         self.flat.grad = torch.zeros_like(flat)
         offset = 0
@@ -58,9 +66,12 @@ class LeanAdam:
         )  # fmt: skip
 
 
-def apply_loss(opt: LeanAdam, loss: torch.Tensor) -> float:
-    """One optimizer step on ``loss``; returns its value."""
+def apply_loss(opt: LeanAdam, loss: torch.Tensor) -> torch.Tensor:
+    """One optimizer step on the sum of the members' losses ``loss`` (S,); returns them, detached.
+
+    Members share no parameter, so the sum's gradient is each member's own.
+    """
     opt.zero_grad()
-    loss.backward()
+    loss.sum().backward()
     opt.step()
-    return loss.item()
+    return loss.detach()

@@ -47,10 +47,13 @@ OnEval = Callable[[str, int, Rollout], None]
 class RunDir:
     """A stage's output folder: curve rows, metrics, config and plots, all written atomically."""
 
-    def __init__(self, out: str | Path, stage: str, cfg: Config, logger: Logger | None = None) -> None:
+    def __init__(
+        self, out: str | Path, stage: str, cfg: Config, logger: Logger | None = None, seed: int = 0
+    ) -> None:
         self.path = Path(out)
         self.stage = stage
         self.cfg = cfg
+        self.seed = seed
         self.logger = logger
         self.rows: list[dict[str, float]] = []
         self.started = time.perf_counter()
@@ -94,6 +97,29 @@ class RunDir:
         write_atomic(self.path / "timing.json", (json.dumps(timing, indent=2) + "\n").encode())
 
 
+class SeedRuns:
+    """The run folders of the seeds trained together (one each), and their one resumable checkpoint.
+
+    A single seed keeps its checkpoint in its own folder; several seeds keep theirs
+    beside their folders, since it holds them all.
+    """
+
+    def __init__(self, runs: list[RunDir], checkpoint: Path | None = None) -> None:
+        self.runs = runs
+        self.checkpoint = Path(checkpoint) if checkpoint is not None else runs[0].checkpoint
+
+    @property
+    def stage(self) -> str:
+        return self.runs[0].stage
+
+    @property
+    def cfg(self) -> Config:
+        return self.runs[0].cfg
+
+    def __len__(self) -> int:
+        return len(self.runs)
+
+
 def plot_curve(
     rows: list[dict[str, float]], path: Path, title: str, levels: tuple[float, float] | None
 ) -> None:
@@ -120,13 +146,18 @@ def plot_curve(
     save_figure(fig, path)
 
 
-def check_finite(losses: dict[str, float], step: int, run: RunDir) -> None:
-    """Stop with one line when a loss is NaN or infinite, naming the checkpoint that is kept."""
-    for name, value in losses.items():
-        if not math.isfinite(value):
-            kept = f"; last good checkpoint kept at {run.checkpoint}" if run.checkpoint.exists() else ""
+def check_finite(losses: dict[str, np.ndarray], step: int, runs: list[RunDir], checkpoint: Path) -> None:
+    """Stop with one line when a member's loss is NaN or infinite, naming the checkpoint that is kept."""
+    for name, values in losses.items():
+        bad = np.flatnonzero(~np.isfinite(values))
+        if len(bad):
+            k = int(bad[0])
+            kept = f"; last good checkpoint kept at {checkpoint}" if checkpoint.exists() else ""
             what = "loss" if name == "loss" else name
-            raise FlockError(f"{run.stage}: {what} became {value} at step {step}, stopping{kept}")
+            who = f" (seed {runs[k].seed})" if len(runs) > 1 else ""
+            raise FlockError(
+                f"{runs[k].stage}: {what} became {float(values[k])} at step {step}{who}, stopping{kept}"
+            )
 
 
 def summary(rows: list[dict[str, float]], final: dict[str, float]) -> dict[str, Any]:
@@ -149,18 +180,25 @@ def summary(rows: list[dict[str, float]], final: dict[str, float]) -> dict[str, 
 
 
 class LossMeter:
-    """Named losses since the last logged row; their means go into the curve."""
+    """Named losses since the last logged row, one value per member each update; their means go into the curves."""
 
-    def __init__(self, values: dict[str, list[float]] | None = None) -> None:
-        self.values: dict[str, list[float]] = {k: list(v) for k, v in (values or {}).items()}
+    def __init__(self, values: dict[str, list[list[float]]] | None = None) -> None:
+        self.values: dict[str, list[list[float]]] = {
+            k: [list(r) for r in v] for k, v in (values or {}).items()
+        }
 
-    def add(self, losses: dict[str, float]) -> None:
+    def add(self, losses: dict[str, np.ndarray]) -> None:
         for k, v in losses.items():
-            self.values.setdefault(k, []).append(v)
+            self.values.setdefault(k, []).append(np.asarray(v, dtype=np.float64).tolist())
 
-    def means(self, names: tuple[str, ...]) -> dict[str, float]:
-        """The mean of each loss (NaN for one with no value since the last row), then empty."""
-        out = {k: float(np.mean(self.values[k])) if self.values.get(k) else math.nan for k in names}
+    def means(self, names: tuple[str, ...], members: int) -> list[dict[str, float]]:
+        """Per member, the mean of each loss (NaN for one with no value since the last row); then empty."""
+        out: list[dict[str, float]] = [{} for _ in range(members)]
+        for name in names:
+            rows = self.values.get(name)
+            mean = np.mean(rows, axis=0) if rows else np.full(members, math.nan)
+            for k in range(members):
+                out[k][name] = float(mean[k])
         self.values = {}
         return out
 

@@ -27,6 +27,9 @@ class BC(Algorithm):
     name = "bc"
     stages = ("bc",)
     schedule = "epochs"
+    #: Seeds differ in their train/validation split (bc.seed) and stop at their own epoch,
+    #: so their minibatch schedules differ: each seed is its own run.
+    batched = False
 
     def __init__(
         self, cfg: Config, stage: str, *, device: torch.device, train: Any, val: Any,
@@ -37,8 +40,9 @@ class BC(Algorithm):
             raise FlockError("bc: the dataset has no transitions to train or validate on")
         if targets is not None and targets.shape != (len(train.obs), N_ACTIONS):
             raise FlockError(f"bc: targets of shape {targets.shape} for {len(train.obs)} transitions")
-        self.cfg, self.device = cfg, device
+        self.cfg, self.device, self.seeds = cfg, device, [bc.seed]
         self.total, self.batch_size, self.patience = bc.epochs, bc.batch_size, bc.patience
+        torch.manual_seed(bc.seed)
         self.net = build_network(cfg.dqn)
         self.net.set_normalization(train.obs.mean(0), train.obs.std(0))
         self.net.to(device).train()
@@ -55,21 +59,24 @@ class BC(Algorithm):
         self.best_state: dict[str, torch.Tensor] | None = None
 
     def modules(self) -> dict[str, Any]:
-        return {"optimizer": self.opt}
+        return {"net": self.net, "optimizer": self.opt}
 
-    def policy(self, name: str) -> QPolicy:
+    def member(self, k: int) -> torch.nn.Module:
+        return self.net
+
+    def policy(self, name: str, k: int = 0) -> QPolicy:
         return QPolicy(self.net, name, self.device)
 
     def offline_arrays(self) -> tuple[torch.Tensor, ...]:
         return self.x, self.y
 
-    def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, float]:
+    def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, torch.Tensor]:
         x, y = batch
         loss = bc_loss(self.net(x, train_bn=True), y)
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         self.opt.step()
-        return {"loss": loss.item()}
+        return {"loss": loss.detach().reshape(1)}
 
     def round_values(self) -> dict[str, float]:
         with torch.no_grad():

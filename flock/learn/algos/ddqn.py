@@ -27,7 +27,7 @@ from flock.errors import FlockError
 from flock.learn.algorithm import Algorithm
 from flock.learn.checkpoint import init_from
 from flock.learn.losses import all_actions_loss, all_actions_target, cql_penalty, double_dqn_target, td_loss
-from flock.learn.nets import QNetwork, QPolicy, build_network
+from flock.learn.nets import EnsemblePolicy, QEnsemble, QNetwork, QPolicy, SingleQ, build_network
 from flock.learn.optim import LeanAdam, apply_loss
 from flock.world.sim import N_ACTIONS
 
@@ -60,12 +60,19 @@ class DoubleDQN(Algorithm):
         device: torch.device,
         obs_mean: np.ndarray,
         obs_std: np.ndarray,
-        init: str | Path | None = None,
+        init: str | Path | list[str | Path] | None = None,
         data: Any = None,
         outcomes: tuple[np.ndarray, np.ndarray] | None = None,
+        seeds: list[int] | None = None,
     ) -> None:
+        """``seeds=None`` trains the stage's seed on a :class:`SingleQ`; a list, one ensemble member each."""
         dq, off, on = cfg.dqn, cfg.offline, cfg.online
         self.cfg, self.stage, self.device = cfg, stage, device
+        self.ensemble = seeds is not None
+        self.seeds = list(seeds) if seeds is not None else [off.seed if stage == "offline" else on.seed]
+        inits = list(init) if isinstance(init, (list, tuple)) else [init] * len(self.seeds)
+        if len(inits) != len(self.seeds):
+            raise FlockError(f"{stage}: {len(inits)} --init checkpoints for {len(self.seeds)} seeds")
         self.gamma = dq.gamma
         if stage == "offline":
             self.total, lr, self.cql_alpha, self.train_bn = off.steps, off.lr, off.cql_alpha, True
@@ -80,7 +87,7 @@ class DoubleDQN(Algorithm):
                     "offline.all_actions: needs every stored state's nine outcomes (pass outcomes)"
                 )
         else:
-            finetune = init is not None
+            finetune = inits[0] is not None
             self.total = on.finetune_steps if finetune else on.steps
             lr = on.finetune_lr if finetune else dq.lr
             self.cql_alpha = on.finetune_cql_alpha if finetune else 0.0
@@ -89,25 +96,36 @@ class DoubleDQN(Algorithm):
             self.eps_start = on.finetune_eps_start if finetune else dq.eps_start
             self.target_update, self.all_actions = dq.target_update, False
         self.data, self.outcomes = data, outcomes
-        self.net = new_q(cfg, init, obs_mean, obs_std)
-        self.net.to(device).train()
+        members = []
+        for seed, path in zip(self.seeds, inits):
+            torch.manual_seed(seed)  # each member starts as a single-seed run of its seed would
+            members.append(new_q(cfg, path, obs_mean, obs_std))
+        net = QEnsemble.stack(members) if self.ensemble else SingleQ(members[0])
+        self.net: QEnsemble | SingleQ = net.to(device).train()
         self.target = copy.deepcopy(self.net)
-        self.lean = LeanAdam(self.net, lr)
+        self.lean = LeanAdam(self.net, lr, pad=self.ensemble)
         self.epsilon: float | None = None
         self._online_next: torch.Tensor | None = None
         self._target_next: torch.Tensor | None = None
         self._done = 0
 
     def modules(self) -> dict[str, Any]:
-        return {"target": self.target, "optimizer": self.lean.opt}
+        return {"net": self.net, "target": self.target, "optimizer": self.lean.opt}
 
     def ready(self) -> None:
-        # TorchScript views share the parameters: fewer Python dispatches per update.
-        self.fast, self.fast_target = self.net.compiled(), self.target.compiled()
-        self._greedy = QPolicy(self.fast, self.stage, self.device)
+        # TorchScript views share the parameters: fewer Python dispatches per update. An
+        # ensemble runs eagerly: TorchScript's rounding would depend on the number of members.
+        if self.ensemble:
+            self.fast, self.fast_target = self.net, self.target
+        else:
+            self.fast, self.fast_target = self.net.compiled(), self.target.compiled()
+        self._greedy = EnsemblePolicy(self.fast, len(self.seeds), self.stage)
 
-    def policy(self, name: str) -> QPolicy:
-        return QPolicy(self.net, name, self.device)
+    def member(self, k: int) -> QNetwork:
+        return self.net.member(k)
+
+    def policy(self, name: str, k: int = 0) -> QPolicy:
+        return QPolicy(self.member(k).eval(), name, self.device)
 
     def log_values(self) -> dict[str, float]:
         return {} if self.epsilon is None else {"epsilon": self.epsilon}
@@ -130,12 +148,12 @@ class DoubleDQN(Algorithm):
         """The target of every action of a state (B, 9) from each action's next-state values (B, 9, 9)."""
         return all_actions_target(online_next, target_next, rewards, self.gamma)
 
-    def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, float]:
+    def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, torch.Tensor]:
         if self.all_actions:
             return {"loss": self._all_actions_update(batch)}
         online_next = self._online_next if self._done == 0 else None
         rows = slice(self._done * self.batch_size, (self._done + 1) * self.batch_size)
-        target_next = None if self._target_next is None else self._target_next[rows]
+        target_next = None if self._target_next is None else self._target_next[:, rows]
         self._done += 1
         return {"loss": self._dqn_update(batch, online_next, target_next)}
 
@@ -144,7 +162,7 @@ class DoubleDQN(Algorithm):
         batch: tuple[torch.Tensor, ...],
         online_next: torch.Tensor | None = None,
         target_next: torch.Tensor | None = None,
-    ) -> float:
+    ) -> torch.Tensor:
         """One step on (obs, actions, rewards, next_obs, terminated), plus CQL when alpha > 0.
 
         ``online_next``/``target_next``: the two nets' next-state values, when already computed.
@@ -162,10 +180,10 @@ class DoubleDQN(Algorithm):
             loss = loss + self.cql_alpha * cql_penalty(q_all, actions)
         return apply_loss(self.lean, loss)
 
-    def _all_actions_update(self, batch: tuple[torch.Tensor, ...]) -> float:
-        """One step backing up all nine actions: batch (obs, actions, rewards (B, 9), next_obs (B, 9, 11))."""
+    def _all_actions_update(self, batch: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        """One step backing up all nine actions: batch (obs, actions, rewards (S, B, 9), next_obs (S, B, 9, 11))."""
         obs, actions, rewards, next_obs = batch
-        flat = next_obs.reshape(-1, next_obs.shape[-1])
+        flat = next_obs.reshape(next_obs.shape[0], -1, next_obs.shape[-1])
         shape = (*rewards.shape, -1)
         with torch.no_grad():
             y = self.all_target(
@@ -205,26 +223,39 @@ class DoubleDQN(Algorithm):
     # -- online ---------------------------------------------------------------------------
 
     def act(
-        self, obs: np.ndarray, step: int, rng: np.random.Generator, upcoming: tuple[torch.Tensor, ...] | None
+        self,
+        obs: np.ndarray,
+        step: int,
+        rngs: list[np.random.Generator],
+        upcoming: tuple[torch.Tensor, ...] | None,
     ) -> np.ndarray:
-        """Epsilon-greedy actions. With ``upcoming`` minibatches, one forward pass of the online net
-        (BatchNorm on running statistics: rows independent) gives the greedy actions and the first
-        update's next-state values, and one pass of the target net (fixed until its next sync)
-        serves every update of this vector step."""
+        """Epsilon-greedy actions, each member in its own block of worlds (``rngs``: one per member).
+
+        With ``upcoming`` minibatches (S, rows, ...), one forward pass of the online net
+        (BatchNorm on running statistics: rows independent) gives the greedy actions and the
+        first update's next-state values, and one pass of the target net (fixed until its next
+        sync) serves every update of this vector step."""
         eps = epsilon_at(step, self.eps_start, self.cfg.dqn.eps_end, self.cfg.dqn.eps_decay_steps)
         self.epsilon = eps
         self._done, self._online_next, self._target_next = 0, None, None
+        s = len(self.seeds)
         if upcoming is not None:
             b = self.batch_size
+            x = torch.from_numpy(obs).reshape(s, -1, obs.shape[-1])
             with torch.no_grad():
-                q = self.fast(torch.cat([upcoming[3][:b], torch.from_numpy(obs)]), False)
+                q = self.fast(torch.cat([upcoming[3][:, :b], x], 1), False)
                 self._target_next = self.fast_target(upcoming[3], False)
-            self._online_next = q[:b]
-            actions = q[b:].argmax(1).numpy()
+            self._online_next = q[:, :b]
+            actions = q[:, b:].argmax(-1).reshape(-1).numpy()
         else:
             actions = self._greedy(obs)
-        explore = rng.random(len(obs)) < eps
-        return np.where(explore, rng.integers(0, N_ACTIONS, len(obs)), actions)
+        worlds = len(obs) // s
+        explore, random = np.empty(len(obs), bool), np.empty(len(obs), np.int64)
+        for k, rng in enumerate(rngs):
+            block = slice(k * worlds, (k + 1) * worlds)
+            explore[block] = rng.random(worlds) < eps
+            random[block] = rng.integers(0, N_ACTIONS, worlds)
+        return np.where(explore, random, actions)
 
     def state(self) -> dict[str, Any]:
         return {"epsilon": self.epsilon}

@@ -16,7 +16,7 @@ def dqn_target(
     target_next: torch.Tensor, rewards: torch.Tensor, terminated: torch.Tensor, gamma: float
 ) -> torch.Tensor:
     """y = r + gamma * (1 - terminated) * max_a Q_target(s', a): the target net picks and evaluates."""
-    return rewards + gamma * (1.0 - terminated.float()) * target_next.max(1).values
+    return rewards + gamma * (1.0 - terminated.float()) * target_next.max(-1).values
 
 
 class DQN(DoubleDQN):
@@ -36,4 +36,4 @@ class DQN(DoubleDQN):
     def all_target(
         self, online_next: torch.Tensor, target_next: torch.Tensor, rewards: torch.Tensor
     ) -> torch.Tensor:
-        return rewards + self.gamma * target_next.max(2).values
+        return rewards + self.gamma * target_next.max(-1).values
