@@ -11,7 +11,7 @@ import typer
 from flock.cli.common import ParamsOpt, SetOpt, guarded
 from flock.errors import FlockError
 from flock.files import write_atomic
-from flock.pipeline.common import resolve_config
+from flock.pipeline.common import parse_seeds, resolve_config
 from flock.pipeline.train import OutputFolders, Stage, _open_recorder, run_evaluate, run_train
 
 
@@ -89,10 +89,19 @@ def register(app: typer.Typer) -> None:
         record: Annotated[
             bool, typer.Option("--record/--no-record", help="write the Rerun recording")
         ] = True,
+        seeds: Annotated[
+            str | None,
+            typer.Option(
+                "--seeds",
+                help="train several seeds at once, one ensemble (a count 5, a range 10-14 or a list 0,3,7): "
+                "OUT/seed_<k>/ each, with its evaluation.json; --init may name each seed's checkpoint with {seed}",
+            ),
+        ] = None,
         params: ParamsOpt = None,
         set_: SetOpt = None,
     ) -> None:
-        """Train a policy: behaviour cloning, offline or online Double DQN."""
+        """Train a policy: behaviour cloning, offline or online Double DQN (one seed, or several at once)."""
+        seed_list = parse_seeds(seeds) if seeds is not None else None
         overrides = list(set_ or [])
         if steps is not None:
             if stage is Stage.bc:
@@ -112,19 +121,28 @@ def register(app: typer.Typer) -> None:
             try:
                 metrics = run_train(
                     stage, cfg, out, data=data, init=init, device=device, resume=resume, progress=progress,
-                    algo=algo, on_eval=recorder.on_eval if recorder else None,
+                    algo=algo, on_eval=recorder.on_eval if recorder else None, seeds=seed_list,
                 )  # fmt: skip
-                if recorder:
+                if recorder and seed_list is None:
                     recorder.add_curve(out / "curve.csv")
                 ok = True
             finally:
                 if recorder:
                     recorder.close(ok)
-        final = metrics["final"]
-        typer.echo(
-            f"{stage.value}: mean reward {final['mean_reward']:.1f}, normalized score {final['normalized_score']:.3f}"
-            f" -> {out / 'model.pt'}"
-        )
+        if seed_list is None:
+            final = metrics["final"]
+            typer.echo(
+                f"{stage.value}: mean reward {final['mean_reward']:.1f}, normalized score "
+                f"{final['normalized_score']:.3f} -> {out / 'model.pt'}"
+            )
+            return
+        for seed, m in zip(seed_list, metrics):
+            ev = m["evaluation"]
+            typer.echo(
+                f"{stage.value} seed {seed}: normalized score {ev['normalized_score']:.3f} on {ev['episodes']} "
+                f"evaluation worlds -> {out / f'seed_{seed}' / 'model.pt'}"
+            )
+        typer.echo(f"summary over seeds: flock aggregate {out}")
 
     @app.command("evaluate")
     @guarded

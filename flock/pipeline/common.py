@@ -35,6 +35,26 @@ def make_policy(spec: str, seed: int | None = None, device: str = "cpu") -> Poli
     return load_policy(path, device=device)
 
 
+def parse_seeds(text: str) -> list[int]:
+    """``--seeds``: a count ``5`` (seeds 0 to 4), a range ``10-14`` or a list ``0,3,7``; one clear error otherwise."""
+    text = text.strip()
+    try:
+        if "," in text:
+            seeds = [int(t) for t in text.split(",") if t.strip()]
+        elif "-" in text[1:]:
+            lo, _, hi = text.partition("-")
+            seeds = list(range(int(lo), int(hi) + 1))
+        else:
+            seeds = list(range(int(text)))
+    except ValueError:
+        raise FlockError(f"--seeds {text}: give a count (5), a range (10-14) or a list (0,3,7)") from None
+    if not seeds:
+        raise FlockError(f"--seeds {text}: no seeds (give at least one)")
+    if min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise FlockError(f"--seeds {text}: seeds must be distinct and >= 0")
+    return seeds
+
+
 #: The file a seeded run folder holds its final score in: ``flock evaluate --json`` of its model.pt.
 EVALUATION_FILE = "evaluation.json"
 

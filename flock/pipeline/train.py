@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 from enum import Enum
 from pathlib import Path
@@ -10,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from flock.config import Config
+from flock.config import Config, apply_overrides
 from flock.errors import FlockError
 
 
@@ -41,8 +42,16 @@ def run_train(
     progress: bool = True,
     on_eval: Any = None,
     algo: str | None = None,
-) -> dict[str, Any]:
-    """Run one training stage into ``out`` with ``algo`` (default: the stage's); behind ``flock train``."""
+    seeds: list[int] | None = None,
+) -> Any:
+    """Run one training stage into ``out`` with ``algo`` (default: the stage's); behind ``flock train``.
+
+    ``seeds=None`` trains the configured seed into ``out`` and returns its metrics.
+    A list of seeds trains each into ``out/seed_<k>/`` (together, as one ensemble,
+    where the algorithm allows; BC one after the other), scores each on the
+    evaluation worlds into its ``evaluation.json``, and returns their metrics. An
+    ``init`` path may name each seed's checkpoint with ``{seed}``.
+    """
     from flock.data import dataset as datasets
     from flock.data.outcomes import outcomes_for_rows
     from flock.learn import algos, train
@@ -51,17 +60,30 @@ def run_train(
     algo = algo or algos.DEFAULT_ALGOS[stage.value]
     algos.get(algo, stage.value)  # a bad name or stage fails before any work
     _setup_torch(device)
-    if init is not None and not Path(init).is_file():
-        raise FlockError(f"--init {init}: no such checkpoint")
+    inits = _inits(init, seeds)
     if stage in (Stage.bc, Stage.offline) and not data:
         raise FlockError(f"--stage {stage.value} needs --data (a dataset written by flock generate)")
     kw = dict(algo=algo, device=device, progress=progress, on_eval=on_eval, resume=resume)
     if stage is Stage.bc:
         if init is not None:
             raise FlockError("--stage bc trains from scratch; --init is for offline and online")
-        tr, val = datasets.load(data, val_fraction=cfg.bc.val_fraction, seed=cfg.bc.seed)
-        targets = bc_targets(data, tr, cfg) if cfg.bc.label_temperature > 0 else None
-        return train.train_bc(cfg, tr, val, out, targets=targets, **kw)
+        if seeds is None:
+            tr, val = datasets.load(data, val_fraction=cfg.bc.val_fraction, seed=cfg.bc.seed)
+            targets = bc_targets(data, tr, cfg) if cfg.bc.label_temperature > 0 else None
+            return train.train_bc(cfg, tr, val, out, targets=targets, **kw)
+        out_metrics = []
+        for seed, folder in zip(seeds, train.seed_folders(out, seeds)):  # BC: one seed at a time
+            cfg_k = apply_overrides(cfg, [f"bc.seed={seed}"])
+            if resume and (folder / "evaluation.json").is_file() and (folder / "metrics.json").is_file():
+                out_metrics.append(json.loads((folder / "metrics.json").read_text()))  # finished before
+                continue
+            tr, val = datasets.load(data, val_fraction=cfg_k.bc.val_fraction, seed=seed)
+            targets = bc_targets(data, tr, cfg_k) if cfg_k.bc.label_temperature > 0 else None
+            seed_eval = None if on_eval is None else _labelled(on_eval, seed)
+            out_metrics.append(
+                train.train_bc(cfg_k, tr, val, folder, targets=targets, **{**kw, "on_eval": seed_eval})
+            )
+        return _score_seeds(out, seeds, out_metrics, cfg, device)
     if stage is Stage.offline:
         transitions = datasets.load(data)
         outcomes = (
@@ -69,9 +91,36 @@ def run_train(
             if cfg.offline.all_actions and len(transitions)
             else None
         )
-        return train.train_offline(cfg, transitions, out, init=init, outcomes=outcomes, **kw)
-    dataset = datasets.load(data) if data else None
-    return train.train_online(cfg, out, init=init, dataset=dataset, **kw)
+        metrics = train.train_offline(cfg, transitions, out, init=inits, outcomes=outcomes, seeds=seeds, **kw)
+    else:
+        dataset = datasets.load(data) if data else None
+        metrics = train.train_online(cfg, out, init=inits, dataset=dataset, seeds=seeds, **kw)
+    return metrics if seeds is None else _score_seeds(out, seeds, metrics, cfg, device)
+
+
+def _inits(init: Path | None, seeds: list[int] | None) -> Any:
+    """``--init``, checked: one path, or with seeds one per seed (``{seed}`` in the path names it)."""
+    if init is None:
+        return None
+    paths = [Path(init)] if seeds is None else [Path(str(init).format(seed=s)) for s in seeds]
+    for path in paths:
+        if not path.is_file():
+            raise FlockError(f"--init {path}: no such checkpoint")
+    return paths[0] if seeds is None else paths
+
+
+def _labelled(on_eval: Any, seed: int) -> Any:
+    return lambda stage, step, roll: on_eval(f"{stage} seed {seed}", step, roll)
+
+
+def _score_seeds(out: Path, seeds: list[int], metrics: list[dict], cfg: Config, device: str) -> list[dict]:
+    """Each seed's final score on the evaluation worlds, into its folder's ``evaluation.json``."""
+    from flock.learn.train import seed_folders
+    from flock.pipeline.common import write_evaluation
+
+    for folder, m in zip(seed_folders(out, seeds), metrics):
+        m["evaluation"] = write_evaluation(folder, cfg, device)
+    return metrics
 
 
 def bc_targets(data: list[Path], tr: Any, cfg: Config) -> np.ndarray:
