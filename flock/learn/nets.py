@@ -87,33 +87,35 @@ class EnsembleBlock(nn.Module):
     members. (``F.batch_norm`` over the S * n_out channels side by side does not: its
     rounding depends on the width, and the pre-BatchNorm bias, whose gradient is pure
     rounding noise that Adam scales up to full steps, then drifts apart. TorchScript
-    does not keep the bits either, so an ensemble runs eagerly.)
+    does not keep the bits either, so an ensemble runs eagerly.) Weights are stored
+    as (S, n_in, n_out) and per-unit values as (S, 1, n_out), the shapes the maths
+    broadcasts, so a forward pass makes no views.
     """
 
     def __init__(self, members: int, n_in: int, n_out: int, negative_slope: float) -> None:
         super().__init__()
-        self.weight = nn.Parameter(torch.zeros(members, n_out, n_in))
-        self.bias = nn.Parameter(torch.zeros(members, n_out))
-        self.norm_weight = nn.Parameter(torch.ones(members, n_out))
-        self.norm_bias = nn.Parameter(torch.zeros(members, n_out))
-        self.register_buffer("running_mean", torch.zeros(members, n_out))
-        self.register_buffer("running_var", torch.ones(members, n_out))
+        self.weight = nn.Parameter(torch.zeros(members, n_in, n_out))
+        self.bias = nn.Parameter(torch.zeros(members, 1, n_out))
+        self.norm_weight = nn.Parameter(torch.ones(members, 1, n_out))
+        self.norm_bias = nn.Parameter(torch.zeros(members, 1, n_out))
+        self.register_buffer("running_mean", torch.zeros(members, 1, n_out))
+        self.register_buffer("running_var", torch.ones(members, 1, n_out))
         self.negative_slope = negative_slope
         self.momentum = BN_MOMENTUM
         self.eps = BN_EPS
 
     def forward(self, x: torch.Tensor, train_bn: bool) -> torch.Tensor:
-        h = torch.baddbmm(self.bias.unsqueeze(1), x, self.weight.transpose(1, 2))
+        h = torch.baddbmm(self.bias, x, self.weight)
         if train_bn:
             var, mean = torch.var_mean(h, 1, correction=0, keepdim=True)
             with torch.no_grad():
                 n = h.shape[1]
-                self.running_mean.lerp_(mean.squeeze(1), self.momentum)
-                self.running_var.lerp_(var.squeeze(1) * (n / max(n - 1, 1)), self.momentum)
+                self.running_mean.lerp_(mean, self.momentum)
+                self.running_var.lerp_(var * (n / max(n - 1, 1)), self.momentum)
         else:
-            mean, var = self.running_mean.unsqueeze(1), self.running_var.unsqueeze(1)
-        scale = torch.rsqrt(var + self.eps) * self.norm_weight.unsqueeze(1)
-        return F.leaky_relu(torch.addcmul(self.norm_bias.unsqueeze(1), h - mean, scale), self.negative_slope)
+            mean, var = self.running_mean, self.running_var
+        scale = torch.rsqrt(var + self.eps) * self.norm_weight
+        return F.leaky_relu(torch.addcmul(self.norm_bias, h - mean, scale), self.negative_slope)
 
 
 class QEnsemble(nn.Module):
@@ -139,14 +141,14 @@ class QEnsemble(nn.Module):
         self.blocks = nn.ModuleList(
             EnsembleBlock(members, a, b, negative_slope) for a, b in zip(widths[:-1], widths[1:])
         )
-        self.head_weight = nn.Parameter(torch.zeros(members, N_ACTIONS, widths[-1]))
-        self.head_bias = nn.Parameter(torch.zeros(members, N_ACTIONS))
+        self.head_weight = nn.Parameter(torch.zeros(members, widths[-1], N_ACTIONS))
+        self.head_bias = nn.Parameter(torch.zeros(members, 1, N_ACTIONS))
 
     def forward(self, obs: torch.Tensor, train_bn: bool = False) -> torch.Tensor:
         x = (obs - self.obs_mean) / self.obs_std
         for block in self.blocks:
             x = block(x, train_bn)
-        return torch.baddbmm(self.head_bias.unsqueeze(1), x, self.head_weight.transpose(1, 2))
+        return torch.baddbmm(self.head_bias, x, self.head_weight)
 
     @classmethod
     def stack(cls, nets: list[QNetwork]) -> QEnsemble:
@@ -160,34 +162,29 @@ class QEnsemble(nn.Module):
     @torch.no_grad()
     def load_member(self, k: int, net: QNetwork) -> None:
         """Copy ``net`` into member ``k``."""
-        self.obs_mean[k, 0].copy_(net.obs_mean)
-        self.obs_std[k, 0].copy_(net.obs_std)
-        for mine, theirs in zip(self.blocks, net.blocks):
-            mine.weight[k].copy_(theirs.linear.weight)
-            mine.bias[k].copy_(theirs.linear.bias)
-            mine.norm_weight[k].copy_(theirs.norm.weight)
-            mine.norm_bias[k].copy_(theirs.norm.bias)
-            mine.running_mean[k].copy_(theirs.norm.running_mean)
-            mine.running_var[k].copy_(theirs.norm.running_var)
-        self.head_weight[k].copy_(net.head.weight)
-        self.head_bias[k].copy_(net.head.bias)
+        for mine, theirs in self._pairs(net):
+            mine[k].copy_(
+                theirs.reshape(mine[k].shape) if mine.dim() == 3 and theirs.dim() == 1 else theirs.T
+            )
 
     @torch.no_grad()
     def member(self, k: int) -> QNetwork:
         """Member ``k`` as an ordinary :class:`QNetwork` (a copy), the network a model file holds."""
         net = QNetwork(self.hidden, self.negative_slope).to(self.obs_mean.device)
-        net.obs_mean.copy_(self.obs_mean[k, 0])
-        net.obs_std.copy_(self.obs_std[k, 0])
-        for mine, theirs in zip(self.blocks, net.blocks):
-            theirs.linear.weight.copy_(mine.weight[k])
-            theirs.linear.bias.copy_(mine.bias[k])
-            theirs.norm.weight.copy_(mine.norm_weight[k])
-            theirs.norm.bias.copy_(mine.norm_bias[k])
-            theirs.norm.running_mean.copy_(mine.running_mean[k])
-            theirs.norm.running_var.copy_(mine.running_var[k])
-        net.head.weight.copy_(self.head_weight[k])
-        net.head.bias.copy_(self.head_bias[k])
+        for mine, theirs in self._pairs(net):
+            theirs.copy_(mine[k].reshape(theirs.shape) if theirs.dim() == 1 else mine[k].T)
         return net.train(self.training)
+
+    def _pairs(self, net: QNetwork) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """(this ensemble's tensor, the network's) for every weight and statistic."""
+        pairs = [(self.obs_mean, net.obs_mean), (self.obs_std, net.obs_std)]
+        for mine, theirs in zip(self.blocks, net.blocks):
+            pairs += [
+                (mine.weight, theirs.linear.weight), (mine.bias, theirs.linear.bias),
+                (mine.norm_weight, theirs.norm.weight), (mine.norm_bias, theirs.norm.bias),
+                (mine.running_mean, theirs.norm.running_mean), (mine.running_var, theirs.norm.running_var),
+            ]  # fmt: skip
+        return [*pairs, (self.head_weight, net.head.weight), (self.head_bias, net.head.bias)]
 
 
 class SingleQ(nn.Module):
