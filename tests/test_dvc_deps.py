@@ -11,13 +11,24 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 #: ``flock <command>`` -> the module that defines that command.
 COMMANDS = {"generate": "flock.cli.generate", "train": "flock.cli.train", "evaluate": "flock.cli.train",
-            "report": "flock.cli.report", "data": "flock.cli.generate", "view": "flock.cli.view"}  # fmt: skip
+            "report": "flock.cli.report", "data": "flock.cli.generate", "view": "flock.cli.view",
+            "aggregate": "flock.cli.aggregate", "sweep": "flock.cli.sweep"}  # fmt: skip
+#: The pipelines: the main one and the seed study (its stages run in the repository root, ``wdir: ..``).
+PIPELINES = ("dvc.yaml", "studies/dvc.yaml")
+
+
+def all_stages() -> dict[str, dict]:
+    """``pipeline:stage`` -> its spec, for every stage of every pipeline."""
+    return {
+        f"{p}:{name}": spec
+        for p in PIPELINES
+        for name, spec in yaml.safe_load((ROOT / p).read_text())["stages"].items()
+    }
 
 
 def stage_commands() -> dict[str, list[str]]:
-    stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
     out = {}
-    for name, stage in stages.items():
+    for name, stage in all_stages().items():
         cmds = stage["cmd"] if isinstance(stage["cmd"], list) else [stage["cmd"]]
         out[name] = [shlex.split(c)[1] for c in cmds]
     return out
@@ -42,8 +53,7 @@ def covered(path: Path, deps: list[str]) -> bool:
 
 @pytest.mark.parametrize("stage", sorted(stage_commands()))
 def test_stage_deps_cover_every_module_its_command_imports(stage: str) -> None:
-    spec = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"][stage]
-    deps = spec["deps"]
+    deps = all_stages()[stage]["deps"]
     missing = set()
     for command in stage_commands()[stage]:
         assert command in COMMANDS, f"{stage}: flock {command} is not mapped to its module in this test"
