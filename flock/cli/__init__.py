@@ -77,6 +77,7 @@ def env_info(
 from flock.cli import aggregate as _aggregate  # noqa: E402
 from flock.cli import generate as _generate  # noqa: E402
 from flock.cli import report as _report  # noqa: E402
+from flock.cli import sweep as _sweep  # noqa: E402
 from flock.cli import train as _train  # noqa: E402
 from flock.cli import view as _view  # noqa: E402
 
@@ -85,6 +86,7 @@ _train.register(app)
 _view.register(app)
 _report.register(app)
 _aggregate.register(app)
+_sweep.register(app)
 
 
 def main() -> None:

@@ -1,0 +1,336 @@
+"""`flock sweep`: grids of overrides x seeds on Ray Tune, on a real local Ray cluster; kill and resume."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import secrets
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+from typer.testing import CliRunner
+
+pytest.importorskip("ray", reason="flock sweep needs Ray Tune: pip install 'flock[sweep]'")
+
+from flock.cli import app  # noqa: E402
+from flock.errors import FlockError  # noqa: E402
+from flock.pipeline import sweep as sw  # noqa: E402
+
+runner = CliRunner()
+#: A tiny online run (about 10 s in a fresh process here): long enough to be killed between checkpoints.
+TINY = [
+    "online.steps=800", "online.num_envs=4", "online.learning_starts=100", "online.checkpoint_every=100",
+    "dqn.eval_every=400", "dqn.eval_episodes=4", "dqn.buffer_size=2000", "evaluate.episodes=20",
+]  # fmt: skip
+TINY_SET = [a for item in TINY for a in ("--set", item)]
+#: The test cluster and its drivers: a Ray node that binds only to 127.0.0.1 (Ray's single-machine
+#: mode), with token authentication on a token of its own (not ~/.ray/auth_token), no usage stats.
+CLUSTER_ENV = {
+    "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
+    "RAY_AUTH_MODE": "token",
+    "RAY_USAGE_STATS_ENABLED": "0",
+}
+
+
+def invoke(*args):
+    return runner.invoke(app, [str(a) for a in args])
+
+
+def assert_one_line_error(result, text):
+    assert result.exit_code != 0, result.output
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and text in lines[0], result.output
+    assert "Traceback" not in result.output
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+# -- the grid and the folder layout -------------------------------------------------------
+
+
+def test_grid_values_groups_and_seed_fields():
+    grid = sw.parse_grid(["offline.lr=1e-3,1e-4", "dqn.hidden=[64, 32],[32, 16]"])
+    assert grid == [("offline.lr", ["1e-3", "1e-4"]), ("dqn.hidden", ["[64, 32]", "[32, 16]"])]
+    groups = sw.expand_grid(grid)
+    assert list(groups)[0] == "offline.lr=1e-3,dqn.hidden=[64,32]"
+    assert groups["offline.lr=1e-4,dqn.hidden=[32,16]"] == ["offline.lr=1e-4", "dqn.hidden=[32, 16]"]
+    assert sw.expand_grid([]) == {"default": []}
+    assert all("/" not in name for name in groups)
+    assert sw.group_name(["generate.policy=runs/a b.pt"]) == "generate.policy=runs_ab.pt"
+    long = sw.group_name([f"dqn.hidden=[{','.join(['64'] * 60)}]"])
+    assert len(long) <= 120
+    plan = sw.plan_sweep(Path("unused"), stage="pipeline", grid=["dqn.lr=0.01,0.001"], seeds=3)
+    cfg = plan.trial_config("dqn.lr=0.01", 2)
+    assert (cfg.bc.seed, cfg.offline.seed, cfg.online.seed, cfg.dqn.lr) == (2, 2, 2, 0.01)
+    assert cfg.generate.seed == plan.trial_config("dqn.lr=0.01", 0).generate.seed  # the dataset's stays
+    assert plan.run_folder("dqn.lr=0.01", 2) == Path("unused").resolve() / "dqn.lr=0.01" / "seed_2"
+    for text, bad in [("offline.lr", "expected section.key"), ("offline.lr=1,,2", "empty value"),
+                      ("offline.lr=1,1", "given twice")]:  # fmt: skip
+        with pytest.raises(FlockError, match=bad):
+            sw.parse_grid([text])
+
+
+def test_bad_input_gets_one_line_and_writes_nothing(tmp_path):
+    out = tmp_path / "sweep"
+    base = ["sweep", "--stage", "online", "--out", out, *TINY_SET]
+    assert_one_line_error(invoke(*base, "--grid", "offline.lrr=1,2"), "offline.lrr: unknown setting")
+    assert_one_line_error(invoke(*base, "--grid", "nosuch.lr=1"), "nosuch: unknown section")
+    assert_one_line_error(invoke(*base, "--grid", "online.steps=ten"), "online.steps")
+    assert_one_line_error(invoke(*base, "--seeds", "0"), "--seeds 0: a sweep needs at least one seed")
+    assert_one_line_error(invoke(*base, "--seeds", "-2"), "--seeds -2")
+    assert_one_line_error(invoke(*base, "--grid", "online.seed=1,2"), "from --seeds")
+    assert_one_line_error(invoke("sweep", "--stage", "bc", "--out", out), "needs --data")
+    assert_one_line_error(invoke("sweep", "--stage", "foo", "--out", out), "'foo' is not one of")
+    assert_one_line_error(invoke("sweep", "--out", out), "--stage")
+    assert_one_line_error(invoke(*base, "--algo", "bc"), "--algo bc")
+    assert_one_line_error(invoke(*base, "--init", tmp_path / "none.pt"), "no such checkpoint")
+    assert_one_line_error(invoke("sweep", "--resume", "--out", out), "not a sweep folder")
+    start = time.perf_counter()
+    closed = free_port()
+    assert_one_line_error(invoke(*base, "--address", f"127.0.0.1:{closed}"), "no Ray cluster answers")
+    assert time.perf_counter() - start < 15  # ray.init alone retries for minutes on a closed port
+    assert_one_line_error(invoke(*base, "--address", "nohost"), "expected host:port")
+    assert not out.exists()
+
+
+def test_a_sweep_folder_of_another_version_is_refused(tmp_path):
+    out = tmp_path / "sweep"
+    plan = sw.plan_sweep(out, stage="online", grid=["dqn.lr=0.01,0.001"], seeds=2, overrides=TINY)
+    sw.write_sweep(plan)
+    stored = sw.read_sweep(out)
+    assert stored.to_json() == plan.to_json()
+    assert_one_line_error(invoke("sweep", "--stage", "online", "--out", out), "already holds a sweep")
+    assert_one_line_error(invoke("sweep", "--resume", "--out", out, "--seeds", "3"), "--seeds")
+    assert_one_line_error(
+        invoke("sweep", "--resume", "--out", out, "--set", "dqn.lr=0.5"), "other parameters"
+    )
+    data = json.loads((out / "sweep.json").read_text())
+    for key, value, text in [
+        ("flock_version", "0.0.1", "written by flock 0.0.1"),
+        ("format", 99, "format 99"),
+    ]:
+        (out / "sweep.json").write_text(json.dumps({**data, key: value}))
+        assert_one_line_error(invoke("sweep", "--resume", "--out", out), text)
+    (out / "sweep.json").write_text("{not json")
+    assert_one_line_error(invoke("sweep", "--resume", "--out", out), "not valid JSON")
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "file").write_text("x")
+    assert_one_line_error(invoke("sweep", "--stage", "online", "--out", other), "not empty")
+
+
+def test_a_trial_keeps_a_finished_run_and_resumes_an_interrupted_one(tmp_path):
+    """run_trial without Ray: a run folder's checkpoint.pt is resumed, its evaluation.json kept."""
+    plan = sw.plan_sweep(tmp_path / "s", stage="online", seeds=1, overrides=[*TINY, "online.steps=200"])
+    folder = plan.run_folder("default", 0)
+    assert sw.trial_status(plan, "default", 0) == "new"
+    reports = []
+    first = sw.run_trial(plan, "default", 0, lambda **m: reports.append(m))
+    assert first["how"] == "new" and reports[0] == {"stage": "online", "step": 0, "total": 200}
+    assert [r["step"] for r in reports[1:]] == [200]
+    evaluation = json.loads((folder / "evaluation.json").read_text())
+    assert first["normalized_score"] == evaluation["normalized_score"]
+    assert sw.trial_status(plan, "default", 0) == "kept"
+    assert sw.run_trial(plan, "default", 0)["how"] == "kept"
+    (folder / "evaluation.json").unlink()  # as if killed after the last checkpoint, before evaluating
+    assert sw.trial_status(plan, "default", 0) == "resumes"
+    again = sw.run_trial(plan, "default", 0)
+    assert again["how"] == "resumed" and again["normalized_score"] == first["normalized_score"]
+
+
+def test_a_pipeline_trial_runs_every_stage_into_its_seed_folder(tmp_path):
+    """run_trial without Ray, for --stage pipeline: dataset, bc, offline, online, as dvc.yaml runs them."""
+    tiny = [
+        "generate.episodes=8", "generate.shard_episodes=4", "bc.epochs=2", "offline.steps=40",
+        "offline.eval_every=20", "online.finetune_steps=100", "online.num_envs=4", "online.learning_starts=20",
+        "online.checkpoint_every=50", "dqn.eval_every=50", "dqn.eval_episodes=4", "dqn.buffer_size=2000",
+        "evaluate.episodes=20",
+    ]  # fmt: skip
+    plan = sw.plan_sweep(tmp_path / "s", stage="pipeline", seeds=[3], overrides=tiny)
+    reports = []
+    result = sw.run_trial(plan, "default", 3, lambda **m: reports.append(m))
+    folder = plan.run_folder("default", 3)
+    assert [r["stage"] for r in reports if r["step"] == 0] == ["generate", "bc", "offline", "online"]
+    assert result["how"] == "new"
+    for stage in ("bc", "offline", "online"):
+        ev = json.loads((folder / stage / "evaluation.json").read_text())
+        cfg = yaml.safe_load((folder / stage / "config.yaml").read_text())
+        assert cfg[stage]["seed"] == 3 and cfg["generate"]["seed"] == 0
+    assert json.loads((folder / "evaluation.json").read_text())["normalized_score"] == ev["normalized_score"]
+    assert result["normalized_score"] == ev["normalized_score"]
+    assert len(list((folder / "dataset").glob("*.mcap"))) == 2
+    assert torch.load(folder / "online" / "model.pt", weights_only=True)["config"]["online"]["seed"] == 3
+    (folder / "evaluation.json").unlink()  # killed during online fine-tuning, after a checkpoint
+    (folder / "online" / "evaluation.json").unlink()
+    assert sw.trial_status(plan, "default", 3) == "resumes"
+    again = sw.run_trial(plan, "default", 3)
+    assert again["how"] == "resumed" and again["normalized_score"] == result["normalized_score"]
+
+
+# -- a real Ray cluster ---------------------------------------------------------------------
+
+
+def _cluster_processes(cluster: dict) -> list:
+    """The processes of the test cluster: ``ray start`` and all its descendants (Ray puts its
+    workers in sessions of their own, so they leave the cluster's process group)."""
+    import psutil
+
+    try:
+        head = psutil.Process(cluster["pid"])
+        return [head, *head.children(recursive=True)]
+    except psutil.NoSuchProcess:
+        return []
+
+
+@pytest.fixture(scope="module")
+def ray_cluster():
+    """``ray start --head`` on 127.0.0.1 only, in its own process group; stopped (that group) afterwards."""
+    ray_bin = Path(sys.executable).with_name("ray")
+    if not ray_bin.exists():
+        pytest.skip("the ray command is not installed beside this Python")
+    temp_dir = tempfile.mkdtemp(prefix="flock-ray-", dir="/tmp")  # short: Ray's socket paths must fit
+    port = free_port()
+    env = {**os.environ, **CLUSTER_ENV, "RAY_AUTH_TOKEN": secrets.token_hex(32)}
+    log = open(Path(temp_dir) / "ray-start.log", "w")  # noqa: SIM115
+    proc = subprocess.Popen(
+        [str(ray_bin), "start", "--head", "--block", "--node-ip-address=127.0.0.1", f"--port={port}",
+         "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats", f"--temp-dir={temp_dir}"],
+        stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True,
+    )  # fmt: skip
+    address = f"127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 90
+        while "Ray runtime started" not in (Path(temp_dir) / "ray-start.log").read_text():
+            if proc.poll() is not None or time.monotonic() > deadline:
+                pytest.fail("ray start failed:\n" + (Path(temp_dir) / "ray-start.log").read_text()[-3000:])
+            time.sleep(0.5)
+        yield {"address": address, "env": env, "pid": proc.pid}
+    finally:
+        started = _cluster_processes({"pid": proc.pid})
+        for sig in (signal.SIGTERM, signal.SIGKILL):  # the cluster's own process group
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, sig)
+            try:
+                proc.wait(timeout=5)
+                break
+            except subprocess.TimeoutExpired:
+                continue
+        for p in started:  # its workers, in sessions of their own
+            with contextlib.suppress(Exception):
+                p.kill()
+        log.close()
+        shutil.rmtree(temp_dir, ignore_errors=True)
+
+
+def _trials_running(cluster: dict) -> list[str]:
+    """The cluster's processes that run a trial (Ray names a trial's worker ``ray::ImplicitFunc``)."""
+    import psutil
+
+    running = []
+    for p in _cluster_processes(cluster):
+        try:
+            title = " ".join(p.cmdline())
+        except psutil.NoSuchProcess:
+            continue
+        if "ImplicitFunc" in title:
+            running.append(title)
+    return running
+
+
+def _folders(out: Path) -> dict[str, Path]:
+    return {f"{g.name}/{s.name}": s for g in sorted(out.iterdir()) if g.is_dir() and g.name != ".ray"
+            for s in sorted(g.iterdir()) if s.name.startswith("seed_")}  # fmt: skip
+
+
+def test_sweep_on_a_ray_cluster_killed_and_resumed(tmp_path, ray_cluster):
+    out = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "flock.cli", "sweep", "--stage", "online", "--out", str(out),
+           "--grid", "dqn.lr=0.001,0.0005", "--seeds", "2", *TINY_SET]  # fmt: skip
+    first_log = open(tmp_path / "first.log", "w")  # noqa: SIM115
+    start = time.perf_counter()
+    proc = subprocess.Popen(
+        [*cmd, "--address", ray_cluster["address"]], stdout=first_log, stderr=subprocess.STDOUT,
+        env=ray_cluster["env"], start_new_session=True, cwd=tmp_path,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 150
+        while True:  # kill it once one trial has finished and another is between checkpoints
+            runs = _folders(out) if out.is_dir() else {}
+            done = [k for k, f in runs.items() if (f / "evaluation.json").is_file()]
+            midway = [k for k, f in runs.items() if (f / "checkpoint.pt").is_file() and k not in done]
+            if done and midway:
+                break
+            assert proc.poll() is None, (tmp_path / "first.log").read_text()
+            assert time.monotonic() < deadline, (tmp_path / "first.log").read_text()
+            time.sleep(0.2)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the sweep's own process group
+        proc.wait()
+        first_log.close()
+    killed_after = time.perf_counter() - start
+    waited = time.perf_counter()
+    deadline = time.monotonic() + 60
+    while _trials_running(ray_cluster):  # the cluster ends a dead driver's trials by itself
+        assert time.monotonic() < deadline, "the killed sweep's trials still run"
+        time.sleep(0.5)
+    waited = time.perf_counter() - waited
+    runs = _folders(out)
+    finished = {
+        k: (f / "evaluation.json").read_bytes() for k, f in runs.items() if (f / "evaluation.json").is_file()
+    }
+    interrupted = [k for k, f in runs.items() if (f / "checkpoint.pt").is_file() and k not in finished]
+    assert finished and interrupted, runs
+    mtimes = {k: (runs[k] / "evaluation.json").stat().st_mtime_ns for k in finished}
+    stored = json.loads((out / "sweep.json").read_text())
+    assert (stored["format"], stored["stage"], stored["seeds"]) == (sw.FORMAT, "online", [0, 1])
+    assert stored["grid"] == [["dqn.lr", ["0.001", "0.0005"]]]
+
+    # resume through RAY_ADDRESS this time: the same cluster
+    start = time.perf_counter()
+    res = subprocess.run(
+        [sys.executable, "-m", "flock.cli", "sweep", "--resume", "--out", str(out)], capture_output=True,
+        text=True, env={**ray_cluster["env"], "RAY_ADDRESS": ray_cluster["address"]}, cwd=tmp_path, timeout=240,
+    )  # fmt: skip
+    resumed_in = time.perf_counter() - start
+    output = res.stdout + res.stderr
+    assert res.returncode == 0, output
+    assert "Traceback" not in output
+    assert f"{len(finished)} finished (kept), {len(interrupted)} resume from their checkpoints" in output
+    for k in interrupted:
+        assert f"trial {k} finished (resumed from its checkpoint)" in output, output
+    runs = _folders(out)
+    assert sorted(runs) == sorted(f"dqn.lr={lr}/seed_{s}" for lr in ("0.001", "0.0005") for s in (0, 1))
+    for k in finished:  # kept, not trained again
+        assert (runs[k] / "evaluation.json").read_bytes() == finished[k]
+        assert (runs[k] / "evaluation.json").stat().st_mtime_ns == mtimes[k]
+    own = {k: json.loads((f / "evaluation.json").read_text())["normalized_score"] for k, f in runs.items()}
+    for f in runs.values():
+        assert {"model.pt", "metrics.json", "curve.csv", "config.yaml"} <= {p.name for p in f.iterdir()}
+
+    from flock.pipeline.aggregate import aggregate
+
+    agg = aggregate(out)
+    assert set(agg) == {"dqn.lr=0.001", "dqn.lr=0.0005"}
+    for group, entry in agg.items():
+        assert entry["seeds"] == [0, 1]
+        assert entry["scores"] == [own[f"{group}/seed_{s}"] for s in (0, 1)]
+        assert entry["summary"]["mean"] == pytest.approx(sum(entry["scores"]) / 2)
+        assert f"{group} " in res.stdout and f"{entry['summary']['mean']:.3f}" in res.stdout
+    print(
+        f"sweep of 4 tiny trials: killed after {killed_after:.0f} s, its trials ended {waited:.1f} s later, "
+        f"resumed and finished in {resumed_in:.0f} s"
+    )
