@@ -89,10 +89,11 @@ def test_aggregate_values(results):
 def test_aggregate_curve_band(results):
     c = aggregate(results)["bc"]["curve"]
     assert c["step"] == [1, 2, 3]
-    assert c["seeds"] == [0, 1, 2]  # the seeds on the common step grid
-    assert set(c["left_out"]) == {"seed_3", "seed_4"}
+    assert c["seeds"] == [0, 1, 2, 3]  # seed 3 stopped early: it counts up to its last evaluation
+    assert c["n"] == [4, 4, 3]
+    assert set(c["left_out"]) == {"seed_4"}
     assert "no curve.csv" in c["left_out"]["seed_4"]
-    # three seeds per step: nothing is trimmed, the IQM is the mean
+    # four seeds: int(0.25 * 4) = 1 cut from each end; three seeds at step 3: the IQM is the mean
     np.testing.assert_allclose(c["iqm"], [0.6, 0.8, 0.95])
     assert all(lo <= m <= hi for lo, m, hi in zip(c["ci_low"], c["iqm"], c["ci_high"]))
     # step 1's values 0.5, 0.6, 0.7: a resample's mean is at least 0.5 and at most 0.7
@@ -130,7 +131,7 @@ def test_run_aggregate_writes_json_markdown_and_figures(results, tmp_path):
     expected = "real at 95%" if c["ci_low"] > 0.5 or c["ci_high"] < 0.5 else "within noise"
     assert expected in row
     assert "![learning curves](learning_curves.png)" in md and "![scores](scores.png)" in md
-    assert "seed_3" in md  # the curve left out is named
+    assert "seed_4" in md  # the curve left out is named
     # reproducible: the same folder gives the same file
     run_aggregate(results, tmp_path / "again")
     assert (tmp_path / "again" / "aggregate.json").read_bytes() == (out / "aggregate.json").read_bytes()
@@ -281,3 +282,14 @@ def test_nan_free_json(results):
     assert "NaN" not in text and "Infinity" not in text
     json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}"))
     assert not math.isnan(json.loads(text)["groups"]["bc"]["summary"]["ci_low"])
+
+
+def test_a_curve_on_other_steps_is_left_out_of_the_band(tmp_path):
+    root = tmp_path / "r"
+    make_run(root / "bc" / "seed_0", 0.9, [(1, 0.5), (2, 0.7)], stage="bc")
+    make_run(root / "bc" / "seed_1", 0.9, [(1, 0.7), (2, 0.9)], stage="bc")
+    make_run(root / "bc" / "seed_2", 0.9, [(1, 0.1), (5, 0.2)], stage="bc")  # not a prefix of the grid
+    c = aggregate(root)["bc"]["curve"]
+    assert c["seeds"] == [0, 1] and c["n"] == [2, 2]
+    assert "differ" in c["left_out"]["seed_2"]
+    np.testing.assert_allclose(c["iqm"], [0.6, 0.8])

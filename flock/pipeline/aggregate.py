@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import math
 import re
-from collections import Counter
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -151,23 +150,34 @@ def _curve(run: Path) -> tuple[np.ndarray, np.ndarray] | str:
 
 
 def _band(curves: dict[int, tuple[np.ndarray, np.ndarray] | str], **kw: Any) -> dict[str, Any] | None:
-    """IQM and interval per step over the seeds on the most common step grid; the others are named."""
+    """IQM and interval per step over the seeds that reached that step (``n`` per step).
+
+    Seeds that stopped early (BC's early stopping) count up to their last evaluation; a seed
+    whose steps are not a prefix of the longest seed's is named in ``left_out``.
+    """
     left_out = {f"seed_{k}": c for k, c in curves.items() if isinstance(c, str)}
     ok = {k: c for k, c in curves.items() if not isinstance(c, str)}
     if not ok:
         return None
-    grids = Counter(tuple(steps.tolist()) for steps, _ in ok.values())
-    grid = max(grids, key=lambda g: (grids[g], len(g)))
-    used = [k for k, (steps, _) in ok.items() if tuple(steps.tolist()) == grid]
+    grid = max((tuple(steps.tolist()) for steps, _ in ok.values()), key=len)
+    used = [k for k, (steps, _) in ok.items() if tuple(steps.tolist()) == grid[: len(steps)]]
     for k in ok:
         if k not in used:
             left_out[f"seed_{k}"] = "its evaluation steps differ from the other seeds'"
-    centre, low, high = curve_band(np.stack([ok[k][1] for k in used]), **kw)
+    centre, low, high, count = [], [], [], []
+    for i in range(len(grid)):
+        at = [ok[k][1][i] for k in used if len(ok[k][1]) > i]
+        c, lo, hi = curve_band(np.asarray(at)[:, None], **kw)
+        centre.append(float(c[0]))
+        low.append(float(lo[0]))
+        high.append(float(hi[0]))
+        count.append(len(at))
     return {
         "step": list(grid),
-        "iqm": centre.tolist(),
-        "ci_low": low.tolist(),
-        "ci_high": high.tolist(),
+        "iqm": centre,
+        "ci_low": low,
+        "ci_high": high,
+        "n": count,
         "seeds": used,
         "left_out": dict(sorted(left_out.items())),
     }
@@ -295,8 +305,9 @@ def plot_curve_bands(agg: dict[str, dict[str, Any]], path: Path, confidence: flo
             step = np.asarray(c["step"], dtype=float)
             low = np.asarray(c["ci_low"], dtype=float)
             high = np.asarray(c["ci_high"], dtype=float)
-            n = len(c["seeds"])
-            label = f"{agg[g]['label']} " + (f"(IQM of {n} seeds)" if n > 1 else "(one seed, no band)")
+            n, last = len(c["seeds"]), c["n"][-1] if c["n"] else 0
+            what = f"IQM of {n} seeds" + (f", {last} at the end" if last < n else "")
+            label = f"{agg[g]['label']} " + (f"({what})" if n > 1 else "(one seed, no band)")
             ax.plot(step, c["iqm"], color=colours[g], marker="o", ms=2.5, lw=1.5, label=label)
             if np.isfinite(low).any():
                 ax.fill_between(step, low, high, color=colours[g], alpha=0.22, lw=0)
@@ -438,7 +449,8 @@ def results_markdown(
     ]
     parts += [
         f"IQM over seeds of the normalized score at each evaluation during training, with its {ci} band "
-        "(those evaluations use fewer episodes than the final score).",
+        "(those evaluations use fewer episodes than the final score); a seed that stopped early (BC's "
+        "early stopping) counts up to its last evaluation.",
         "",
     ]
     if left:
