@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated
 
@@ -10,8 +9,7 @@ import typer
 
 from flock.cli.common import ParamsOpt, SetOpt, guarded
 from flock.errors import FlockError
-from flock.files import write_atomic
-from flock.pipeline.common import parse_seeds, resolve_config
+from flock.pipeline.common import parse_seeds, resolve_config, write_result
 from flock.pipeline.train import OutputFolders, Stage, _open_recorder, run_evaluate, run_train
 
 
@@ -175,10 +173,11 @@ def register(app: typer.Typer) -> None:
 
         cfg = resolve_config(params, set_)
         result, roll = run_evaluate(policy, cfg, episodes=episodes, seed=seed, device=device)
-        result = {"policy": policy, **result}
         if json_out is not None:
             json_out.parent.mkdir(parents=True, exist_ok=True)
-            write_atomic(json_out, json.dumps(result, indent=2) + "\n")
+            result = write_result(json_out, policy, result)
+        else:
+            result = {"policy": policy, **result}
         if rrd is not None:
             from flock.viz.recorder import record_rollout
 

@@ -65,13 +65,19 @@ def write_evaluation(run_folder: Path, cfg: Config, device: str = "cpu") -> dict
     The JSON is the one ``flock evaluate --json`` writes, so results over seeds are read
     from the same 1000 evaluation episodes as the single-seed table (SPEC section 10).
     """
-    import json
-
     from flock.evaluate import evaluate
-    from flock.files import write_atomic
 
     model = Path(run_folder) / "model.pt"
     result, _ = evaluate(make_policy(str(model), seed=cfg.evaluate.seed, device=device), cfg)
-    result = {"policy": str(model), **result}
-    write_atomic(Path(run_folder) / EVALUATION_FILE, json.dumps(result, indent=2) + "\n")
+    return write_result(Path(run_folder) / EVALUATION_FILE, str(model), result)
+
+
+def write_result(path: Path, policy: str, result: dict) -> dict:
+    """An evaluation's result as JSON (the policy first), written atomically; returns what was written."""
+    import json
+
+    from flock.files import write_atomic
+
+    result = {"policy": policy, **result}
+    write_atomic(path, json.dumps(result, indent=2) + "\n")
     return result
