@@ -3,7 +3,8 @@
 :class:`Dynamics` binds a config to a backend: ``"numba"`` (default, the
 kernels of :mod:`flock.world.kernels`, compiled on first use and cached on disk) or
 ``"numpy"`` (the reference in :mod:`flock.world.sim`). Both return the same
-:class:`~flock.world.sim.Transition` and :class:`~flock.world.sim.Labels`.
+:class:`~flock.world.sim.Transition`, :class:`~flock.world.sim.Labels` and
+:class:`~flock.world.sim.ContinuousLabels`.
 Worlds of one call may have different (inner, outer) radii (``radii=``, (E, 2));
 actions are discrete indices or continuous velocities (``kind=``).
 """
@@ -153,4 +154,36 @@ class Dynamics:
             positions=cand_pos,
             velocities=cand_vel,
             obs=cand_obs,
+        )
+
+    def label_continuous(
+        self, pos: np.ndarray, vel: np.ndarray, radii: np.ndarray | None = None
+    ) -> sim.ContinuousLabels:
+        """The continuous expert a*_c (SPEC 7), with a* and the Reynolds velocity, of (E, N, 2) worlds.
+
+        See :func:`flock.world.sim.label_continuous`; the numba backend scores the 1089
+        grid velocities without stepping 1089 worlds, and labels a* in the same pass.
+        """
+        e = pos.shape[0]
+        radii = self._radii(e, radii)
+        if self.backend == "numpy":
+            return sim.label_continuous(pos, vel, self.cfg, radii)
+        velocity = np.empty((e, 2))
+        index = np.empty(e, np.int64)
+        reward = np.empty(e)
+        astar = np.empty(e, np.int64)
+        rv = np.empty((e, 2))
+        self._k.continuous_label_kernel(
+            np.ascontiguousarray(pos, np.float64),
+            np.ascontiguousarray(vel, np.float64),
+            radii,
+            self._prm,
+            velocity,
+            index,
+            reward,
+            astar,
+            rv,
+        )
+        return sim.ContinuousLabels(
+            velocity=velocity, index=index, reward=reward, expert_action=astar, reynolds_velocity=rv
         )

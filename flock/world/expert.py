@@ -1,8 +1,9 @@
-"""The Reynolds expert a* (SPEC section 4) as batched pure functions, and the labels learners take.
+"""The Reynolds experts a* (SPEC 4) and a*_c (SPEC 7) as batched pure functions, and the labels learners take.
 
 For a batch of worlds ``(E, N, 2)`` :func:`label` gives every action's one-step
 reward, the continuous Reynolds velocity and a* (best reward; ties to the action
-nearest the Reynolds velocity, then the lowest index). Datasets store the full
+nearest the Reynolds velocity, then the lowest index); :func:`continuous_expert`
+gives a*_c, the same rule over the 33 x 33 velocity grid, with a* beside it. Datasets store the full
 world at every step, so any of these can be recomputed from a dataset later:
 :func:`action_outcomes` gives every action's reward and next observation, the
 source of behaviour cloning's soft targets and of the all-action backups.
@@ -16,7 +17,7 @@ import numpy as np
 
 from flock.config import EnvConfig
 from flock.world.dynamics import Backend, Dynamics
-from flock.world.sim import N_ACTIONS, Labels, check_radii, world_radii
+from flock.world.sim import N_ACTIONS, ContinuousLabels, Labels, check_radii, world_radii
 
 
 def label(
@@ -28,6 +29,23 @@ def label(
 ) -> Labels:
     """Every action's next world and one-step reward, the Reynolds velocity and a*, for (E, N, 2) worlds."""
     return Dynamics(cfg, backend).label(positions, velocities, _checked(radii, len(positions)))
+
+
+def continuous_expert(
+    positions: np.ndarray,
+    velocities: np.ndarray,
+    cfg: EnvConfig,
+    backend: Backend = "numba",
+    radii: np.ndarray | None = None,
+) -> ContinuousLabels:
+    """a*_c for (E, N, 2) worlds: the grid velocity with the best one-step reward (SPEC 7).
+
+    The grid is :data:`flock.world.spaces.GRID_VELOCITIES` (h = 1/16, 1089 points, the
+    nine actions among them), so a*_c never scores below a*. Ties within 1e-12 go to
+    the velocity nearest the Reynolds velocity, then the lowest grid index. The result
+    also holds a* and the Reynolds velocity, so one call labels a continuous dataset.
+    """
+    return Dynamics(cfg, backend).label_continuous(positions, velocities, _checked(radii, len(positions)))
 
 
 def expert_action(

@@ -9,6 +9,8 @@ the same compiled code. The position-only parts of the rule (neighbour lists,
 cohesion, separation, border) are computed once per state and shared by every
 candidate next world: the action world, the Reynolds world and, for the expert,
 all nine actions. No ``fastmath``: results match the reference to rounding.
+:func:`continuous_label_kernel` scores the 1089 grid velocities of the
+continuous expert without stepping 1089 worlds (see its docstring).
 This module imports numba; import it lazily.
 """
 
@@ -21,9 +23,16 @@ from numba import njit
 
 from flock.config import EnvConfig
 from flock.world.sim import TIE_TOL
-from flock.world.spaces import ACTIONS, N_ACTIONS, OBS_DIM
+from flock.world.spaces import ACTIONS, GRID_SIDE, GRID_VELOCITIES, N_ACTIONS, OBS_DIM
 
 _ACTIONS = np.ascontiguousarray(ACTIONS)
+_GRID_X = np.ascontiguousarray(GRID_VELOCITIES[:, 0])
+_GRID_Y = np.ascontiguousarray(GRID_VELOCITIES[:, 1])
+#: Grid index of each of the nine actions: ACTIONS[k] == GRID_VELOCITIES[_ACTION_CELLS[k]].
+_ACTION_CELLS = np.array(
+    [GRID_SIDE * (GRID_SIDE // 2) * (k // 3) + (GRID_SIDE // 2) * (k % 3) for k in range(N_ACTIONS)],
+    dtype=np.int64,
+)
 
 # Slots of the parameter vector (numba reads module globals as constants).
 _SIZE = 0
@@ -352,4 +361,283 @@ def label_kernel(pos, vel, radii, prm, cand_pos, cand_vel, cand_obs, cand_rew, r
         for k in range(N_ACTIONS):
             if dist[k] <= best_dist + TIE_TOL:
                 astar[e] = k
+                break
+
+
+@njit(cache=True, error_model="numpy")
+def _dependents(prm, nbr, cnt, dep, dlist):
+    """Mark the members whose new velocity depends on the agent's; their indices, ascending, into dlist.
+
+    ``sequential``: boid i's alignment sees the new velocities of its neighbours j < i,
+    so i depends on the agent if one of those does (the agent itself included).
+    ``synchronous``: no boid does. Returns how many there are.
+    """
+    n = cnt.shape[0]
+    sequential = prm[_SEQUENTIAL] > 0.5
+    dep[0] = True
+    nd = 0
+    for i in range(1, n):
+        d = False
+        if sequential:
+            for q in range(cnt[i]):
+                j = nbr[i, q]
+                if j < i and dep[j]:
+                    d = True
+                    break
+        dep[i] = d
+        if d:
+            dlist[nd] = i
+            nd += 1
+    return nd
+
+
+@njit(cache=True, error_model="numpy")
+def continuous_label_kernel(pos, vel, radii, prm, out_vel, out_index, out_reward, astar, rv):
+    """a*_c over the 33 x 33 velocity grid, a* and the Reynolds velocity of E states, in one pass.
+
+    World e has radii[e] = (inner, outer). Writes a*_c's velocity (E, 2), grid index
+    (E,) and one-step reward (E,), a* (E,) and the Reynolds velocity (E, 2).
+
+    One world step costs far more than one candidate: the position-only terms are
+    shared (:func:`_prepare`), and only the members of :func:`_dependents` see the
+    agent's new velocity. Every other member moves as in the Reynolds world, which
+    is stepped once. For each candidate the kernel recomputes the agent and its
+    dependents (vectorised over the 1089 candidates), then the agent's observation
+    over only the members that can lie within R_o of its new position. Every sum
+    runs in :func:`_advance`'s and :func:`_observe`'s order, so the rewards equal
+    :func:`label_kernel`'s at the nine actions and a* is the same.
+    """
+    e_count, n = pos.shape[0], pos.shape[1]
+    g = _GRID_X.shape[0]
+    size = prm[_SIZE]
+    al = prm[_ALIGNMENT]
+    half = size / 2.0
+    offset = prm[_GROUPING_OFFSET]
+    w_f = prm[_W_F]
+    w_g = prm[_W_G]
+    nbr = np.empty((n, n), np.int64)
+    cnt = np.empty(n, np.int64)
+    base = np.empty((n, 4))
+    us = np.empty((1, 2))
+    ref_pos = np.empty((n, 1, 2))
+    ref_vel = np.empty((n, 1, 2))
+    acc = np.empty((1, 2))
+    ref = np.empty(OBS_DIM)
+    dep = np.empty(n, np.bool_)
+    dlist = np.empty(n, np.int64)
+    olist = np.empty(n, np.int64)
+    cvx = np.empty((n, g))  # candidate k's new velocities and positions of the agent and its dependents
+    cvy = np.empty((n, g))
+    cpx = np.empty((n, g))
+    cpy = np.empty((n, g))
+    tx = np.empty(g)
+    ty = np.empty(g)
+    no = np.empty(g)  # the agent's neighbour counts and sums after the step, per candidate
+    ni = np.empty(g)
+    sax = np.empty(g)
+    say = np.empty(g)
+    scx = np.empty(g)
+    scy = np.empty(g)
+    ssx = np.empty(g)
+    ssy = np.empty(g)
+    rew = np.empty(g)
+    dist = np.empty(g)
+    for e in range(e_count):
+        p = pos[e]
+        v = vel[e]
+        ri2 = radii[e, 0] * radii[e, 0]
+        ro2 = radii[e, 1] * radii[e, 1]
+        _prepare(p, prm, ri2, ro2, nbr, cnt, base)
+        _rule_velocity(0, v, v, prm, nbr, cnt, base, rv, e)
+        us[0, 0] = rv[e, 0]
+        us[0, 1] = rv[e, 1]
+        _advance(p, v, prm, nbr, cnt, base, us, ref_pos, ref_vel, acc)
+        _observe(ref_pos, ref_vel, 0, ri2, ro2, ref)
+        nd = _dependents(prm, nbr, cnt, dep, dlist)
+
+        # The members that may be within R_o of the agent after the step: its dependents
+        # (they move with the candidate) and the others near the box the agent can reach.
+        p0x = p[0, 0]
+        p0y = p[0, 1]
+        lox = min(max(p0x - 1.0, 0.0), size)
+        hix = min(max(p0x + 1.0, 0.0), size)
+        loy = min(max(p0y - 1.0, 0.0), size)
+        hiy = min(max(p0y + 1.0, 0.0), size)
+        slack = 1e-9 * (1.0 + ro2)  # far above rounding: a member on the boundary is never dropped
+        n_obs = 0
+        for j in range(1, n):
+            keep = dep[j]
+            if not keep:
+                gx = max(lox - ref_pos[j, 0, 0], 0.0, ref_pos[j, 0, 0] - hix)
+                gy = max(loy - ref_pos[j, 0, 1], 0.0, ref_pos[j, 0, 1] - hiy)
+                keep = gx * gx + gy * gy <= ro2 + slack
+            if keep:
+                olist[n_obs] = j
+                n_obs += 1
+
+        for k in range(g):
+            ux = _GRID_X[k]
+            uy = _GRID_Y[k]
+            cvx[0, k] = ux
+            cvy[0, k] = uy
+            cpx[0, k] = min(max(p0x + ux, 0.0), size)
+            cpy[0, k] = min(max(p0y + uy, 0.0), size)
+        for t in range(nd):  # dependents only exist in the sequential order: j < i sees new velocities
+            i = dlist[t]
+            vx0 = v[i, 0]
+            vy0 = v[i, 1]
+            c = cnt[i]
+            for k in range(g):
+                tx[k] = 0.0
+                ty[k] = 0.0
+            for q in range(c):
+                j = nbr[i, q]
+                if j < i and dep[j]:
+                    for k in range(g):
+                        tx[k] += cvx[j, k]
+                        ty[k] += cvy[j, k]
+                else:
+                    wx = ref_vel[j, 0, 0] if j < i else v[j, 0]
+                    wy = ref_vel[j, 0, 1] if j < i else v[j, 1]
+                    for k in range(g):
+                        tx[k] += wx
+                        ty[k] += wy
+            b0 = base[i, 0]
+            b1 = base[i, 1]
+            b2 = base[i, 2]
+            b3 = base[i, 3]
+            xi = p[i, 0]
+            yi = p[i, 1]
+            for k in range(g):
+                vx = vx0 + (b0 + al * (tx[k] / c - vx0) + b2)
+                vy = vy0 + (b1 + al * (ty[k] / c - vy0) + b3)
+                norm = math.sqrt(vx * vx + vy * vy)
+                d = norm if norm > 0.0 else 1.0  # a zero vector stays zero
+                vx = vx / d
+                vy = vy / d
+                cvx[i, k] = vx
+                cvy[i, k] = vy
+                cpx[i, k] = min(max(xi + vx, 0.0), size)
+                cpy[i, k] = min(max(yi + vy, 0.0), size)
+
+        for k in range(g):
+            no[k] = 0.0
+            ni[k] = 0.0
+            sax[k] = 0.0
+            say[k] = 0.0
+            scx[k] = 0.0
+            scy[k] = 0.0
+            ssx[k] = 0.0
+            ssy[k] = 0.0
+        for t in range(n_obs):  # ascending, as _observe: adding 0.0 for a non-neighbour changes no sum
+            j = olist[t]
+            if dep[j]:
+                for k in range(g):
+                    xj = cpx[j, k]
+                    yj = cpy[j, k]
+                    dx = xj - cpx[0, k]
+                    dy = yj - cpy[0, k]
+                    d2 = dx * dx + dy * dy
+                    o = 1.0 if d2 <= ro2 else 0.0
+                    inn = o if d2 <= ri2 else 0.0
+                    no[k] += o
+                    sax[k] += o * cvx[j, k]
+                    say[k] += o * cvy[j, k]
+                    scx[k] += o * xj
+                    scy[k] += o * yj
+                    ni[k] += inn
+                    ssx[k] += inn * xj
+                    ssy[k] += inn * yj
+            else:
+                xj = ref_pos[j, 0, 0]
+                yj = ref_pos[j, 0, 1]
+                wx = ref_vel[j, 0, 0]
+                wy = ref_vel[j, 0, 1]
+                for k in range(g):
+                    dx = xj - cpx[0, k]
+                    dy = yj - cpy[0, k]
+                    d2 = dx * dx + dy * dy
+                    o = 1.0 if d2 <= ro2 else 0.0
+                    inn = o if d2 <= ri2 else 0.0
+                    no[k] += o
+                    sax[k] += o * wx
+                    say[k] += o * wy
+                    scx[k] += o * xj
+                    scy[k] += o * yj
+                    ni[k] += inn
+                    ssx[k] += inn * xj
+                    ssy[k] += inn * yj
+
+        r4 = ref[4]
+        r5 = ref[5]
+        r6 = ref[6]
+        r7 = ref[7]
+        r8 = ref[8]
+        r9 = ref[9]
+        for k in range(g):  # _observe's values, then _reward's sum in the order (a, s, c)
+            px = cpx[0, k]
+            py = cpy[0, k]
+            c_no = no[k]
+            c_ni = ni[k]
+            some = c_no > 0.0
+            d_no = c_no if some else 1.0
+            d_ni = c_ni if c_ni > 0.0 else 1.0
+            a_x = sax[k] / d_no
+            a_y = say[k] / d_no
+            c_x = scx[k] / d_no - px if some else 0.0
+            c_y = scy[k] / d_no - py if some else 0.0
+            s_x = px - ssx[k] / d_ni if c_ni > 0.0 else 0.0
+            s_y = py - ssy[k] / d_ni if c_ni > 0.0 else 0.0
+            s = 0.0
+            dd = a_x - r4
+            s += dd * dd
+            dd = a_y - r5
+            s += dd * dd
+            dd = s_x - r8
+            s += dd * dd
+            dd = s_y - r9
+            s += dd * dd
+            dd = c_x - r6
+            s += dd * dd
+            dd = c_y - r7
+            s += dd * dd
+            gx = px - half
+            gy = py - half
+            eps_g = 0.0 if some else -(offset + math.sqrt(gx * gx + gy * gy))
+            rew[k] = w_f * (-s / 6.0) + w_g * eps_g
+
+        best = -np.inf
+        for k in range(g):
+            best = max(best, rew[k])
+        best_dist = np.inf
+        for k in range(g):
+            dist[k] = np.inf
+            if rew[k] >= best - TIE_TOL:
+                dx = _GRID_X[k] - rv[e, 0]
+                dy = _GRID_Y[k] - rv[e, 1]
+                dist[k] = math.sqrt(dx * dx + dy * dy)
+                best_dist = min(best_dist, dist[k])
+        for k in range(g):
+            if dist[k] <= best_dist + TIE_TOL:
+                out_index[e] = k
+                out_vel[e, 0] = _GRID_X[k]
+                out_vel[e, 1] = _GRID_Y[k]
+                out_reward[e] = rew[k]
+                break
+
+        # a* from the same rewards at the nine actions, as label_kernel picks it
+        best = -np.inf
+        for a in range(N_ACTIONS):
+            best = max(best, rew[_ACTION_CELLS[a]])
+        best_dist = np.inf
+        for a in range(N_ACTIONS):
+            dist[a] = np.inf
+            if rew[_ACTION_CELLS[a]] >= best - TIE_TOL:
+                dx = _ACTIONS[a, 0] - rv[e, 0]
+                dy = _ACTIONS[a, 1] - rv[e, 1]
+                dist[a] = math.sqrt(dx * dx + dy * dy)
+                best_dist = min(best_dist, dist[a])
+        for a in range(N_ACTIONS):
+            if dist[a] <= best_dist + TIE_TOL:
+                astar[e] = a
                 break

@@ -8,7 +8,8 @@ for the hot paths; the tests check both against each other and against AgentPy.
 
 The one loop here is over members in the ``sequential`` order, where each boid's
 alignment sees the velocities already updated in this step; it is the
-reference, not the hot path.
+reference, not the hot path. :func:`label_continuous` (the continuous expert
+a*_c of SPEC 7) simply steps every world once per grid velocity.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from flock.config import EnvConfig
 from flock.world.spaces import (  # noqa: F401  (re-exported: the layout used to live here)
     ACTIONS,
     FLOCKING_TERMS,
+    GRID_VELOCITIES,
     N_ACTIONS,
     OBS_DIM,
     OBS_FIELDS,
@@ -302,4 +304,73 @@ def label(pos: np.ndarray, vel: np.ndarray, cfg: EnvConfig, radii: np.ndarray | 
         positions=cand_pos.reshape(e, N_ACTIONS, n, 2),
         velocities=cand_vel.reshape(e, N_ACTIONS, n, 2),
         obs=cand_obs.reshape(e, N_ACTIONS, OBS_DIM),
+    )
+
+
+@dataclass
+class ContinuousLabels:
+    """The continuous Reynolds expert a*_c of a batch of states (SPEC section 7), with a* beside it."""
+
+    velocity: np.ndarray  # (E, 2) float64, a*_c: a row of GRID_VELOCITIES
+    index: np.ndarray  # (E,) int64, its grid index 33*ix + iy
+    reward: np.ndarray  # (E,) its one-step reward
+    expert_action: np.ndarray  # (E,) int64, the discrete a* (as label(...).expert_action)
+    reynolds_velocity: np.ndarray  # (E, 2)
+
+
+def grid_choice(rewards: np.ndarray, reynolds_vel: np.ndarray) -> np.ndarray:
+    """a*_c's grid index (E,) from the one-step rewards (E, 1089) of every grid velocity.
+
+    The SPEC 7 rule, as :func:`expert_choice` for the nine actions: best reward; ties
+    within ``TIE_TOL`` to the velocity nearest the Reynolds velocity, then the lowest index.
+    """
+    best = rewards.max(-1, keepdims=True)
+    tied = rewards >= best - TIE_TOL
+    gap = GRID_VELOCITIES[None] - reynolds_vel[:, None]
+    dist = np.where(tied, np.sqrt((gap * gap).sum(-1)), np.inf)
+    nearest = dist <= dist.min(-1, keepdims=True) + TIE_TOL
+    return np.argmax(nearest, axis=-1)
+
+
+def label_continuous(
+    pos: np.ndarray, vel: np.ndarray, cfg: EnvConfig, radii: np.ndarray | None = None, chunk: int = 16
+) -> ContinuousLabels:
+    """a*_c by brute force: every world stepped once per grid velocity (1089 next worlds a state).
+
+    The readable reference for :func:`flock.world.kernels.continuous_label_kernel`.
+    ``chunk`` worlds are expanded at a time, to bound memory (about 1 MB a world).
+    ``radii`` (E, 2): each world's (inner, outer), default the config's.
+    """
+    if chunk < 1:
+        raise ValueError(f"chunk: must be >= 1, got {chunk}")
+    pos = np.asarray(pos, dtype=np.float64)
+    vel = np.asarray(vel, dtype=np.float64)
+    e = pos.shape[0]
+    radii = world_radii(cfg, e, radii)
+    discrete = label(pos, vel, cfg, radii)
+    rv = discrete.reynolds_velocity
+    g = len(GRID_VELOCITIES)
+    rewards = np.empty((e, g))
+    for start in range(0, e, chunk):
+        part = slice(start, start + chunk)
+        p, v, r = pos[part], vel[part], radii[part]
+        m = len(p)
+        terms = rule_terms(p, v, cfg, r)
+        ref_pos, ref_vel = step_worlds(p, v, rv[part], cfg, terms)
+        obs_ref = observe(ref_pos, ref_vel, cfg, r)
+
+        def rep(x: np.ndarray) -> np.ndarray:
+            return np.repeat(x, g, axis=0)
+
+        rep_terms = {k: rep(t) for k, t in terms.items()}
+        cand_pos, cand_vel = step_worlds(rep(p), rep(v), np.tile(GRID_VELOCITIES, (m, 1)), cfg, rep_terms)
+        cand_obs = observe(cand_pos, cand_vel, cfg, rep(r)).reshape(m, g, OBS_DIM)
+        rewards[part] = reward_terms(cand_obs, obs_ref[:, None], cfg)[0]
+    index = grid_choice(rewards, rv)
+    return ContinuousLabels(
+        velocity=GRID_VELOCITIES[index],
+        index=index.astype(np.int64),
+        reward=rewards[np.arange(e), index],
+        expert_action=discrete.expert_action.astype(np.int64),
+        reynolds_velocity=rv,
     )

@@ -10,6 +10,8 @@ The nine table velocities are points of the continuous box and are exact in
 float32 and float64, so a continuous action equal to a table velocity gives
 exactly the discrete action's result. :func:`agent_velocities` turns a batch of
 either kind into the ``(E, 2)`` float64 velocities the world steps with.
+:data:`GRID_VELOCITIES` is the 33 x 33 grid of continuous velocities that the
+continuous expert a*_c searches (SPEC 7); it holds the nine table velocities.
 """
 
 from __future__ import annotations
@@ -27,6 +29,18 @@ ACTIONS.flags.writeable = False
 N_ACTIONS = len(ACTIONS)
 #: Bounds of a continuous action, per coordinate.
 ACTION_LOW, ACTION_HIGH = -1.0, 1.0
+
+#: Spacing h of the continuous expert's velocity grid {-1, -1+h, ..., 1}^2 (SPEC 7).
+GRID_STEP = 1.0 / 16.0
+#: Grid points per coordinate: 2/h + 1.
+GRID_SIDE = 33
+#: Row ``33*ix + iy`` is the velocity ``(-1 + ix*h, -1 + iy*h)``; exact in float64. Action k of
+#: :data:`ACTIONS` is row ``33*16*(k // 3) + 16*(k % 3)``.
+GRID_VELOCITIES = np.array(
+    [(-1.0 + ix * GRID_STEP, -1.0 + iy * GRID_STEP) for ix in range(GRID_SIDE) for iy in range(GRID_SIDE)],
+    dtype=np.float64,
+)
+GRID_VELOCITIES.flags.writeable = False
 
 OBS_DIM = 11
 #: Observation layout: name -> slice into the 11 values.
