@@ -19,7 +19,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from llvmlite import ir as llvm_ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from flock.config import EnvConfig
 from flock.world.sim import TIE_TOL
@@ -364,6 +367,35 @@ def label_kernel(pos, vel, radii, prm, cand_pos, cand_vel, cand_obs, cand_rew, r
                 break
 
 
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """a * b + c rounded once (``llvm.fma``: one instruction where the CPU has FMA; vectorises)."""
+    if not all(isinstance(t, types.Float) and t.bitwidth == 64 for t in (a, b, c)):
+        return None
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        fnty = llvm_ir.FunctionType(llvm_ir.DoubleType(), [llvm_ir.DoubleType()] * 3)
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.fma.f64")
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@njit(cache=True, error_model="numpy")
+def _div_count(a, b, y):
+    """``a / b`` bit for bit, for b a whole number in [1, 2**40] and y = 1.0 / b, without dividing.
+
+    q = a * y is within 2 ulp of a / b, so r = a - q * b is exact (a few multiples of
+    ulp(q)) and q + r * y lies within about 4 * 2**-53 ulp of a / b. A quotient by a
+    whole number b is at least ulp / (2 b) away from every midpoint between two floats
+    (b times a midpoint needs more than 53 bits), so rounding q + r * y once gives a / b
+    rounded. A division is about ten times the cost of a multiply or an FMA here.
+    """
+    q = a * y
+    return _fma(_fma(-q, b, a), y, q)
+
+
 @njit(cache=True, error_model="numpy")
 def _dependents(prm, nbr, cnt, dep, dlist):
     """Mark the members whose new velocity depends on the agent's; their indices, ascending, into dlist.
@@ -401,14 +433,19 @@ def continuous_label_kernel(pos, vel, radii, prm, out_vel, out_index, out_reward
     One world step costs far more than one candidate: the position-only terms are
     shared (:func:`_prepare`), and only the members of :func:`_dependents` see the
     agent's new velocity. Every other member moves as in the Reynolds world, which
-    is stepped once. For each candidate the kernel recomputes the agent and its
-    dependents (vectorised over the 1089 candidates), then the agent's observation
-    over only the members that can lie within R_o of its new position. Every sum
-    runs in :func:`_advance`'s and :func:`_observe`'s order, so the rewards equal
-    :func:`label_kernel`'s at the nine actions and a* is the same.
+    is stepped once. For each candidate the kernel recomputes the agent and those of
+    its dependents the reward needs (vectorised over the 1089 candidates): the ones
+    that can end within R_o of the agent, and the ones those see. A dependent whose
+    only dependent neighbour is the agent has an unnormalised velocity whose x depends
+    on the agent's x alone (and y on y), so it is summed over the 33 values of each
+    axis. Then the agent's observation over only the members that can lie within R_o
+    of its new position. Every sum runs in :func:`_advance`'s and :func:`_observe`'s
+    order and every division by a neighbour count is exact (:func:`_div_count`), so
+    the rewards equal :func:`label_kernel`'s at the nine actions and a* is the same.
     """
     e_count, n = pos.shape[0], pos.shape[1]
     g = _GRID_X.shape[0]
+    side = GRID_SIDE
     size = prm[_SIZE]
     al = prm[_ALIGNMENT]
     half = size / 2.0
@@ -424,6 +461,8 @@ def continuous_label_kernel(pos, vel, radii, prm, out_vel, out_index, out_reward
     acc = np.empty((1, 2))
     ref = np.empty(OBS_DIM)
     dep = np.empty(n, np.bool_)
+    reach = np.empty(n, np.bool_)  # a dependent that can end within R_o of the agent
+    need = np.empty(n, np.bool_)  # a dependent the reward needs: it can, or a needed one sees it
     dlist = np.empty(n, np.int64)
     olist = np.empty(n, np.int64)
     cvx = np.empty((n, g))  # candidate k's new velocities and positions of the agent and its dependents
@@ -432,6 +471,8 @@ def continuous_label_kernel(pos, vel, radii, prm, out_vel, out_index, out_reward
     cpy = np.empty((n, g))
     tx = np.empty(g)
     ty = np.empty(g)
+    hx = np.empty(side)  # unnormalised velocity along each axis, for a dependent that sees only the agent
+    hy = np.empty(side)
     no = np.empty(g)  # the agent's neighbour counts and sums after the step, per candidate
     ni = np.empty(g)
     sax = np.empty(g)
@@ -455,8 +496,8 @@ def continuous_label_kernel(pos, vel, radii, prm, out_vel, out_index, out_reward
         _observe(ref_pos, ref_vel, 0, ri2, ro2, ref)
         nd = _dependents(prm, nbr, cnt, dep, dlist)
 
-        # The members that may be within R_o of the agent after the step: its dependents
-        # (they move with the candidate) and the others near the box the agent can reach.
+        # Every member moves by at most 1 per axis (a unit velocity, then clipping into the
+        # world), so the agent ends in the box lo..hi and a dependent i near p[i].
         p0x = p[0, 0]
         p0y = p[0, 1]
         lox = min(max(p0x - 1.0, 0.0), size)
@@ -464,10 +505,30 @@ def continuous_label_kernel(pos, vel, radii, prm, out_vel, out_index, out_reward
         loy = min(max(p0y - 1.0, 0.0), size)
         hiy = min(max(p0y + 1.0, 0.0), size)
         slack = 1e-9 * (1.0 + ro2)  # far above rounding: a member on the boundary is never dropped
+        need[0] = True
+        for t in range(nd):
+            i = dlist[t]
+            xi = p[i, 0]
+            yi = p[i, 1]
+            gx = max(lox - min(max(xi + 1.0, 0.0), size), 0.0, min(max(xi - 1.0, 0.0), size) - hix)
+            gy = max(loy - min(max(yi + 1.0, 0.0), size), 0.0, min(max(yi - 1.0, 0.0), size) - hiy)
+            reach[i] = gx * gx + gy * gy <= ro2 + slack
+            need[i] = reach[i]
+        for t in range(nd - 1, -1, -1):
+            i = dlist[t]
+            if need[i]:
+                for q in range(cnt[i]):
+                    j = nbr[i, q]
+                    if j < i and dep[j]:
+                        need[j] = True
+
+        # The members that may be within R_o of the agent after the step: its dependents
+        # that can reach it, and the others near the box the agent can reach.
         n_obs = 0
         for j in range(1, n):
-            keep = dep[j]
-            if not keep:
+            if dep[j]:
+                keep = reach[j]
+            else:
                 gx = max(lox - ref_pos[j, 0, 0], 0.0, ref_pos[j, 0, 0] - hix)
                 gy = max(loy - ref_pos[j, 0, 1], 0.0, ref_pos[j, 0, 1] - hiy)
                 keep = gx * gx + gy * gy <= ro2 + slack
@@ -484,33 +545,82 @@ def continuous_label_kernel(pos, vel, radii, prm, out_vel, out_index, out_reward
             cpy[0, k] = min(max(p0y + uy, 0.0), size)
         for t in range(nd):  # dependents only exist in the sequential order: j < i sees new velocities
             i = dlist[t]
+            if not need[i]:
+                continue
             vx0 = v[i, 0]
             vy0 = v[i, 1]
             c = cnt[i]
-            for k in range(g):
-                tx[k] = 0.0
-                ty[k] = 0.0
-            for q in range(c):
-                j = nbr[i, q]
-                if j < i and dep[j]:
-                    for k in range(g):
-                        tx[k] += cvx[j, k]
-                        ty[k] += cvy[j, k]
-                else:
-                    wx = ref_vel[j, 0, 0] if j < i else v[j, 0]
-                    wy = ref_vel[j, 0, 1] if j < i else v[j, 1]
-                    for k in range(g):
-                        tx[k] += wx
-                        ty[k] += wy
+            cf = float(c)
+            yc = 1.0 / cf
             b0 = base[i, 0]
             b1 = base[i, 1]
             b2 = base[i, 2]
             b3 = base[i, 3]
             xi = p[i, 0]
             yi = p[i, 1]
+            only_agent = True
+            for q in range(c):
+                j = nbr[i, q]
+                if 0 < j < i and dep[j]:
+                    only_agent = False
+                    break
+            if only_agent:
+                # The agent is nbr[i, 0] (lists ascend); the rest are the same in every candidate.
+                for a in range(side):
+                    sx = 0.0
+                    sy = 0.0
+                    sx += _GRID_X[side * a]
+                    sy += _GRID_Y[a]
+                    for q in range(1, c):
+                        j = nbr[i, q]
+                        sx += ref_vel[j, 0, 0] if j < i else v[j, 0]
+                        sy += ref_vel[j, 0, 1] if j < i else v[j, 1]
+                    hx[a] = vx0 + (b0 + al * (_div_count(sx, cf, yc) - vx0) + b2)
+                    hy[a] = vy0 + (b1 + al * (_div_count(sy, cf, yc) - vy0) + b3)
+                for a in range(side):
+                    vx = hx[a]
+                    row = side * a
+                    for b in range(side):
+                        vy = hy[b]
+                        norm = math.sqrt(vx * vx + vy * vy)
+                        d = norm if norm > 0.0 else 1.0  # a zero vector stays zero
+                        nx = vx / d
+                        ny = vy / d
+                        k = row + b
+                        cvx[i, k] = nx
+                        cvy[i, k] = ny
+                        cpx[i, k] = min(max(xi + nx, 0.0), size)
+                        cpy[i, k] = min(max(yi + ny, 0.0), size)
+                continue
+            # Sum in neighbour order; the constant terms before the first dependent one fold into one.
+            started = False
+            prex = 0.0
+            prey = 0.0
+            for q in range(c):
+                j = nbr[i, q]
+                if j < i and dep[j]:
+                    if started:
+                        for k in range(g):
+                            tx[k] += cvx[j, k]
+                            ty[k] += cvy[j, k]
+                    else:
+                        for k in range(g):
+                            tx[k] = prex + cvx[j, k]
+                            ty[k] = prey + cvy[j, k]
+                        started = True
+                else:
+                    wx = ref_vel[j, 0, 0] if j < i else v[j, 0]
+                    wy = ref_vel[j, 0, 1] if j < i else v[j, 1]
+                    if started:
+                        for k in range(g):
+                            tx[k] += wx
+                            ty[k] += wy
+                    else:
+                        prex += wx
+                        prey += wy
             for k in range(g):
-                vx = vx0 + (b0 + al * (tx[k] / c - vx0) + b2)
-                vy = vy0 + (b1 + al * (ty[k] / c - vy0) + b3)
+                vx = vx0 + (b0 + al * (_div_count(tx[k], cf, yc) - vx0) + b2)
+                vy = vy0 + (b1 + al * (_div_count(ty[k], cf, yc) - vy0) + b3)
                 norm = math.sqrt(vx * vx + vy * vy)
                 d = norm if norm > 0.0 else 1.0  # a zero vector stays zero
                 vx = vx / d
@@ -582,12 +692,14 @@ def continuous_label_kernel(pos, vel, radii, prm, out_vel, out_index, out_reward
             some = c_no > 0.0
             d_no = c_no if some else 1.0
             d_ni = c_ni if c_ni > 0.0 else 1.0
-            a_x = sax[k] / d_no
-            a_y = say[k] / d_no
-            c_x = scx[k] / d_no - px if some else 0.0
-            c_y = scy[k] / d_no - py if some else 0.0
-            s_x = px - ssx[k] / d_ni if c_ni > 0.0 else 0.0
-            s_y = py - ssy[k] / d_ni if c_ni > 0.0 else 0.0
+            y_no = 1.0 / d_no
+            y_ni = 1.0 / d_ni
+            a_x = _div_count(sax[k], d_no, y_no)
+            a_y = _div_count(say[k], d_no, y_no)
+            c_x = _div_count(scx[k], d_no, y_no) - px if some else 0.0
+            c_y = _div_count(scy[k], d_no, y_no) - py if some else 0.0
+            s_x = px - _div_count(ssx[k], d_ni, y_ni) if c_ni > 0.0 else 0.0
+            s_y = py - _div_count(ssy[k], d_ni, y_ni) if c_ni > 0.0 else 0.0
             s = 0.0
             dd = a_x - r4
             s += dd * dd
@@ -604,8 +716,7 @@ def continuous_label_kernel(pos, vel, radii, prm, out_vel, out_index, out_reward
             gx = px - half
             gy = py - half
             eps_g = 0.0 if some else -(offset + math.sqrt(gx * gx + gy * gy))
-            rew[k] = w_f * (-s / 6.0) + w_g * eps_g
-
+            rew[k] = w_f * _div_count(-s, 6.0, 1.0 / 6.0) + w_g * eps_g
         best = -np.inf
         for k in range(g):
             best = max(best, rew[k])
