@@ -15,6 +15,11 @@ env:
   w_f: 1.0
   w_g: 1.0
   grouping_offset: 10.0
+  # SPEC 8: fixed (the paper's radii above) or per_episode (each episode draws R_i and R_o
+  # uniformly from these ranges, after its world, from the same generator)
+  radii: fixed
+  inner_radius_range: [2.0, 4.0]
+  outer_radius_range: [6.0, 14.0]
 dqn:
   hidden: [64, 32, 16]
   negative_slope: 0.01
@@ -38,6 +43,7 @@ generate:
   seed: 0
   policy: expert
   epsilon: 0.3
+  actions: discrete
   shard_episodes: 250
   batch_worlds: 1000
 evaluate:
@@ -76,3 +82,29 @@ online:
   finetune_freeze_bn: true
   checkpoint_every: 50000
   seed: 0
+td3:
+  # continuous actions (SPEC 7): DDPG = TD3 with twin_critics, policy_delay and target_noise off;
+  # TD3+BC = TD3 plus a BC term towards a*_c; continuous BC uses the bc section
+  actor_hidden: [64, 32, 16]
+  critic_hidden: [64, 64]
+  layer_norm: false
+  twin_critics: true
+  policy_delay: 2
+  target_noise: 0.2
+  noise_clip: 0.5
+  tau: 0.005
+  actor_lr: 0.001
+  critic_lr: 0.001
+  batch_size: 34
+  explore_noise: 0.1
+  random_steps: 10000
+  alpha: 2.5
+  normalize_states: true
+  bc_target: expert
+  sampled_actions: 8
+  sample_noise: 0.3
+  finetune_actor_lr: 0.0001
+  finetune_critic_lr: 0.0001
+  finetune_explore_noise: 0.05
+  finetune_bc_weight: 0.0
+  symmetric_sampling: true

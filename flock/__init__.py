@@ -1,6 +1,8 @@
 """flock: teach an agent to flock, from Reynolds-expert data to Double DQN.
 
-Importing flock registers the gymnasium environment ``flock/Flock-v0``.
+Importing flock registers the gymnasium environments ``flock/Flock-v0`` (the nine discrete
+actions) and ``flock/FlockContinuous-v0`` (the agent's velocity in ``Box(-1, 1, (2,))``, SPEC 7;
+gymnasium's ``LunarLanderContinuous`` convention: the same env with ``continuous=True``).
 """
 
 from __future__ import annotations
@@ -15,13 +17,16 @@ except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0+unknown"
 
 ENV_ID = "flock/Flock-v0"
+CONTINUOUS_ENV_ID = "flock/FlockContinuous-v0"
 
-if ENV_ID not in gym.registry:
-    gym.register(
-        id=ENV_ID,
-        entry_point="flock.envs.boids:FlockEnv",
-        vector_entry_point="flock.envs.boids:FlockVectorEnv",
-        max_episode_steps=50,
-    )
+for _id, _kwargs in ((ENV_ID, {}), (CONTINUOUS_ENV_ID, {"continuous": True})):
+    if _id not in gym.registry:
+        gym.register(
+            id=_id,
+            entry_point="flock.envs.boids:FlockEnv",
+            vector_entry_point="flock.envs.boids:FlockVectorEnv",
+            max_episode_steps=50,
+            kwargs=_kwargs,
+        )
 
-__all__ = ["ENV_ID", "__version__"]
+__all__ = ["CONTINUOUS_ENV_ID", "ENV_ID", "__version__"]

@@ -19,6 +19,7 @@ from typing import Any, Literal
 from flock.errors import FlockError
 
 UPDATE_ORDERS = ("sequential", "synchronous")
+RADII_MODES = ("fixed", "per_episode")
 
 
 class ConfigError(FlockError, ValueError):
@@ -86,6 +87,15 @@ class EnvConfig:
     w_f: float = _help("weight of the flocking error eps_f in the reward", 1.0)
     w_g: float = _help("weight of the grouping error eps_g in the reward", 1.0)
     grouping_offset: float = _help("constant of eps_g = -(offset + distance to centre) when alone", 10.0)
+    radii: Literal["fixed", "per_episode"] = _help(
+        "fixed: every world has inner_radius and outer_radius (the paper's); per_episode: each "
+        "episode draws its own at reset, uniform in the two ranges below (SPEC 8)",
+        "fixed",
+    )
+    inner_radius_range: tuple[float, float] = _help("per_episode: R_i uniform on [low, high]", (2.0, 4.0))
+    outer_radius_range: tuple[float, float] = _help(
+        "per_episode: R_o uniform on [low, high]; low must exceed the inner range's high", (6.0, 14.0)
+    )
 
     def __post_init__(self) -> None:
         for name in (
@@ -115,6 +125,31 @@ class EnvConfig:
             self.update in UPDATE_ORDERS,
             "env.update",
             f"must be one of {', '.join(UPDATE_ORDERS)}, got {self.update!r}",
+        )
+        _require(
+            self.radii in RADII_MODES,
+            "env.radii",
+            f"must be one of {', '.join(RADII_MODES)}, got {self.radii!r}",
+        )
+        for name in ("inner_radius_range", "outer_radius_range"):
+            value = getattr(self, name)
+            _require(
+                isinstance(value, (tuple, list))
+                and len(value) == 2
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+                and all(math.isfinite(v) for v in value),
+                f"env.{name}",
+                f"must be two finite numbers [low, high], got {value!r}",
+            )
+            low, high = float(value[0]), float(value[1])
+            _require(low > 0, f"env.{name}", f"must be positive, got [{low}, {high}]")
+            _require(low <= high, f"env.{name}", f"is inverted: low {low} > high {high}")
+            object.__setattr__(self, name, (low, high))
+        _require(
+            self.inner_radius_range[1] < self.outer_radius_range[0],
+            "env.inner_radius_range",
+            f"must lie below env.outer_radius_range (inner high {self.inner_radius_range[1]} >= "
+            f"outer low {self.outer_radius_range[0]})",
         )
 
 
@@ -178,6 +213,11 @@ class GenerateConfig:
     seed: int = _help("episode i starts as FlockEnv().reset(seed=seed + i)", 0)
     policy: str = _help("behaviour policy: expert, random or a checkpoint path", "expert")
     epsilon: float = _help("probability of a uniform random action instead of the policy's", 0.0)
+    actions: str = _help(
+        "discrete: the nine actions (a* labels); continuous: velocities in [-1, 1]^2, the expert a*_c "
+        "on the 33 x 33 grid (SPEC 7), epsilon drawing uniform velocities; both label a*",
+        "discrete",
+    )
     shard_episodes: int = _help("episodes per MCAP shard", 250)
     batch_worlds: int = _help("worlds simulated together (memory vs speed)", 1000)
 
@@ -188,6 +228,11 @@ class GenerateConfig:
         _check_int(self, "batch_worlds", 1)
         _check_number(self, "epsilon")
         _require(0 <= self.epsilon <= 1, "generate.epsilon", f"must lie in [0, 1], got {self.epsilon!r}")
+        _require(
+            self.actions in ("discrete", "continuous"),
+            "generate.actions",
+            f"must be discrete or continuous, got {self.actions!r}",
+        )
         _require(
             isinstance(self.policy, str) and self.policy != "",
             "generate.policy",
@@ -317,6 +362,97 @@ class OnlineConfig:
 
 
 @dataclass(frozen=True)
+class TD3Config:
+    """Continuous control (SPEC 7): TD3 / DDPG online, TD3+BC offline, continuous BC, one actor-critic family.
+
+    DDPG (``--algo ddpg``) is TD3 with ``twin_critics``, ``policy_delay`` and
+    ``target_noise`` switched off; TD3+BC (``--algo td3bc``) is TD3 whose actor loss
+    adds a behaviour-cloning term. Step counts, seeds and evaluation cadence come from
+    the ``offline`` and ``online`` sections, BC's epochs and split from ``bc``.
+    """
+
+    section = "td3"
+
+    actor_hidden: tuple[int, ...] = _help(
+        "actor layer widths (LeakyReLU, no BatchNorm), then a tanh to the velocity in [-1, 1]^2", (64, 32, 16)
+    )
+    critic_hidden: tuple[int, ...] = _help("critic layer widths: (observation, velocity) -> Q", (64, 64))
+    layer_norm: bool = _help("LayerNorm after every hidden layer of the critics", False)
+    twin_critics: bool = _help("two critics, the target takes their minimum (TD3); false: one (DDPG)", True)
+    policy_delay: int = _help("critic updates per actor and target update (TD3: 2; DDPG: 1)", 2)
+    target_noise: float = _help(
+        "std of the Gaussian noise on the target action (TD3's smoothing: 0.2; DDPG: 0)", 0.2
+    )
+    noise_clip: float = _help("the target noise is clipped to [-noise_clip, noise_clip]", 0.5)
+    tau: float = _help("Polyak rate of the target networks at every actor update", 0.005)
+    actor_lr: float = _help("Adam learning rate of the actor (online from scratch, offline)", 1e-3)
+    critic_lr: float = _help("Adam learning rate of the critics (online from scratch, offline)", 1e-3)
+    batch_size: int = _help("minibatch size online (Table 2's 34); offline uses offline.batch_size", 34)
+    explore_noise: float = _help("std of the Gaussian exploration noise on the actor's velocity", 0.1)
+    random_steps: int = _help("online from scratch: uniformly random velocities for this many steps", 10_000)
+    alpha: float = _help("TD3+BC: lambda = alpha / mean |Q| weighs the Q term against the BC term", 2.5)
+    normalize_states: bool = _help(
+        "standardise observations by the dataset's mean and std (TD3+BC); false: by the observation bounds",
+        True,
+    )
+    bc_target: str = _help(
+        "TD3+BC's BC term pulls towards: expert (the dataset's a*_c labels) or behaviour (the action taken)",
+        "expert",
+    )
+    sampled_actions: int = _help(
+        "TD3+BC: extra velocities per stored state whose reward and next state are recomputed from the "
+        "stored world and backed up by the critics (around a*_c and the taken action); 0: dataset actions only",
+        8,
+    )
+    sample_noise: float = _help("std of the Gaussian around a*_c and the taken action for sampled_actions", 0.3)
+    finetune_actor_lr: float = _help("actor learning rate when fine-tuning from a checkpoint (--init)", 1e-4)
+    finetune_critic_lr: float = _help("critic learning rate when fine-tuning from a checkpoint (--init)", 1e-4)
+    finetune_explore_noise: float = _help("exploration noise std when fine-tuning (--init)", 0.05)
+    finetune_bc_weight: float = _help(
+        "fine-tuning keeps TD3+BC's actor loss with lambda = alpha / mean |Q| and this weight on the BC "
+        "term towards the replayed action (0: plain TD3)",
+        0.0,
+    )
+    symmetric_sampling: bool = _help(
+        "fine-tuning with --data: half of every minibatch from the dataset, half from the online replay "
+        "(RLPD); false: the dataset only seeds the replay",
+        True,
+    )
+
+    def __post_init__(self) -> None:
+        for name in ("actor_hidden", "critic_hidden"):
+            value = getattr(self, name)
+            if isinstance(value, list):
+                object.__setattr__(self, name, tuple(value))
+                value = getattr(self, name)
+            _require(
+                isinstance(value, tuple)
+                and len(value) > 0
+                and all(isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in value),
+                f"td3.{name}",
+                f"must be a non-empty list of positive integers, got {value!r}",
+            )
+        for name in ("layer_norm", "twin_critics", "normalize_states", "symmetric_sampling"):
+            _require(isinstance(getattr(self, name), bool), f"td3.{name}", "must be true or false")
+        _check_int(self, "policy_delay", 1)
+        _check_int(self, "batch_size", 1)
+        _check_int(self, "random_steps", 0)
+        _check_int(self, "sampled_actions", 0)
+        for name in ("actor_lr", "critic_lr", "finetune_actor_lr", "finetune_critic_lr", "alpha"):
+            _check_number(self, name, positive=True)
+        for name in ("target_noise", "noise_clip", "explore_noise", "sample_noise", "finetune_explore_noise",
+                     "finetune_bc_weight"):
+            _check_number(self, name, nonneg=True)
+        _check_number(self, "tau", positive=True)
+        _require(self.tau <= 1, "td3.tau", f"must lie in (0, 1], got {self.tau!r}")
+        _require(
+            self.bc_target in ("expert", "behaviour"),
+            "td3.bc_target",
+            f"must be expert or behaviour, got {self.bc_target!r}",
+        )
+
+
+@dataclass(frozen=True)
 class Config:
     """Everything flock reads: one section per dataclass, as in ``params.yaml``."""
 
@@ -327,6 +463,7 @@ class Config:
     bc: BCConfig = field(default_factory=BCConfig)
     offline: OfflineConfig = field(default_factory=OfflineConfig)
     online: OnlineConfig = field(default_factory=OnlineConfig)
+    td3: TD3Config = field(default_factory=TD3Config)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Plain nested dict (tuples as lists), fit for YAML, JSON and checkpoints."""

@@ -63,5 +63,51 @@ def evaluate(
         "random_reward": random_r,
         "expert_reward": expert_r,
         "episodes": len(seeds),
+        "action_kind": getattr(policy, "action_kind", "discrete"),
     }
     return result, r
+
+
+#: The evaluation grid of SPEC 8: inner radius x outer radius; (3, 10) is the paper's cell.
+GRID_INNER = (2.0, 3.0, 4.0)
+GRID_OUTER = (6.0, 10.0, 14.0)
+PAPER_CELL = (3.0, 10.0)
+
+
+def evaluate_radii_grid(
+    policy: Policy,
+    cfg: Config,
+    episodes: int | None = None,
+    seed: int | None = None,
+    inner: tuple[float, ...] = GRID_INNER,
+    outer: tuple[float, ...] = GRID_OUTER,
+) -> dict[str, object]:
+    """``policy`` on every cell of the radii grid (SPEC 8): the same evaluation worlds, each cell's radii fixed.
+
+    Each cell is normalised by its own random and a* rewards on those worlds. Returns
+    the cells (row-major, inner then outer), the mean and the worst normalised score
+    over them, and the paper's cell.
+    """
+    import dataclasses
+
+    cells = []
+    for ri in inner:
+        for ro in outer:
+            env = dataclasses.replace(cfg.env, radii="fixed", inner_radius=ri, outer_radius=ro)
+            result, _ = evaluate(policy, dataclasses.replace(cfg, env=env), episodes, seed)
+            cells.append({"inner": ri, "outer": ro, **result})
+    scores = np.array([c["normalized_score"] for c in cells])
+    worst = cells[int(scores.argmin())]
+    paper = next((c for c in cells if (c["inner"], c["outer"]) == PAPER_CELL), None)
+    return {
+        "inner": list(inner),
+        "outer": list(outer),
+        "cells": cells,
+        "grid_mean": float(scores.mean()),
+        "grid_worst": float(scores.min()),
+        "worst_cell": [worst["inner"], worst["outer"]],
+        "paper_cell": None if paper is None else paper["normalized_score"],
+        "isolated_fraction_grid": float(np.mean([c["isolated_fraction"] for c in cells])),
+        "episodes": cells[0]["episodes"],
+        "action_kind": cells[0]["action_kind"],
+    }

@@ -17,6 +17,7 @@ METRIC_KEYS = (
     "mean_reward",
     "expert_agreement",
     "neighbour_fraction",
+    "isolated_fraction",
     "alignment",
     "centre_distance",
     "separation_violations",
@@ -51,9 +52,15 @@ def centre_distance(r: Rollout) -> float:
 
 
 def separation_violations(r: Rollout, cfg: EnvConfig) -> float:
-    """Fraction of steps with another member closer to the agent than R_i / 3."""
+    """Fraction of steps with another member closer to the agent than R_i / 3 (each world's own R_i)."""
     d = np.linalg.norm(r.positions[1:, :, 1:] - r.positions[1:, :, :1], axis=-1)
-    return float((d.min(-1) < cfg.inner_radius / 3).mean())
+    inner = r.radii[..., 0] if r.radii.size else cfg.inner_radius
+    return float((d.min(-1) < inner / 3).mean())
+
+
+def isolated_fraction(r: Rollout) -> float:
+    """Fraction of steps without a neighbour within R_o: where only memory can help (SPEC 8)."""
+    return 1.0 - neighbour_fraction(r)
 
 
 def expert_agreement(r: Rollout) -> float:
@@ -77,6 +84,7 @@ def flocking_metrics(r: Rollout, cfg: EnvConfig) -> dict[str, float]:
         "mean_reward": float(r.returns.mean()),
         "expert_agreement": expert_agreement(r),
         "neighbour_fraction": neighbour_fraction(r),
+        "isolated_fraction": isolated_fraction(r),
         "alignment": alignment(r),
         "centre_distance": centre_distance(r),
         "separation_violations": separation_violations(r, cfg),

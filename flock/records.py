@@ -22,7 +22,8 @@ apart. The conversions between them (:func:`rollout_to_episodes`,
 index int64 with shape ``()`` per step, or ``"continuous"``, the agent's velocity
 float32 with shape ``(2,)`` per step (:data:`ACTION_FIELDS`). A record's
 ``action_kind`` is read off the shape of its ``actions``, so it cannot
-disagree with them. ``expert_actions`` is the discrete a* in both kinds.
+disagree with them. ``expert_actions`` is the discrete a* and ``expert_velocity`` the
+continuous a*_c (SPEC 7) in both kinds, so discrete and continuous datasets carry the same labels.
 """
 
 from __future__ import annotations
@@ -127,6 +128,23 @@ FIELDS: tuple[Field, ...] = (
         "continuous Reynolds (boid-rule) velocity of the agent at step t, world units/step",
         columns=("reynolds_vx", "reynolds_vy"),
     ),
+    Field(
+        "expert_velocity",
+        (2,),
+        "float64",
+        "continuous Reynolds expert a*_c of obs[t] (SPEC 7): the velocity of the 33 x 33 grid on "
+        "[-1, 1]^2 with the best one-step reward, world units/step, whatever action was taken "
+        "(datasets label every state; a discrete policy's rollout and schema versions 1-2 hold NaN)",
+        columns=("expert_vx", "expert_vy"),
+    ),
+    Field(
+        "radii",
+        (2,),
+        "float64",
+        "the world's (inner, outer) radii R_i, R_o at step t (SPEC 8: per episode or the config's), "
+        "world units",
+        columns=("inner_radius", "outer_radius"),
+    ),
     Field("rewards", (), "float64", "reward w_f*eps_f + w_g*eps_g of step t", columns=("reward",)),
     Field("eps_f", (), "float64", "flocking error eps_f of step t, squared world units", columns=("eps_f",)),
     Field("eps_g", (), "float64", "grouping error eps_g of step t, world units", columns=("eps_g",)),
@@ -219,6 +237,8 @@ class Rollout:
     actions: np.ndarray  # (T, E) int64 (discrete) or (T, E, 2) float32 (continuous), the action taken
     expert_actions: np.ndarray  # (T, E) int64, a* of obs[t]
     reynolds_velocity: np.ndarray  # (T, E, 2) float64
+    expert_velocity: np.ndarray  # (T, E, 2) float64, a*_c of obs[t]
+    radii: np.ndarray  # (T, E, 2) float64, each world's (inner, outer)
     rewards: np.ndarray  # (T, E) float64
     eps_f: np.ndarray  # (T, E) float64
     eps_g: np.ndarray  # (T, E) float64
@@ -257,6 +277,8 @@ class Episode:
     actions: np.ndarray  # (T,) int64 or (T, 2) float32
     expert_actions: np.ndarray  # (T,) int64
     reynolds_velocity: np.ndarray  # (T, 2) float64
+    expert_velocity: np.ndarray  # (T, 2) float64, a*_c
+    radii: np.ndarray  # (T, 2) float64, (inner, outer)
     rewards: np.ndarray  # (T,) float64
     eps_f: np.ndarray  # (T,)
     eps_g: np.ndarray  # (T,)
@@ -289,6 +311,8 @@ class Transitions:
     actions: np.ndarray  # (M,) int64 or (M, 2) float32, the behaviour policy's action
     expert_actions: np.ndarray  # (M,) int64, a*
     reynolds_velocity: np.ndarray  # (M, 2) float64
+    expert_velocity: np.ndarray  # (M, 2) float64, a*_c (NaN in datasets of schema versions 1 and 2)
+    radii: np.ndarray  # (M, 2) float64, (inner, outer) of the row's world
     rewards: np.ndarray  # (M,) float64
     eps_f: np.ndarray  # (M,) float64
     eps_g: np.ndarray  # (M,) float64

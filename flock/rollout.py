@@ -74,6 +74,45 @@ class ExpertPolicy(StatelessPolicy):
         return np.asarray(info["expert_action"], dtype=np.int64)
 
 
+class RandomContinuousPolicy(StatelessPolicy):
+    """Uniform random velocities on ``[-1, 1]^2`` from its own seeded generator (SPEC 7's random row)."""
+
+    name = "random"
+    action_kind = "continuous"
+
+    def __init__(self, seed: int | None = None) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        return self.rng.uniform(-1.0, 1.0, size=(len(obs), 2))
+
+
+class ContinuousExpertPolicy(StatelessPolicy):
+    """The continuous Reynolds expert a*_c (SPEC 7), read from the env's label."""
+
+    name = "expert"
+    action_kind = "continuous"
+
+    def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        if "expert_velocity" not in info:
+            raise ValueError("ContinuousExpertPolicy needs an env made with label_expert=True")
+        return np.asarray(info["expert_velocity"], dtype=np.float64)
+
+
+def builtin_policy(name: str, action_kind: str = "discrete", seed: int | None = None) -> Policy:
+    """``expert`` (a* or a*_c) or ``random`` (uniform indices or velocities) for an action kind."""
+    table = {
+        ("expert", "discrete"): ExpertPolicy,
+        ("expert", "continuous"): ContinuousExpertPolicy,
+        ("random", "discrete"): RandomPolicy,
+        ("random", "continuous"): RandomContinuousPolicy,
+    }
+    if (name, action_kind) not in table:
+        raise ValueError(f"policy {name!r} with {action_kind!r} actions: choose expert or random, discrete or continuous")
+    cls = table[(name, action_kind)]
+    return cls(seed) if name == "random" else cls()
+
+
 def rollout(
     policy: Policy,
     seeds: int | Sequence[int],
@@ -82,6 +121,7 @@ def rollout(
     epsilon: float = 0.0,
     seed: int | None = None,
     backend: Backend = "numba",
+    label_continuous: bool | None = None,
 ) -> Rollout:
     """Run ``policy`` for one episode in each world; world e starts as ``FlockEnv().reset(seed=seeds[e])``.
 
@@ -92,8 +132,10 @@ def rollout(
     ``(T, E)`` int64 indices or ``(T, E, 2)`` float32 velocities, as the env
     applied them (continuous velocities clipped to the box).
     With ``epsilon > 0`` each action is replaced, with that probability, by a
-    uniform random one drawn from a generator seeded with ``seed`` (discrete
-    actions only: a ValueError for a continuous policy).
+    uniform random one drawn from a generator seeded with ``seed``: one of the
+    nine indices, or a velocity uniform on ``[-1, 1]^2``.
+    ``label_continuous`` labels every state with a*_c too (``expert_velocity``;
+    default: for continuous policies, NaN otherwise); datasets label both.
     """
     from flock.envs.boids import FlockVectorEnv
 
@@ -108,12 +150,11 @@ def rollout(
             f"policy {getattr(policy, 'name', policy)!r}: action_kind {kind!r} is not discrete or continuous"
         )
     continuous = kind == "continuous"
-    if continuous and epsilon > 0:
-        raise ValueError(
-            f"epsilon: exploration is for discrete actions only, got {epsilon} with a continuous policy"
-        )
     cfg = config or EnvConfig()
-    env = FlockVectorEnv(len(seed_list), cfg, backend=backend, label_expert=True, continuous=continuous)
+    env = FlockVectorEnv(
+        len(seed_list), cfg, backend=backend, label_expert=True, continuous=continuous,
+        label_continuous=label_continuous,
+    )  # fmt: skip
     space = env.single_action_space
     rng = np.random.default_rng(seed)
     t_max, e, n = cfg.episode_steps, len(seed_list), cfg.population
@@ -123,6 +164,8 @@ def rollout(
         actions=np.empty((t_max, e, *space.shape), space.dtype),
         expert_actions=np.empty((t_max, e), np.int64),
         reynolds_velocity=np.empty((t_max, e, 2)),
+        expert_velocity=np.empty((t_max, e, 2)),
+        radii=np.empty((t_max, e, 2)),
         rewards=np.empty((t_max, e)),
         eps_f=np.empty((t_max, e)),
         eps_g=np.empty((t_max, e)),
@@ -137,6 +180,8 @@ def rollout(
         out.velocities[t] = env.velocities
         out.expert_actions[t] = info["expert_action"]
         out.reynolds_velocity[t] = info["reynolds_velocity"]
+        out.expert_velocity[t] = info.get("expert_velocity", np.nan)
+        out.radii[t] = env.radii
         actions = np.asarray(policy.act(obs, info))
         if continuous:
             if not np.isfinite(actions).all():  # the env refuses them too; say which policy gave them
@@ -148,7 +193,11 @@ def rollout(
             actions = actions.astype(np.int64)
         if epsilon > 0:
             explore = rng.random(e) < epsilon
-            actions = np.where(explore, rng.integers(0, sim.N_ACTIONS, size=e), actions)
+            if continuous:
+                uniform = rng.uniform(-1.0, 1.0, size=(e, 2)).astype(space.dtype)
+                actions = np.where(explore[:, None], uniform, actions)
+            else:
+                actions = np.where(explore, rng.integers(0, sim.N_ACTIONS, size=e), actions)
         out.actions[t] = actions
         obs, reward, _, _, info = env.step(actions)
         out.rewards[t] = reward

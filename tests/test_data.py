@@ -38,7 +38,7 @@ def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def reference() -> object:
     """The same episodes rolled out directly, in one batch."""
-    return rollout(ExpertPolicy(), list(range(SEED, SEED + EPISODES)), Config().env)
+    return rollout(ExpertPolicy(), list(range(SEED, SEED + EPISODES)), Config().env, label_continuous=True)
 
 
 def copy_dataset(src: Path, dst: Path) -> Path:
@@ -179,6 +179,8 @@ def test_encoding_is_what_protobuf_writes(reference) -> None:
         action=r.actions[:, 2].tolist(),
         expert_action=r.expert_actions[:, 2].tolist(),
         reynolds_velocity=r.reynolds_velocity[:, 2].ravel().tolist(),
+        expert_velocity=r.expert_velocity[:, 2].ravel().tolist(),
+        radii=r.radii[:, 2].ravel().tolist(),
         reward=r.rewards[:, 2].tolist(),
         eps_f=r.eps_f[:, 2].tolist(),
         eps_g=r.eps_g[:, 2].tolist(),
@@ -223,6 +225,8 @@ def test_continuous_encoding_is_what_protobuf_writes() -> None:
         step=list(range(t)),
         episode_return=float(r.returns[1]),
         action_velocity=r.actions[:, 1].ravel().tolist(),
+        expert_velocity=r.expert_velocity[:, 1].ravel().tolist(),
+        radii=r.radii[:, 1].ravel().tolist(),
     ).SerializeToString(deterministic=True)
     assert fd._episode_messages(0, r)[1] == theirs
 
@@ -336,18 +340,18 @@ def test_not_mcap_and_not_flock(tmp_path: Path) -> None:
 
 
 def test_other_schema_version(reference, tmp_path: Path) -> None:
-    meta = {k: "1" for k in fd.DATASET_KEYS} | {"schema_version": 3, "config": "{}", "shard_index": 0}
-    path = fd.write_shard(tmp_path / "v3.mcap", [(0, reference)], meta)
+    meta = {k: "1" for k in fd.DATASET_KEYS} | {"schema_version": 4, "config": "{}", "shard_index": 0}
+    path = fd.write_shard(tmp_path / "v4.mcap", [(0, reference)], meta)
     with pytest.raises(
         FlockError,
-        match=r"^\S*v3\.mcap: dataset schema version 3; this flock reads versions 1, 2 \(a newer flock wrote it",
+        match=r"^\S*v4\.mcap: dataset schema version 4; this flock reads versions 1, 2, 3 \(a newer flock wrote it",
     ) as exc:
         fd.load(path)
     assert "\n" not in str(exc.value)
     meta["schema_version"] = 0
     path = fd.write_shard(tmp_path / "v0.mcap", [(0, reference)], meta)
     with pytest.raises(
-        FlockError, match=r"v0\.mcap: dataset schema version 0; this flock reads versions 1, 2$"
+        FlockError, match=r"v0\.mcap: dataset schema version 0; this flock reads versions 1, 2, 3$"
     ):
         fd.check(path)[0].ok or fd.load(path)
 
@@ -363,12 +367,20 @@ def v1_expected() -> dict[str, np.ndarray]:
         return dict(z)
 
 
-def assert_same(got: object, expected: dict[str, np.ndarray], prefix: str) -> None:
+def assert_same(got: object, expected: dict[str, np.ndarray], prefix: str, old: bool = True) -> None:
     from dataclasses import fields
 
     names = [f.name for f in fields(got) if f.name != "path"]  # type: ignore[arg-type]
-    assert sorted(names) == sorted(k.removeprefix(prefix) for k in expected if k.startswith(prefix))
-    for name in names:
+    # a*_c and the radii (schema version 3) are not in the version-1 fixture: read from it as NaN
+    # and as the config's radii, written now
+    later = {"expert_velocity", "radii"}
+    assert sorted(set(names) - later) == sorted(k.removeprefix(prefix) for k in expected if k.startswith(prefix))
+    a = np.asarray(got.expert_velocity)
+    assert a.dtype == np.float64 and a.shape[-1] == 2
+    assert np.isnan(a).all() if old else np.isfinite(a).all() and np.abs(a).max() <= 1
+    radii = np.asarray(got.radii)
+    assert radii.dtype == np.float64 and radii.shape[-1] == 2 and (radii == [3.0, 10.0]).all()
+    for name in set(names) - later:
         a, b = np.asarray(getattr(got, name)), expected[prefix + name]
         assert a.dtype == b.dtype and a.shape == b.shape, name
         np.testing.assert_array_equal(a, b, err_msg=name)
@@ -398,8 +410,12 @@ def test_version_1_exports_the_same_table() -> None:
     import pandas as pd
 
     before = pd.read_parquet(V1.with_name("dataset-v1-dataframe.parquet"))
-    pd.testing.assert_frame_equal(fd.to_dataframe(V1, world=True), before)
-    assert list(before.columns) == fd.dataframe_columns("discrete", members=10)
+    now = fd.to_dataframe(V1, world=True)
+    assert list(now.columns) == fd.dataframe_columns("discrete", members=10)
+    later = ["expert_vx", "expert_vy", "inner_radius", "outer_radius"]  # schema version 3
+    assert now[later[:2]].isna().all().all()  # a*_c: NaN in a version-1 dataset; radii: the config's
+    assert (now["inner_radius"] == 3.0).all() and (now["outer_radius"] == 10.0).all()
+    pd.testing.assert_frame_equal(now.drop(columns=later), before)
 
 
 def test_generate_still_writes_the_version_1_content(tmp_path: Path) -> None:
@@ -409,15 +425,23 @@ def test_generate_still_writes_the_version_1_content(tmp_path: Path) -> None:
     generate(cfg, out, progress=False, dataset_id="flock-expert-eps0.3-v0")
     assert [i.schema_version for i in fd.scan(out)] == [fd.SCHEMA_VERSION] * 2
     expected = v1_expected()
-    assert_same(fd.load(out), expected, "load.")
+    assert_same(fd.load(out), expected, "load.", old=False)
     for e in fd.iter_episodes(out):
-        assert_same(e, expected, f"ep{e.episode}.")
+        assert_same(e, expected, f"ep{e.episode}.", old=False)
     old, new = (
         fd.read_shard_info(V1 / "shard-00000.mcap").metadata,
         fd.read_shard_info(out / "shard-00000.mcap").metadata,
     )
     changed = {k for k in old.keys() | new.keys() if old.get(k) != new.get(k)}
-    assert changed <= {"schema_version", "action_kind", "git_commit", "flock_version"}
+    assert changed <= {"schema_version", "action_kind", "git_commit", "flock_version", "config"}
+    old_cfg, new_cfg = json.loads(old["config"]), json.loads(new["config"])
+    assert new_cfg["generate"].pop("actions") == "discrete"  # the settings added since
+    assert new_cfg["env"].pop("radii") == "fixed"
+    assert (new_cfg["env"].pop("inner_radius_range"), new_cfg["env"].pop("outer_radius_range")) == (
+        [2.0, 4.0],
+        [6.0, 14.0],
+    )
+    assert old_cfg == new_cfg
 
 
 # -- continuous actions ------------------------------------------------------------------------
@@ -484,7 +508,7 @@ def test_a_real_continuous_rollout_round_trips(tmp_path: Path) -> None:
 def test_continuous_metadata_summary_check_and_export(continuous, tmp_path: Path) -> None:
     out, parts = continuous
     meta = fd.read_shard_info(out / fd.shard_name(0)).metadata
-    assert meta["schema_version"] == "2" and meta["action_kind"] == "continuous"
+    assert meta["schema_version"] == str(fd.SCHEMA_VERSION) and meta["action_kind"] == "continuous"
     assert all(r.ok for r in fd.check(out))
     s = fd.summarize(out)
     v = np.concatenate([p.actions.swapaxes(0, 1).reshape(-1, 2) for p in parts]).astype(np.float64)

@@ -91,6 +91,8 @@ def split_worlds(r):
                     "actions",
                     "expert_actions",
                     "reynolds_velocity",
+                    "expert_velocity",
+                    "radii",
                     "rewards",
                     "eps_f",
                     "eps_g",

@@ -28,6 +28,45 @@ def test_registered_with_time_limit_and_vector_entry_point():
     assert isinstance(venv.unwrapped, FlockVectorEnv) and venv.num_envs == 3
 
 
+def test_continuous_env_is_registered_as_its_own_id():
+    spec = gym.spec(flock.CONTINUOUS_ENV_ID)
+    assert spec.max_episode_steps == 50 and spec.kwargs == {"continuous": True}
+    env = gym.make(flock.CONTINUOUS_ENV_ID)
+    assert env.action_space == gym.spaces.Box(-1, 1, (2,), np.float32)
+    assert env.unwrapped.continuous and not gym.make(flock.ENV_ID).unwrapped.continuous
+    check_env(env.unwrapped, skip_render_check=True)
+    venv = gym.make_vec(flock.CONTINUOUS_ENV_ID, num_envs=3, vectorization_mode="vector_entry_point")
+    assert isinstance(venv.unwrapped, FlockVectorEnv) and venv.unwrapped.continuous
+    assert venv.action_space.shape == (3, 2)
+    # the same world as the discrete env, stepped with a table velocity
+    env.reset(seed=5)
+    d = gym.make(flock.ENV_ID)
+    d.reset(seed=5)
+    for k in (0, 4, 8, 3):
+        a, b = env.step(np.array(flock.world.spaces.ACTIONS[k])), d.step(k)
+        np.testing.assert_array_equal(a[0], b[0])
+        assert a[1] == b[1]
+
+
+@pytest.mark.parametrize("bad", [[np.nan, 0.0], [0.0, np.inf], [0.0, 0.0, 0.0], [0.5]])
+def test_continuous_env_refuses_bad_actions_with_one_line(bad):
+    env = gym.make(flock.CONTINUOUS_ENV_ID)
+    env.reset(seed=0)
+    before = env.unwrapped.positions.copy()
+    with pytest.raises(ValueError) as err:
+        env.step(np.array(bad))
+    assert "\n" not in str(err.value) and ("finite" in str(err.value) or "shape" in str(err.value))
+    np.testing.assert_array_equal(env.unwrapped.positions, before)
+
+
+def test_discrete_env_refuses_an_out_of_range_action():
+    env = gym.make(flock.ENV_ID)
+    env.reset(seed=0)
+    for bad in (9, -1):
+        with pytest.raises(ValueError, match="action"):
+            env.step(bad)
+
+
 @pytest.mark.parametrize("backend", ["numba", "numpy"])
 def test_check_env_passes(backend):
     check_env(FlockEnv(backend=backend), skip_render_check=True)
@@ -129,7 +168,7 @@ def test_labelled_env_gives_expert_action_and_same_dynamics():
     a, b = FlockVectorEnv(16, label_expert=True), FlockVectorEnv(16)
     oa, ia = a.reset(seed=3)
     ob, _ = b.reset(seed=3)
-    assert set(ia) == {"expert_action", "reynolds_velocity", "action_rewards", "action_obs"}
+    assert set(ia) == {"expert_action", "reynolds_velocity", "action_rewards", "action_obs", "radii"}
     rng = np.random.default_rng(0)
     resetting = np.zeros(16, bool)  # NEXT_STEP: the step after an episode's end only resets
     for _ in range(60):

@@ -285,11 +285,11 @@ def test_cli_bad_inputs(tmp_path: Path, clean: Path) -> None:
     from flock.rollout import ExpertPolicy, rollout
 
     meta = {k: "1" for k in fd.DATASET_KEYS} | {"schema_version": 9, "config": "{}", "shard_index": 0}
-    v9 = fd.write_shard(tmp_path / "v9.mcap", [(0, rollout(ExpertPolicy(), 1))], meta)
+    v9 = fd.write_shard(tmp_path / "v9.mcap", [(0, rollout(ExpertPolicy(), 1, label_continuous=True))], meta)
     res = invoke("data", "check", v9)
     assert (
         res.exit_code == 1
-        and "v9.mcap: dataset schema version 9; this flock reads versions 1, 2" in res.stdout
+        and "v9.mcap: dataset schema version 9; this flock reads versions 1, 2, 3" in res.stdout
     )
     assert "1 problem found checking 1 file" in res.stderr
     assert_one_line_error(invoke("data", "info", v9), "v9.mcap: dataset schema version 9")

@@ -114,9 +114,19 @@ def test_check_rollout_names_the_bad_field(discrete: records.Rollout) -> None:
         records.action_kind_of(np.zeros((50, 3, 3)), 2)
 
 
-def test_epsilon_is_discrete_only() -> None:
-    with pytest.raises(ValueError, match="discrete actions only"):
-        rollout(RandomVelocity(), 1, epsilon=0.1)
+def test_continuous_epsilon_draws_uniform_velocities() -> None:
+    from flock.rollout import ContinuousExpertPolicy
+
+    plain = rollout(ContinuousExpertPolicy(), 20)
+    noisy = rollout(ContinuousExpertPolicy(), 20, epsilon=0.3, seed=4)
+    again = rollout(ContinuousExpertPolicy(), 20, epsilon=0.3, seed=4)
+    np.testing.assert_array_equal(noisy.actions, again.actions)
+    # the expert's actions are a*_c, the labels of the states they come from
+    np.testing.assert_array_equal(plain.actions, plain.expert_velocity.astype(np.float32))
+    explored = (noisy.actions != noisy.expert_velocity.astype(np.float32)).any(-1)
+    assert 0.2 < explored.mean() < 0.4
+    grid = np.abs(noisy.actions[explored] * 16 - np.rint(noisy.actions[explored] * 16)).max(-1) > 1e-4
+    assert grid.mean() > 0.9 and np.abs(noisy.actions).max() <= 1  # uniform, off the a*_c grid
 
 
 # -- conversions ---------------------------------------------------------------------------

@@ -277,7 +277,10 @@ def test_continuous_actions_are_drawn_as_the_velocity_chosen(tmp_path, expert):
     chosen = np.swapaxes(r.actions, 0, 1)  # (E, T, 2), clipped to the box
     np.testing.assert_allclose(vectors[:2, 1 : 3 * T : 3], scale * chosen, rtol=1e-6)
     np.testing.assert_allclose(vectors[2:, 1 : 3 * T : 3], scale * sim.ACTIONS[expert.actions.T], atol=1e-6)
-    np.testing.assert_allclose(vectors[:2, 2 : 3 * T : 3], scale * sim.ACTIONS[r.expert_actions.T], atol=1e-6)
+    # a continuous rollout's expert arrow is a*_c, off the nine discrete velocities
+    a_c = np.swapaxes(r.expert_velocity, 0, 1)
+    assert np.isfinite(a_c).all() and not np.allclose(a_c, sim.ACTIONS[r.expert_actions.T])
+    np.testing.assert_allclose(vectors[:2, 2 : 3 * T : 3], scale * a_c, atol=1e-6)
     # the velocity the agent then has is the one it chose (the env takes it as it is)
     agent_vel = np.swapaxes(r.velocities[1:, :, 0], 0, 1)
     np.testing.assert_allclose(vectors[:2, 3 : 3 * T : 3], scale * agent_vel[:, : T - 1], atol=1e-5)

@@ -78,7 +78,9 @@ def test_continuous_flockenv_equals_discrete_flockenv_on_table_velocities(backen
         od, rd, td, ud, idd = d.step(int(k))
         oc, rc, tc, uc, ic = c.step(spaces.ACTIONS[k].astype(np.float32))
         np.testing.assert_array_equal(od, oc)
-        assert (rd, td, ud, idd) == (rc, tc, uc, ic)
+        assert (rd, td, ud) == (rc, tc, uc) and idd.keys() == ic.keys()
+        for key in idd:
+            np.testing.assert_array_equal(idd[key], ic[key])
         np.testing.assert_array_equal(d.positions, c.positions)
         np.testing.assert_array_equal(d.velocities, c.velocities)
 

@@ -49,6 +49,14 @@ def register(app: typer.Typer) -> None:
                 "--epsilon", min=0.0, max=1.0, help="probability of a uniform random action instead"
             ),
         ] = None,
+        actions: Annotated[
+            str | None,
+            typer.Option(
+                "--actions",
+                help="discrete (a*, the nine actions) or continuous (a*_c, velocities in [-1, 1]^2; "
+                "--epsilon draws uniform velocities); both kinds label a* and a*_c",
+            ),
+        ] = None,
         shard_episodes: Annotated[
             int | None, typer.Option("--shard-episodes", min=1, help="episodes per MCAP shard")
         ] = None,
@@ -83,9 +91,11 @@ def register(app: typer.Typer) -> None:
             seed=seed,
             policy=policy,
             epsilon=epsilon,
+            actions=actions,
             shard_episodes=shard_episodes,
         )
-        ds_id = dataset_id or default_dataset_id(cfg.generate.policy, cfg.generate.epsilon)
+        g = cfg.generate
+        ds_id = dataset_id or default_dataset_id(g.policy, g.epsilon, g.actions)
         folder = out if out is not None else Path("data") / ds_id
         start = time.perf_counter()
         recorder = None

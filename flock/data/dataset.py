@@ -23,14 +23,16 @@ writer's caller) and :data:`DERIVED_KEYS` (taken from the episodes:
 ``action_kind``), identical in every shard of a dataset, and the shard-level
 keys :data:`SHARD_KEYS`.
 
-**Versions.** :data:`SCHEMA_VERSION` 2 (package ``flock.v2``) stores either kind
+**Versions.** :data:`SCHEMA_VERSION` 3 (package ``flock.v3``) stores either kind
 of action (:mod:`flock.records`): a discrete index in ``action`` or a
 continuous velocity in ``action_velocity``, only one of them filled, as the
-metadata key ``action_kind`` says; ``expert_action`` (the discrete a*) and
-``reynolds_velocity`` are stored for both. Version 1 (``flock.v1``, discrete
-only, no ``action_kind``) has the same messages without ``action_velocity``,
-and still reads (:data:`READ_VERSIONS`); other versions are refused with one
-line naming them.
+metadata key ``action_kind`` says; ``expert_action`` (the discrete a*),
+``expert_velocity`` (the continuous a*_c, SPEC 7) and ``reynolds_velocity`` are
+stored for both. Version 2 (``flock.v2``) is the same without ``expert_velocity``;
+version 1 (``flock.v1``, discrete only, no ``action_kind``) also lacks
+``action_velocity``. Both still read (:data:`READ_VERSIONS`), their
+``expert_velocity`` as NaN (a*_c can be recomputed from the stored worlds); other
+versions are refused with one line naming them.
 
 Writing goes to ``<name>.tmp`` and is renamed when complete, so a shard file
 either is complete or does not exist. Reading validates everything it reads
@@ -67,9 +69,9 @@ from flock.world.spaces import OBS_NAMES  # noqa: F401  (re-exported: it used to
 if TYPE_CHECKING:  # pragma: no cover
     import torch
 
-SCHEMA_VERSION = 2
-#: Schema versions this flock reads: 1 (discrete actions only) and 2.
-READ_VERSIONS = (1, 2)
+SCHEMA_VERSION = 3
+#: Schema versions this flock reads: 1 (discrete actions only), 2 (no a*_c) and 3.
+READ_VERSIONS = (1, 2, 3)
 SCHEMA_PACKAGE = f"flock.v{SCHEMA_VERSION}"
 SCHEMA_NAME = f"{SCHEMA_PACKAGE}.Episode"
 WORLD_SCHEMA_NAME = f"{SCHEMA_PACKAGE}.World"
@@ -143,9 +145,12 @@ class _Field:
     doc: str
     record: str | None = None  # the flock.records field it stores (None: a message-level value)
     action_kind: str | None = None  # filled only for this kind of action (None: for both)
+    since: int = 1  # the first schema version that stores it
 
 
-def _stored(number: int, name: str, kind: str, record: str, action_kind: str | None = None) -> _Field:
+def _stored(
+    number: int, name: str, kind: str, record: str, action_kind: str | None = None, since: int = 1
+) -> _Field:
     """A packed array field that stores the records field ``record``; its doc comes from the field table."""
     f = records.fields_for(action_kind or "discrete")
     spec = next(x for x in f if x.name == record)
@@ -154,11 +159,12 @@ def _stored(number: int, name: str, kind: str, record: str, action_kind: str | N
     only = f"Only when action_kind is {action_kind} (empty otherwise). " if action_kind else ""
     last = " (row T: after the last step)" if spec.states else ""
     doc = f"{only}{spec.doc[0].upper()}{spec.doc[1:]}{last}; shape {shape} row-major, read as {spec.dtype}."
-    return _Field(number, name, kind, doc, record, action_kind)
+    return _Field(number, name, kind, doc, record, action_kind, since)
 
 
-#: The Episode message of schema version 2. Version 1 is the same without ``action_velocity``
-#: (and ``action`` always filled): a version-1 message parses as a version-2 one.
+#: The Episode message of schema version 3. Version 2 is the same without ``expert_velocity``,
+#: version 1 also without ``action_velocity`` (and ``action`` always filled): an older
+#: message parses as a version-3 one.
 _EPISODE_FIELDS = (
     _Field(1, "episode", "uint64", "Index of the episode in its dataset, 0-based over all shards."),
     _Field(
@@ -178,6 +184,8 @@ _EPISODE_FIELDS = (
     _stored(14, "step", "r_uint32", "step"),
     _Field(15, "episode_return", "double", "Sum of reward over the episode."),
     _stored(16, "action_velocity", "r_float", "actions", "continuous"),
+    _stored(17, "expert_velocity", "r_double", "expert_velocity", since=3),
+    _stored(18, "radii", "r_double", "radii", since=3),
 )
 _WORLD_FIELDS = (
     _Field(1, "episode", "uint64", f"Index of the episode in its dataset (as in {SCHEMA_PACKAGE}.Episode)."),
@@ -410,9 +418,29 @@ def _check_sizes(msg: Any, names: Iterable[str], t: int, n: int, empty: Iterable
             raise ValueError(f"field {name} has {len(buf)} bytes, expected {size} for shape {shape(t, n)}")
 
 
-def _episode_arrays(action_kind: str) -> tuple[str, ...]:
-    """The Episode message's array fields that a dataset of ``action_kind`` fills."""
-    return tuple(f.name for f in _EPISODE_FIELDS if f.record and f.action_kind in (None, action_kind))
+def _episode_arrays(action_kind: str, version: int = SCHEMA_VERSION) -> tuple[str, ...]:
+    """The Episode message's array fields that a dataset of ``action_kind`` and schema ``version`` fills."""
+    return tuple(
+        f.name
+        for f in _EPISODE_FIELDS
+        if f.record and f.action_kind in (None, action_kind) and f.since <= version
+    )
+
+
+def _missing_records(info: ShardInfo, rows: int) -> dict[str, np.ndarray]:
+    """The record fields a shard of an older schema version lacks, as columns of ``rows`` rows.
+
+    ``radii`` are the config's (worlds had no others before version 3), a*_c is NaN.
+    """
+    out = {}
+    for f in _EPISODE_FIELDS:
+        if f.record and f.since > info.schema_version and f.action_kind is None:
+            spec = records.FIELDS_BY_NAME[f.record]
+            out[f.record] = np.full((rows, *spec.step_shape(0)), np.nan, dtype=spec.dtype)
+    if "radii" in out:
+        env = json.loads(info.metadata.get("config") or "{}").get("env", {})
+        out["radii"][:] = (env.get("inner_radius", np.nan), env.get("outer_radius", np.nan))
+    return out
 
 
 def _unfilled_arrays(action_kind: str) -> tuple[str, ...]:
@@ -473,14 +501,15 @@ def _gather(msgs: Sequence[Any], names: Iterable[str], lengths: np.ndarray, n: i
     return out
 
 
-def _episode(ep: Any, world: Any, path: Path | None, action_kind: str) -> Episode:
+def _episode(ep: Any, world: Any, path: Path | None, info: ShardInfo) -> Episode:
     t, n = ep.num_steps, world.num_members
-    c = _gather([ep], _episode_arrays(action_kind), np.array([t]), n)
+    c = _gather([ep], _episode_arrays(info.action_kind, info.schema_version), np.array([t]), n)
     c.update(_gather([world], _WORLD_ARRAYS, np.array([t]), n))
     return Episode(
         episode=ep.episode,
         seed=ep.seed,
         **{_RECORD_OF[name]: values for name, values in c.items()},
+        **_missing_records(info, t),
         episode_return=ep.episode_return,
         path=path,
     )
@@ -535,6 +564,12 @@ def write_shard(path: str | Path, rollouts: Sequence[tuple[int, Rollout]], metad
             raise ValueError(f"write_shard: episodes not contiguous ({first} after {expected})")
         expected = first + r.num_worlds
         records.check_rollout(r)
+        if not (np.isfinite(r.radii).all() and (r.radii > 0).all()):
+            raise ValueError("write_shard: radii must be finite and positive")
+        if not np.isfinite(r.expert_velocity).all():
+            raise ValueError(
+                "write_shard: expert_velocity (a*_c) is not labelled; roll out with label_continuous=True"
+            )
     version = metadata.get("schema_version", SCHEMA_VERSION)
     if str(version) != str(SCHEMA_VERSION) and str(version) in map(str, READ_VERSIONS):
         raise ValueError(f"write_shard: this flock writes schema version {SCHEMA_VERSION}, not {version}")
@@ -812,7 +847,7 @@ def _damaged_at(info: ShardInfo, count: int, what: str) -> FlockError:
 def _iter_parsed(info: ShardInfo, reader: Any, topic: str) -> Iterator[tuple[Any, int]]:
     """Parsed, size-checked messages of one topic in order: ``(message, T)``."""
     kind = "Episode" if topic == TOPIC else "World"
-    names = _episode_arrays(info.action_kind) if topic == TOPIC else _WORLD_ARRAYS
+    names = _episode_arrays(info.action_kind, info.schema_version) if topic == TOPIC else _WORLD_ARRAYS
     empty = _unfilled_arrays(info.action_kind) if topic == TOPIC else ()
     expected = info.first_episode
     members = int(info.metadata["num_members"])
@@ -909,7 +944,7 @@ def iter_shard(path: str | Path, world: bool = True) -> Iterator[Episode]:
             else:
                 w = _EmptyWorld(int(info.metadata["num_members"]))
             try:
-                yield _episode(ep, w, path, info.action_kind)
+                yield _episode(ep, w, path, info)
             except _BadMessage as exc:
                 raise _damaged_at(info, count, f"episode {ep.episode}: {exc}") from None
             count += 1
@@ -1045,7 +1080,12 @@ def _shard_transitions(info: ShardInfo) -> tuple[Transitions, np.ndarray]:
     msgs = [m for m, _ in parsed]
     lens = np.array([t for _, t in parsed], dtype=np.int64)
     try:
-        cols = _gather(msgs, _episode_arrays(info.action_kind), lens, int(info.metadata["num_members"]))
+        cols = _gather(
+            msgs,
+            _episode_arrays(info.action_kind, info.schema_version),
+            lens,
+            int(info.metadata["num_members"]),
+        )
     except _BadMessage as exc:
         raise _damaged_at(info, exc.index, f"{TOPIC} message {exc.index}: {exc}") from None
     ends = np.cumsum(lens + 1)
@@ -1059,6 +1099,7 @@ def _shard_transitions(info: ShardInfo) -> tuple[Transitions, np.ndarray]:
         next_obs=obs[~first],
         episode=np.repeat(np.array([m.episode for m in msgs], np.int64), lens),
         **{_RECORD_OF[name]: values for name, values in cols.items()},
+        **_missing_records(info, int(lens.sum())),
     )
     return tr, lens
 

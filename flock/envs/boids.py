@@ -65,6 +65,11 @@ def observation_space(cfg: EnvConfig, radii: np.ndarray | None = None) -> spaces
     return spaces.Box(low, high, dtype=np.float32)
 
 
+def _possible_radii(cfg: EnvConfig, radii: np.ndarray) -> np.ndarray:
+    """The radii a world may take: these, and under ``per_episode`` the largest of the ranges too."""
+    return radii if cfg.radii == "fixed" else np.vstack([radii, sim.radii_bounds(cfg)])
+
+
 def action_space(continuous: bool = False) -> spaces.Space:
     """``Discrete(9)``, or with ``continuous`` the agent's velocity ``Box(-1, 1, (2,), float32)``."""
     if continuous:
@@ -139,6 +144,11 @@ class FlockEnv(gym.Env):
 
     **Radii**: ``radii`` is the world's ``(inner, outer)``: the config's, or the
     ``radii=`` given (the same world as ``EnvConfig(inner_radius=, outer_radius=)``).
+    With ``env.radii: per_episode`` every reset draws them (SPEC 8: uniform in
+    ``env.inner_radius_range`` and ``env.outer_radius_range``, after the world, from
+    the same generator); ``reset(options={"radii": (inner, outer)})`` pins them, and
+    ``info["radii"]`` reports them. They are not part of the observation. (``radii=``
+    given a string is that config setting: ``FlockEnv(radii="per_episode")``.)
 
     The current world is ``positions`` and ``velocities`` (float64, ``(N, 2)``).
     """
@@ -155,13 +165,15 @@ class FlockEnv(gym.Env):
         radii: tuple[float, float] | np.ndarray | None = None,
         **overrides: Any,
     ) -> None:
+        if isinstance(radii, str):  # env.radii, the mode ("fixed", "per_episode"), as a config keyword
+            overrides, radii = {**overrides, "radii": radii}, None
         cfg = _config(config, max_episode_steps, overrides)
         self.config = cfg
         self.dynamics = Dynamics(cfg, backend)
         self.action_kind: ActionKind = _action_kind(continuous)
         self.continuous = self.action_kind == "continuous"
         self._radii = sim.world_radii(cfg, 1, radii)
-        self.observation_space = observation_space(cfg, self._radii)
+        self.observation_space = observation_space(cfg, _possible_radii(cfg, self._radii))
         self.action_space = action_space(self.continuous)
         self.positions = np.zeros((cfg.population, 2))
         self.velocities = np.zeros((cfg.population, 2))
@@ -192,10 +204,15 @@ class FlockEnv(gym.Env):
         given = _world_from_options(options, self.config, ())
         if given is None:
             self.positions, self.velocities = sim.initial_state(self.np_random, self.config)
+            drawn = sim.draw_radii(self.np_random, self.config)
+            if drawn is not None:
+                self._radii = drawn[None]
         else:
             self.positions, self.velocities = given
+        if options and "radii" in options:
+            self.set_radii(options["radii"])
         self.steps = 0
-        return self._obs(), {}
+        return self._obs(), {"radii": self._radii[0].copy()}
 
     def step(self, action: int | np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         if self.continuous:
@@ -212,7 +229,7 @@ class FlockEnv(gym.Env):
         )
         self.positions, self.velocities = tr.positions[0], tr.velocities[0]
         self.steps += 1
-        info = {"eps_f": float(tr.eps_f[0]), "eps_g": float(tr.eps_g[0])}
+        info = {"eps_f": float(tr.eps_f[0]), "eps_g": float(tr.eps_g[0]), "radii": self._radii[0].copy()}
         truncated = self.steps >= self.config.episode_steps
         return tr.obs[0].astype(np.float32), float(tr.reward[0]), False, truncated, info
 
@@ -231,7 +248,9 @@ class FlockVectorEnv(VectorEnv):
 
     With ``label_expert=True``, ``info`` also carries, for the returned
     observations, the Reynolds expert's ``expert_action`` (a*) and
-    ``reynolds_velocity``, and every action's one-step reward ``action_rewards``
+    ``reynolds_velocity``, the continuous expert's ``expert_velocity`` (a*_c,
+    SPEC 7: the best of the 33 x 33 grid velocities, (E, 2)) when
+    ``label_continuous`` (default: for continuous actions), and every action's one-step reward ``action_rewards``
     (E, 9) and next observation ``action_obs`` (E, 9, 11); the step then reuses the
     nine candidate worlds computed for the label, so labelling costs one expert
     evaluation a step.
@@ -239,13 +258,16 @@ class FlockVectorEnv(VectorEnv):
 
     Actions: ``Discrete(9)`` per world (an int array (E,)), or with
     ``continuous=True`` the agent's velocity ``Box(-1, 1, (2,), float32)`` per world
-    (an array (E, 2), clipped; non-finite is a ValueError). The expert labels stay
-    the discrete a* for both kinds.
+    (an array (E, 2), clipped; non-finite is a ValueError). Either kind can carry
+    both expert labels, a* and a*_c.
 
     Radii: ``radii`` (E, 2) holds each world's (inner, outer), used by every step,
     observation and label of that world: the config's for every world, or the
     constructor's ``radii=`` (anything that broadcasts to (E, 2)), or set later with
-    :meth:`set_radii`. They are part of :meth:`get_state`.
+    :meth:`set_radii`; with ``env.radii: per_episode`` each world draws its own at
+    every reset, autoresets included (SPEC 8); ``reset(options={"radii": ...})`` pins
+    them and ``info["radii"]`` (E, 2) reports those of the returned observations.
+    They are part of :meth:`get_state`.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -261,10 +283,13 @@ class FlockVectorEnv(VectorEnv):
         *,
         continuous: bool = False,
         radii: np.ndarray | None = None,
+        label_continuous: bool | None = None,
         **overrides: Any,
     ) -> None:
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs: must be a positive integer, got {num_envs!r}")
+        if isinstance(radii, str):  # env.radii, the mode ("fixed", "per_episode"), as a config keyword
+            overrides, radii = {**overrides, "radii": radii}, None
         cfg = _config(config, max_episode_steps, overrides)
         mode = AutoresetMode(autoreset_mode)
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
@@ -276,8 +301,9 @@ class FlockVectorEnv(VectorEnv):
         self.label_expert = label_expert
         self.action_kind: ActionKind = _action_kind(continuous)
         self.continuous = self.action_kind == "continuous"
+        self.label_continuous = self.continuous if label_continuous is None else bool(label_continuous)
         self._radii = sim.world_radii(cfg, num_envs, radii)
-        self.single_observation_space = observation_space(cfg, self._radii)
+        self.single_observation_space = observation_space(cfg, _possible_radii(cfg, self._radii))
         self.single_action_space = action_space(self.continuous)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
@@ -326,24 +352,32 @@ class FlockVectorEnv(VectorEnv):
         u = np.empty((len(worlds), 2, n, 2))
         for k, e in enumerate(worlds):  # one generator a world: only at episode starts
             self._rngs[e].random(out=u[k])
+            drawn = sim.draw_radii(self._rngs[e], self.config)  # per_episode radii, after the world
+            if drawn is not None:
+                self._radii[e] = drawn
         self.positions[worlds] = u[:, 0] * self.config.size
         self.velocities[worlds] = sim.normalize(u[:, 1] - 0.5)
         self.steps[worlds] = 0
 
     def _observe(self) -> tuple[np.ndarray, dict]:
         obs = sim.observe(self.positions, self.velocities, self.config, self._radii)
-        return obs, self._label_info()
+        return obs, {**self._label_info(), "radii": self._radii.copy()}
 
     def _label_info(self) -> dict:
         if not self.label_expert:
             return {}
         self._labels = self.dynamics.label(self.positions, self.velocities, self._radii)
-        return {
+        info = {
             "expert_action": self._labels.expert_action,
             "reynolds_velocity": self._labels.reynolds_velocity,
             "action_rewards": self._labels.rewards,
             "action_obs": self._labels.obs.astype(np.float32),
         }
+        if self.label_continuous:
+            info["expert_velocity"] = self.dynamics.label_continuous(
+                self.positions, self.velocities, self._radii
+            ).velocity
+        return info
 
     def get_state(self) -> dict[str, Any]:
         """Copies of the worlds' positions, velocities, radii, step counts and generator states (checkpoints)."""
@@ -393,6 +427,8 @@ class FlockVectorEnv(VectorEnv):
         else:
             self.positions, self.velocities = given
             self.steps[:] = 0
+        if options and "radii" in options:
+            self._set_radii(options["radii"])
         self._needs_reset[:] = False
         obs, info = self._observe()
         return obs.astype(np.float32), info
@@ -440,6 +476,7 @@ class FlockVectorEnv(VectorEnv):
         info.update(self._label_info())
         info["eps_f"] = eps_f
         info["eps_g"] = eps_g
+        info["radii"] = self._radii.copy()
         return obs.astype(np.float32), reward, terminated, truncated, info
 
 

@@ -19,20 +19,29 @@ def resolve_config(params: Path | None, overrides: list[str] | None) -> Config:
     return load_config(params, overrides or [])
 
 
-def make_policy(spec: str, seed: int | None = None, device: str = "cpu") -> Policy:
-    """A policy from its name on the command line: ``expert``, ``random`` or a checkpoint path."""
-    from flock.rollout import ExpertPolicy, RandomPolicy
+def make_policy(
+    spec: str, seed: int | None = None, device: str = "cpu", actions: str | None = None
+) -> Policy:
+    """A policy from its name on the command line: ``expert``, ``random`` or a checkpoint path.
 
-    if spec == "expert":
-        return ExpertPolicy()
-    if spec == "random":
-        return RandomPolicy(seed)
+    ``actions``: ``discrete`` (a*, uniform indices) or ``continuous`` (a*_c, uniform
+    velocities) for the built-in policies (default discrete); a checkpoint's policy
+    has its own kind, and naming the other one is an error.
+    """
+    from flock.rollout import builtin_policy
+
+    if spec in ("expert", "random"):
+        return builtin_policy(spec, actions or "discrete", seed)
     path = Path(spec)
     if not path.exists():
         raise FlockError(f"{spec}: not a policy (expert, random) nor an existing checkpoint")
     from flock.learn.algos import load_policy  # torch: only when a checkpoint is asked for
 
-    return load_policy(path, device=device)
+    policy = load_policy(path, device=device)
+    kind = getattr(policy, "action_kind", "discrete")
+    if actions is not None and kind != actions:
+        raise FlockError(f"{spec}: a policy of {kind} actions, not {actions} (use --actions {kind})")
+    return policy
 
 
 def parse_seeds(text: str) -> list[int]:

@@ -42,12 +42,17 @@ def git_commit() -> str:
     return commit if res.returncode == 0 and re.fullmatch(r"[0-9a-f]{40}", commit) else ""
 
 
-def default_dataset_id(policy: str, epsilon: float) -> str:
-    """``flock-expert-v0``, ``flock-random-v0``, ``flock-<checkpoint stem>-v0``; ``-eps0.1`` when exploring."""
+def default_dataset_id(policy: str, epsilon: float, actions: str = "discrete") -> str:
+    """``flock-expert-v0``, ``flock-random-v0``, ``flock-<checkpoint stem>-v0``; ``-eps0.1`` when exploring.
+
+    Continuous built-in policies add ``-continuous`` (``flock-expert-continuous-eps0.3-v0``).
+    """
     name = (
         policy if policy in BUILTIN_POLICIES else re.sub(r"[^A-Za-z0-9.]+", "-", Path(policy).stem).strip("-")
     )
     name = name or "policy"
+    if actions == "continuous" and policy in BUILTIN_POLICIES:
+        name += "-continuous"
     if epsilon > 0:
         name += f"-eps{epsilon:g}"
     return f"flock-{name}-v0"
@@ -110,9 +115,10 @@ def _rollout_shard(
     batches = []
     for b, lo in enumerate(range(0, count, g.batch_worlds)):
         policy_seed, eps_seed = (int(x) for x in np.random.SeedSequence([g.seed, shard, b]).generate_state(2))
-        pol = make_policy("random", seed=policy_seed) if g.policy == "random" else policy
+        pol = make_policy("random", seed=policy_seed, actions=g.actions) if g.policy == "random" else policy
         part = seeds[lo : lo + g.batch_worlds]
-        batches.append((first + lo, rollout(pol, part, cfg.env, epsilon=g.epsilon, seed=eps_seed)))
+        roll = rollout(pol, part, cfg.env, epsilon=g.epsilon, seed=eps_seed, label_continuous=True)
+        batches.append((first + lo, roll))
         if on_rollout is not None:
             on_rollout(*batches[-1])
         advance(len(part))
@@ -183,13 +189,13 @@ def generate(
     note = log or (lambda _msg: None)
     out = Path(out)
     g = cfg.generate
-    dataset_id = dataset_id or default_dataset_id(g.policy, g.epsilon)
+    dataset_id = dataset_id or default_dataset_id(g.policy, g.epsilon, g.actions)
     fd.check_dataset_id(dataset_id)
     if resume and force:
         raise FlockError("--resume and --force exclude each other")
     if out.exists() and not out.is_dir():
         raise FlockError(f"{out}: exists and is not a folder")
-    policy = None if g.policy == "random" else make_policy(g.policy)
+    policy = None if g.policy == "random" else make_policy(g.policy, actions=g.actions)
     expected = dataset_metadata(cfg, dataset_id)
     shards = plan(cfg)
     out.mkdir(parents=True, exist_ok=True)

@@ -30,7 +30,15 @@ POLICY_LABELS = {
     "online": "online fine-tuning (from offline)",
     "online_scratch": "online Double DQN from scratch (paper)",
     "online_scratch_dqn": "online vanilla DQN from scratch (--algo dqn)",
+    "random_continuous": "random velocities (continuous)",
+    "expert_continuous": "continuous Reynolds expert a*_c (33 x 33 grid)",
+    "cbc": "continuous behaviour cloning of a*_c",
+    "td3bc": "TD3+BC offline (continuous)",
+    "td3": "TD3 fine-tuning (from TD3+BC)",
+    "ddpg_scratch": "DDPG from scratch (continuous)",
 }
+#: The stages of continuous actions, whose curves get a figure of their own.
+CONTINUOUS_STAGES = ("cbc", "td3bc", "td3", "ddpg_scratch")
 
 
 def _mpl() -> Any:
@@ -51,10 +59,14 @@ def read_curve(path: Path) -> dict[str, np.ndarray]:
     return {k: np.array([float(r[k]) if r[k] != "" else np.nan for r in rows]) for k in rows[0]}
 
 
-def plot_learning_curves(curves: dict[str, Path], levels: tuple[float, float], path: Path) -> None:
+def plot_learning_curves(
+    curves: dict[str, Path], levels: tuple[float, float], path: Path, continuous: bool = False
+) -> None:
     """Figure 3 (online from scratch) with fine-tuning, then the BC and offline curves, side by side.
 
     ``levels`` are the random and expert rewards on the training evaluations' worlds.
+    ``continuous``: the continuous stages instead, DDPG from scratch beside the paper's
+    Double DQN run at the same budget (the paper's hypothesis).
     """
     plt = _mpl()
     panels = (
@@ -66,6 +78,16 @@ def plot_learning_curves(curves: dict[str, Path], levels: tuple[float, float], p
         (["bc"], "epoch", "behaviour cloning"),
         (["offline"], "gradient update", "offline Double DQN (all actions)"),
     )
+    if continuous:
+        panels = (
+            (
+                ["online_scratch", "ddpg_scratch", "td3", "online"],
+                "environment steps",
+                "from scratch: DDPG vs Double DQN; fine-tuning: TD3 vs DDQN",
+            ),
+            (["cbc"], "epoch", "continuous behaviour cloning"),
+            (["td3bc"], "gradient update", "TD3+BC offline"),
+        )
     fig, axes = plt.subplots(
         1, len(panels), figsize=(16, 4.2), dpi=110, gridspec_kw={"width_ratios": [2, 1, 1]}
     )
@@ -122,6 +144,31 @@ def plot_frame_strip(
     save_figure(fig, path)
 
 
+def plot_radii_grid(grid: dict[str, Any], path: Path, title: str) -> None:
+    """A heatmap of the normalised score on the radii grid (SPEC 8), each cell annotated, the paper's outlined."""
+    from matplotlib.patches import Rectangle
+
+    plt = _mpl()
+    inner, outer = grid["inner"], grid["outer"]
+    scores = np.array([c["normalized_score"] for c in grid["cells"]]).reshape(len(inner), len(outer))
+    fig, ax = plt.subplots(figsize=(4.6, 3.8), dpi=110)
+    im = ax.imshow(scores, cmap="viridis", origin="lower", vmin=min(0.8, scores.min()), vmax=max(1.02, scores.max()))
+    for i in range(len(inner)):
+        for j in range(len(outer)):
+            shade = "black" if im.norm(scores[i, j]) > 0.6 else "white"
+            ax.text(j, i, f"{scores[i, j]:.3f}", ha="center", va="center", color=shade, fontsize=9)
+            if (inner[i], outer[j]) == (3.0, 10.0):
+                ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, ec="red", lw=2))
+    ax.set_xticks(range(len(outer)), [f"{o:g}" for o in outer])
+    ax.set_yticks(range(len(inner)), [f"{r:g}" for r in inner])
+    ax.set_xlabel("outer radius R_o")
+    ax.set_ylabel("inner radius R_i")
+    ax.set_title(f"{title}\nmean {grid['grid_mean']:.3f}, worst {grid['grid_worst']:.3f}", fontsize=9)
+    fig.colorbar(im, ax=ax, label="normalized score (own cell's random 0, a* 1)")
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
 def results_table(results: dict[str, dict[str, float]]) -> str:
     """Markdown table of reward and normalized score for every evaluated policy."""
     lines = [
@@ -161,9 +208,11 @@ def build_report(
     from flock.evaluate import training_levels
 
     levels = training_levels(cfg)  # the worlds of the curves' evaluations
-    plot_learning_curves(
-        {k: Path(v) for k, v in curves.items() if Path(v).is_file()}, levels, out / "learning_curves.png"
-    )
+    present = {k: Path(v) for k, v in curves.items() if Path(v).is_file()}
+    plot_learning_curves(present, levels, out / "learning_curves.png")
+    has_continuous = any(k in present for k in CONTINUOUS_STAGES)
+    if has_continuous:
+        plot_learning_curves(present, levels, out / "continuous_curves.png", continuous=True)
     parts = [
         "# flock report",
         "",
@@ -187,6 +236,15 @@ def build_report(
                     )
         parts.append("")
     parts += ["## Learning curves", "", "![learning curves](learning_curves.png)", ""]
+    if has_continuous:
+        parts += [
+            "## Continuous actions (SPEC 7)",
+            "",
+            "Scores on the same discrete scale (random discrete actions 0, a* 1).",
+            "",
+            "![continuous learning curves](continuous_curves.png)",
+            "",
+        ]
     if strip_policy is not None:
         plot_frame_strip(strip_policy, cfg, out / "frame_strip.png")
         parts += ["## The agent among the boids (paper Figure 4)", "", "![frame strip](frame_strip.png)", ""]

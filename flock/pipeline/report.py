@@ -6,7 +6,7 @@ from pathlib import Path
 
 from flock.errors import FlockError
 
-STAGES = ("bc", "offline", "online", "online_scratch", "online_scratch_dqn")
+STAGES = ("bc", "offline", "online", "online_scratch", "online_scratch_dqn", "cbc", "td3bc", "td3", "ddpg_scratch")
 
 
 def run_report(root: Path, out: Path, cfg, strip_policy: str | None = None) -> Path:
@@ -21,7 +21,11 @@ def run_report(root: Path, out: Path, cfg, strip_policy: str | None = None) -> P
     }
     curves = {s: root / s / "curve.csv" for s in STAGES}
     metrics = {s: root / s / "metrics.json" for s in STAGES}
-    recordings = {"dataset": root / "dataset.rrd"} if (root / "dataset.rrd").is_file() else {}
+    recordings = {
+        name: root / f"{folder}.rrd"
+        for name, folder in (("dataset", "dataset"), ("dataset (continuous)", "dataset_continuous"))
+        if (root / f"{folder}.rrd").is_file()
+    }
     recordings.update({s: root / s / "run.rrd" for s in STAGES if (root / s / "run.rrd").is_file()})
     recordings.update(
         {

@@ -130,7 +130,8 @@ def _serve(path: str, cfg: EnvConfig, name: str, inbox: Any, reply: Any) -> None
 
 def _slim(rollout: Any, kwargs: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
     """What the recorder reads of a rollout, in about half the bytes: the recorded worlds only,
-    the world state in float32 (which the recorder converts it to first), no Reynolds velocities."""
+    the world state and a*_c in float32 (which the recorder converts them to first), no Reynolds
+    velocities."""
     import numpy as np
 
     worlds = kwargs.get("worlds")
@@ -146,6 +147,8 @@ def _slim(rollout: Any, kwargs: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
         actions=pick(rollout.actions),
         expert_actions=pick(rollout.expert_actions),
         reynolds_velocity=np.empty((0, 0, 2)),
+        expert_velocity=pick(rollout.expert_velocity, np.float32),
+        radii=pick(rollout.radii, np.float32),
         rewards=pick(rollout.rewards),
         eps_f=pick(rollout.eps_f),
         eps_g=pick(rollout.eps_g),

@@ -14,10 +14,12 @@ Entities, under an optional stream prefix (``/<stream>/world/...``):
                                          (the blueprint maps the arrows' origins to ``Points2D:positions``)
 ``world/agent``          Points2D        the agent, red, 1 point a frame
 ``world/agent``          Ellipses2D      its inner radius R_i (red) and outer radius R_o (green), 2 a frame
-                                         (one centre a frame, which Rerun repeats for both)
+                                         (one centre a frame, which Rerun repeats for both); worlds with
+                                         radii of their own (SPEC 8) log both half sizes every frame
 ``world/agent``          Arrows2D        its velocity (red), the action taken (blue, ``action``: the
                                          discrete action's velocity, or the continuous velocity chosen)
-                                         and a* (orange, ``a*``): 3 a frame, the velocity alone on the
+                                         and a* (orange, ``a*``; a*_c for continuous actions): 3 a frame,
+                                         the velocity alone on the
                                          final frame (one origin a frame, repeated for all three)
 ``world/agent``          LineStrips2D    its trail, its last ``trail`` positions: 1 strip a frame
 ``metrics``              Scalars         4 series a frame, :data:`SERIES`: reward, eps_f, eps_g of the step
@@ -258,6 +260,7 @@ class Recorder:
         self.path = Path(path)
         self.tmp_path = self.path.with_name(self.path.name + ".tmp")
         self.env = _env_config(cfg)
+        self._config_radii = np.array([self.env.inner_radius, self.env.outer_radius], np.float32)
         self.name = name
         self.recording_id = recording_id or recording_id_for(name)
         if not self.path.parent.is_dir():
@@ -397,16 +400,29 @@ class Recorder:
         vectors[:, 0:t3:3] = agent_vel[:, :t_steps]
         # the action taken, as a velocity: a discrete index's table velocity, or the continuous velocity
         vectors[:, 1:t3:3] = action_velocities(np.asarray(rollout.actions)[:, sel], 2).swapaxes(0, 1)
-        vectors[:, 2:t3:3] = _ACTIONS32[np.asarray(rollout.expert_actions)[:, sel].T]
+        expert = _ACTIONS32[np.asarray(rollout.expert_actions)[:, sel].T]
+        if action_kind_of(rollout.actions, 2) == "continuous":  # its expert is a*_c (NaN: not stored)
+            a_c = np.asarray(rollout.expert_velocity, np.float32)[:, sel].swapaxes(0, 1)
+            expert = np.where(np.isfinite(a_c), a_c, expert)
+        vectors[:, 2:t3:3] = expert
         vectors[:, t3] = agent_vel[:, t_steps]
         vectors *= self.arrow_scale
         arrow_offsets = np.zeros(rows + 1, np.int32)
         np.cumsum(np.tile(np.r_[np.full(t_steps, 3), 1].astype(np.int32), n_ep), out=arrow_offsets[1:])
         where = _vec2(agent)
+        radii_columns = []
+        radii = np.asarray(rollout.radii, np.float32)[:, sel].swapaxes(0, 1)  # (E, T, 2)
+        if radii.size and not np.array_equal(radii, np.broadcast_to(self._config_radii, radii.shape)):
+            # worlds of their own radii (SPEC 8): each frame draws its world's circles
+            per_frame = np.concatenate([radii, radii[:, -1:]], 1).reshape(-1, 2)  # frame T: the last step's
+            half = np.repeat(per_frame, 2, axis=1).reshape(-1, 2)  # (inner, inner), (outer, outer)
+            pairs = np.arange(0, 2 * rows + 1, 2, dtype=np.int32)
+            radii_columns = [_column(rr.Ellipses2D.descriptor_half_sizes(), _vec2(half), pairs)]
         send(
             f"{w}/agent",
             frame_idx,
             [
+                *radii_columns,
                 _column(rr.Points2D.descriptor_positions(), where, unit),
                 _column(rr.Ellipses2D.descriptor_centers(), where, unit),
                 _column(rr.Arrows2D.descriptor_origins(), where, unit),

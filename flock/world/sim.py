@@ -53,6 +53,28 @@ def initial_state(rng: np.random.Generator, cfg: EnvConfig) -> tuple[np.ndarray,
     return positions, velocities
 
 
+def draw_radii(rng: np.random.Generator, cfg: EnvConfig) -> np.ndarray | None:
+    """A new episode's (inner, outer) radii ``(2,)`` under ``env.radii: per_episode`` (SPEC 8), else None.
+
+    ``inner`` is uniform on ``env.inner_radius_range`` and ``outer`` on
+    ``env.outer_radius_range``, two doubles drawn from ``rng`` after the world's
+    positions and velocities; with ``fixed`` radii nothing is drawn, so fixed-radius
+    worlds stay exactly as they were.
+    """
+    if cfg.radii != "per_episode":
+        return None
+    u = rng.random(2)
+    (ilo, ihi), (olo, ohi) = cfg.inner_radius_range, cfg.outer_radius_range
+    return np.array([ilo + (ihi - ilo) * u[0], olo + (ohi - olo) * u[1]])
+
+
+def radii_bounds(cfg: EnvConfig) -> np.ndarray:
+    """The largest (inner, outer) radii a world of ``cfg`` can have ``(1, 2)``: for observation bounds."""
+    if cfg.radii == "per_episode":
+        return np.array([[cfg.inner_radius_range[1], cfg.outer_radius_range[1]]])
+    return np.array([[cfg.inner_radius, cfg.outer_radius]])
+
+
 def check_radii(radii: np.ndarray, num_worlds: int) -> np.ndarray:
     """``radii`` as an ``(E, 2)`` float64 array of (inner, outer), validated.
 
