@@ -205,9 +205,172 @@ stages:
           x: step
           y: eval_reward
 
-  online_scratch_dqn:
-    desc: vanilla DQN (the target net picks and evaluates) from scratch, otherwise the paper's setting
-    cmd: flock train --stage online --algo dqn --out data/online_scratch_dqn --no-progress
+  generate_continuous:
+    desc: continuous-action episodes of the expert a*_c (SPEC 7; generate.epsilon uniform velocities), labelled with a*_c and a*
+    cmd: flock generate --actions continuous --out data/dataset_continuous --rrd data/dataset_continuous.rrd --no-progress
+    deps:
+      - flock/__init__.py
+      - flock/cli
+      - flock/config.py
+      - flock/errors.py
+      - flock/files.py
+      - flock/world
+      - flock/records.py
+      - flock/envs
+      - flock/rollout.py
+      - flock/metrics.py
+      - flock/evaluate.py
+      - flock/data
+      - flock/learn
+      - flock/viz
+      - flock/pipeline
+    params:
+      - env
+      - generate.episodes
+      - generate.seed
+      - generate.policy
+      - generate.epsilon
+      - generate.shard_episodes
+      - generate.batch_worlds
+    outs:
+      - data/dataset_continuous
+      - data/dataset_continuous.rrd
+
+  cbc:
+    desc: continuous behaviour cloning, regression on a*_c with early stopping on validation
+    cmd: flock train --stage bc --algo cbc --data data/dataset_continuous --out data/cbc --no-progress
+    deps:
+      - data/dataset_continuous
+      - flock/__init__.py
+      - flock/cli
+      - flock/config.py
+      - flock/errors.py
+      - flock/files.py
+      - flock/world
+      - flock/records.py
+      - flock/envs
+      - flock/rollout.py
+      - flock/metrics.py
+      - flock/evaluate.py
+      - flock/data
+      - flock/learn
+      - flock/viz
+      - flock/pipeline
+    params:
+      - env
+      - dqn
+      - bc
+      - td3
+      - evaluate
+    outs:
+      - data/cbc/model.pt
+      - data/cbc/checkpoint.pt
+      - data/cbc/config.yaml
+      - data/cbc/timing.json
+      - data/cbc/curve.png
+      - data/cbc/run.rrd
+    metrics:
+      - data/cbc/metrics.json:
+          cache: false
+    plots:
+      - data/cbc/curve.csv:
+          cache: false
+          x: step
+          y: eval_reward
+
+  td3bc:
+    desc: TD3+BC offline from the continuous BC actor (alpha 2.5, normalized states)
+    cmd: flock train --stage offline --algo td3bc --data data/dataset_continuous --init data/cbc/model.pt --out data/td3bc --no-progress
+    deps:
+      - data/dataset_continuous
+      - data/cbc/model.pt
+      - flock/__init__.py
+      - flock/cli
+      - flock/config.py
+      - flock/errors.py
+      - flock/files.py
+      - flock/world
+      - flock/records.py
+      - flock/envs
+      - flock/rollout.py
+      - flock/metrics.py
+      - flock/evaluate.py
+      - flock/data
+      - flock/learn
+      - flock/viz
+      - flock/pipeline
+    params:
+      - env
+      - dqn
+      - offline
+      - td3
+      - evaluate
+    outs:
+      - data/td3bc/model.pt
+      - data/td3bc/checkpoint.pt
+      - data/td3bc/config.yaml
+      - data/td3bc/timing.json
+      - data/td3bc/curve.png
+      - data/td3bc/run.rrd
+    metrics:
+      - data/td3bc/metrics.json:
+          cache: false
+    plots:
+      - data/td3bc/curve.csv:
+          cache: false
+          x: step
+          y: eval_reward
+
+  td3:
+    desc: TD3 fine-tuning from the TD3+BC checkpoint (100,000 steps), replay seeded with the dataset
+    cmd: flock train --stage online --algo td3 --init data/td3bc/model.pt --data data/dataset_continuous --out data/td3 --no-progress
+    deps:
+      - data/dataset_continuous
+      - data/td3bc/model.pt
+      - flock/__init__.py
+      - flock/cli
+      - flock/config.py
+      - flock/errors.py
+      - flock/files.py
+      - flock/world
+      - flock/records.py
+      - flock/envs
+      - flock/rollout.py
+      - flock/metrics.py
+      - flock/evaluate.py
+      - flock/data
+      - flock/learn
+      - flock/viz
+      - flock/pipeline
+    params:
+      - env
+      - dqn
+      - evaluate
+      - td3
+      - online.num_envs
+      - online.learning_starts
+      - online.checkpoint_every
+      - online.seed
+      - online.finetune_steps
+    outs:
+      - data/td3/model.pt
+      - data/td3/checkpoint.pt
+      - data/td3/config.yaml
+      - data/td3/timing.json
+      - data/td3/curve.png
+      - data/td3/run.rrd
+    metrics:
+      - data/td3/metrics.json:
+          cache: false
+    plots:
+      - data/td3/curve.csv:
+          cache: false
+          x: step
+          y: eval_reward
+
+  ddpg_scratch:
+    desc: DDPG from scratch at the paper's 500,000-step budget, against Double DQN (online_scratch)
+    cmd: flock train --stage online --algo ddpg --out data/ddpg_scratch --no-progress
     deps:
       - flock/__init__.py
       - flock/cli
@@ -228,23 +391,24 @@ stages:
       - env
       - dqn
       - evaluate
+      - td3
       - online.steps
       - online.num_envs
       - online.learning_starts
       - online.checkpoint_every
       - online.seed
     outs:
-      - data/online_scratch_dqn/model.pt
-      - data/online_scratch_dqn/checkpoint.pt
-      - data/online_scratch_dqn/config.yaml
-      - data/online_scratch_dqn/timing.json
-      - data/online_scratch_dqn/curve.png
-      - data/online_scratch_dqn/run.rrd
+      - data/ddpg_scratch/model.pt
+      - data/ddpg_scratch/checkpoint.pt
+      - data/ddpg_scratch/config.yaml
+      - data/ddpg_scratch/timing.json
+      - data/ddpg_scratch/curve.png
+      - data/ddpg_scratch/run.rrd
     metrics:
-      - data/online_scratch_dqn/metrics.json:
+      - data/ddpg_scratch/metrics.json:
           cache: false
     plots:
-      - data/online_scratch_dqn/curve.csv:
+      - data/ddpg_scratch/curve.csv:
           cache: false
           x: step
           y: eval_reward
@@ -258,13 +422,21 @@ stages:
       - flock evaluate --policy data/offline/model.pt --json data/evaluate/offline.json --rrd data/evaluate/offline.rrd
       - flock evaluate --policy data/online/model.pt --json data/evaluate/online.json --rrd data/evaluate/online.rrd
       - flock evaluate --policy data/online_scratch/model.pt --json data/evaluate/online_scratch.json --rrd data/evaluate/online_scratch.rrd
-      - flock evaluate --policy data/online_scratch_dqn/model.pt --json data/evaluate/online_scratch_dqn.json --rrd data/evaluate/online_scratch_dqn.rrd
+      - flock evaluate --policy random --actions continuous --json data/evaluate/random_continuous.json --rrd data/evaluate/random_continuous.rrd
+      - flock evaluate --policy expert --actions continuous --json data/evaluate/expert_continuous.json --rrd data/evaluate/expert_continuous.rrd
+      - flock evaluate --policy data/cbc/model.pt --json data/evaluate/cbc.json --rrd data/evaluate/cbc.rrd
+      - flock evaluate --policy data/td3bc/model.pt --json data/evaluate/td3bc.json --rrd data/evaluate/td3bc.rrd
+      - flock evaluate --policy data/td3/model.pt --json data/evaluate/td3.json --rrd data/evaluate/td3.rrd
+      - flock evaluate --policy data/ddpg_scratch/model.pt --json data/evaluate/ddpg_scratch.json --rrd data/evaluate/ddpg_scratch.rrd
     deps:
       - data/bc/model.pt
       - data/offline/model.pt
       - data/online/model.pt
       - data/online_scratch/model.pt
-      - data/online_scratch_dqn/model.pt
+      - data/cbc/model.pt
+      - data/td3bc/model.pt
+      - data/td3/model.pt
+      - data/ddpg_scratch/model.pt
       - flock/__init__.py
       - flock/cli
       - flock/config.py
@@ -290,7 +462,12 @@ stages:
       - data/evaluate/offline.rrd
       - data/evaluate/online.rrd
       - data/evaluate/online_scratch.rrd
-      - data/evaluate/online_scratch_dqn.rrd
+      - data/evaluate/random_continuous.rrd
+      - data/evaluate/expert_continuous.rrd
+      - data/evaluate/cbc.rrd
+      - data/evaluate/td3bc.rrd
+      - data/evaluate/td3.rrd
+      - data/evaluate/ddpg_scratch.rrd
     metrics:
       - data/evaluate/random.json:
           cache: false
@@ -304,7 +481,17 @@ stages:
           cache: false
       - data/evaluate/online_scratch.json:
           cache: false
-      - data/evaluate/online_scratch_dqn.json:
+      - data/evaluate/random_continuous.json:
+          cache: false
+      - data/evaluate/expert_continuous.json:
+          cache: false
+      - data/evaluate/cbc.json:
+          cache: false
+      - data/evaluate/td3bc.json:
+          cache: false
+      - data/evaluate/td3.json:
+          cache: false
+      - data/evaluate/ddpg_scratch.json:
           cache: false
 
   report:
@@ -317,12 +504,20 @@ stages:
       - data/evaluate/offline.json
       - data/evaluate/online.json
       - data/evaluate/online_scratch.json
-      - data/evaluate/online_scratch_dqn.json
+      - data/evaluate/random_continuous.json
+      - data/evaluate/expert_continuous.json
+      - data/evaluate/cbc.json
+      - data/evaluate/td3bc.json
+      - data/evaluate/td3.json
+      - data/evaluate/ddpg_scratch.json
       - data/bc/curve.csv
       - data/offline/curve.csv
       - data/online/curve.csv
       - data/online_scratch/curve.csv
-      - data/online_scratch_dqn/curve.csv
+      - data/cbc/curve.csv
+      - data/td3bc/curve.csv
+      - data/td3/curve.csv
+      - data/ddpg_scratch/curve.csv
       - data/online/model.pt
       - flock/__init__.py
       - flock/cli

@@ -3,6 +3,8 @@
 #   dvc repro studies/dvc.yaml      (after, or including, the main pipeline's dataset)
 # Seeds train together, one ensemble per stage (flock train --seeds); BC trains them one after another.
 # Outputs go to data/seeds/<stage>/seed_<k>/; the table and figures to data/seeds/report/.
+# Extra from-scratch baselines beyond the paper's own run live here too (scratch_dqn), so that the main
+# pipeline keeps the paper's stages and one headline stage per capability within its time budget.
 stages:
   seeds_bc:
     desc: behaviour cloning, 5 seeds (each its own train/validation split, initial weights and order)
@@ -68,6 +70,30 @@ stages:
       - online
     outs:
       - data/seeds/online_scratch
+
+  scratch_dqn:
+    desc: >-
+      vanilla DQN (the target net picks and evaluates) from scratch at 500,000 steps, otherwise the
+      paper's setting; one seed, scored on the evaluation worlds (moved here from the main pipeline)
+    wdir: ..
+    cmd:
+      - flock train --stage online --algo dqn --out data/studies/online_scratch_dqn --no-progress
+      - >-
+        flock evaluate --policy data/studies/online_scratch_dqn/model.pt
+        --json data/studies/online_scratch_dqn/evaluation.json --rrd data/studies/online_scratch_dqn/evaluation.rrd
+    deps:
+      - flock
+    params:
+      - env
+      - dqn
+      - evaluate
+      - online.steps
+      - online.num_envs
+      - online.learning_starts
+      - online.checkpoint_every
+      - online.seed
+    outs:
+      - data/studies/online_scratch_dqn
 
   seeds_report:
     desc: mean, IQM and 95% CI per stage, probabilities of improvement, learning curves with bands

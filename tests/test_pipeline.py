@@ -10,8 +10,12 @@ import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-STAGES = ["generate", "bc", "offline", "online", "online_scratch", "online_scratch_dqn", "evaluate", "report"]
-POLICIES = ["random", "expert", "bc", "offline", "online", "online_scratch", "online_scratch_dqn"]
+STAGES = [
+    "generate", "bc", "offline", "online", "online_scratch",
+    "generate_continuous", "cbc", "td3bc", "td3", "ddpg_scratch", "evaluate", "report",
+]  # fmt: skip
+TRAINED = ["bc", "offline", "online", "online_scratch", "cbc", "td3bc", "td3", "ddpg_scratch"]
+POLICIES = ["random", "expert", "random_continuous", "expert_continuous", *TRAINED]
 
 pytestmark = pytest.mark.slow
 
@@ -25,6 +29,7 @@ def tiny_profile(params: dict) -> dict:
         eval_every=200, eval_episodes=4, target_update=100, eps_decay_steps=300, buffer_size=5000
     )
     params["evaluate"].update(episodes=4)
+    params["td3"].update(random_steps=100)
     return params
 
 
@@ -68,16 +73,21 @@ def test_pipeline_builds_then_rebuilds_only_what_changed(project, monkeypatch):
     assert sorted(ran) == sorted(STAGES)
     data = project / "data"
     assert len(list((data / "dataset").glob("shard-*.mcap"))) == 2
-    for stage in ("bc", "offline", "online", "online_scratch", "online_scratch_dqn"):
+    assert len(list((data / "dataset_continuous").glob("shard-*.mcap"))) == 2
+    for stage in TRAINED:
         for name in ("model.pt", "metrics.json", "curve.csv", "curve.png", "run.rrd", "checkpoint.pt"):
             assert (data / stage / name).is_file(), (stage, name)
     for policy in POLICIES:
         result = json.loads((data / "evaluate" / f"{policy}.json").read_text())
         assert result["episodes"] == 4 and "mean_reward" in result and "normalized_score" in result
     assert json.loads((data / "evaluate" / "expert.json").read_text())["normalized_score"] == 1.0
+    a_c = json.loads((data / "evaluate" / "expert_continuous.json").read_text())
+    assert a_c["action_kind"] == "continuous" and a_c["normalized_score"] > 0.9
     report = (data / "report" / "report.md").read_text()
     assert "| Reynolds expert a* |" in report and "frame_strip.png" in report
-    assert (data / "report" / "learning_curves.png").read_bytes()[:4] == b"\x89PNG"
+    assert "| continuous Reynolds expert a*_c (33 x 33 grid) |" in report and "| TD3 fine-tuning" in report
+    for figure in ("learning_curves.png", "continuous_curves.png"):
+        assert (data / "report" / figure).read_bytes()[:4] == b"\x89PNG"
 
     shown = subprocess.run(
         ["dvc", "metrics", "show", "--json"], cwd=project, capture_output=True, text=True, check=True
@@ -92,7 +102,8 @@ def test_pipeline_builds_then_rebuilds_only_what_changed(project, monkeypatch):
     params = yaml.safe_load((project / "params.yaml").read_text())
     params["offline"]["steps"] = 150
     (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    assert sorted(reproduce(project)) == sorted(["offline", "online", "evaluate", "report"])
+    # the offline section sets both offline stages' steps: both rerun, with what follows them
+    assert sorted(reproduce(project)) == sorted(["offline", "online", "td3bc", "td3", "evaluate", "report"])
 
     # A change to the world's code reruns every stage that runs it (the from-scratch runs and
     # the evaluations included): the deps are code folders, not hand-picked files.

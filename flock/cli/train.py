@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -34,7 +34,7 @@ def register(app: typer.Typer) -> None:
             Stage,
             typer.Option(
                 "--stage",
-                help="bc: clone a*; offline: Double DQN on the data (all nine actions, or +CQL); online: Double DQN in the env",
+                help="bc: clone a* (cbc: a*_c); offline: Double DQN on the data (all nine actions, or +CQL; td3bc: TD3+BC); online: Double DQN in the env (td3, ddpg: continuous velocities)",
             ),
         ],
         out: Annotated[
@@ -50,7 +50,11 @@ def register(app: typer.Typer) -> None:
             ),
         ] = None,
         init: Annotated[
-            Path | None, typer.Option("--init", help="start from this checkpoint (offline, online)")
+            Path | None,
+            typer.Option(
+                "--init",
+                help="start from this checkpoint (offline, online; of the same action kind: td3 fine-tunes td3bc)",
+            ),
         ] = None,
         steps: Annotated[
             int | None, typer.Option("--steps", min=1, help="override offline.steps / online.steps")
@@ -74,7 +78,7 @@ def register(app: typer.Typer) -> None:
             str | None,
             typer.Option(
                 "--algo",
-                help="algorithm (default per stage: bc -> bc, offline/online -> ddqn); see flock.learn.algos: bc, ddqn, dqn",
+                help="algorithm (default per stage: bc -> bc, offline/online -> ddqn); see flock.learn.algos: bc, ddqn, dqn; continuous actions: cbc (bc), td3bc (offline), td3 and ddpg (online)",
             ),
         ] = None,
         progress: Annotated[
@@ -142,12 +146,43 @@ def register(app: typer.Typer) -> None:
             )
         typer.echo(f"summary over seeds: flock aggregate {out}")
 
+    def _radii_grid(
+        policy: str, cfg: Any, episodes: int | None, seed: int | None, device: str, actions: str | None,
+        json_out: Path | None,
+    ) -> None:  # fmt: skip
+        from rich.console import Console
+        from rich.table import Table
+
+        from flock.pipeline.train import run_radii_grid
+
+        grid = run_radii_grid(policy, cfg, episodes=episodes, seed=seed, device=device, actions=actions, out=json_out)
+        table = Table(title=f"{policy} on the radii grid, {grid['episodes']} episodes a cell (normalized score)")
+        table.add_column("R_i \\ R_o")
+        for ro in grid["outer"]:
+            table.add_column(f"{ro:g}", justify="right")
+        for i, ri in enumerate(grid["inner"]):
+            row = grid["cells"][i * len(grid["outer"]) : (i + 1) * len(grid["outer"])]
+            table.add_row(f"{ri:g}", *(f"{c['normalized_score']:.3f}" for c in row))
+        Console().print(table)
+        typer.echo(
+            f"grid mean {grid['grid_mean']:.3f}, worst {grid['grid_worst']:.3f} at {tuple(grid['worst_cell'])}, "
+            f"paper's cell (3, 10) {grid['paper_cell']:.3f}"
+        )
+
     @app.command("evaluate")
     @guarded
     def evaluate_cmd(
         policy: Annotated[
             str, typer.Option("--policy", help="random, expert, or a checkpoint path")
         ] = "expert",
+        actions: Annotated[
+            str | None,
+            typer.Option(
+                "--actions",
+                help="discrete or continuous, for random and expert: uniform indices / a*, or uniform "
+                "velocities / a*_c (SPEC 7); scores stay on the discrete scale (random 0, a* 1)",
+            ),
+        ] = None,
         episodes: Annotated[
             int | None,
             typer.Option("--episodes", min=1, help="evaluation episodes (default evaluate.episodes)"),
@@ -162,6 +197,14 @@ def register(app: typer.Typer) -> None:
             Path | None, typer.Option("--rrd", help="record the evaluation rollouts to this .rrd")
         ] = None,
         device: Annotated[str, typer.Option("--device", help="torch device for checkpoints")] = "cpu",
+        radii_grid: Annotated[
+            bool,
+            typer.Option(
+                "--radii-grid",
+                help="score on every cell of inner {2,3,4} x outer {6,10,14} (SPEC 8), each cell normalized "
+                "by its own random and a*; --json gets the grid, a heatmap goes beside it (.png)",
+            ),
+        ] = False,
         params: ParamsOpt = None,
         set_: SetOpt = None,
     ) -> None:
@@ -172,7 +215,12 @@ def register(app: typer.Typer) -> None:
         from flock.evaluate import RESULT_KEYS
 
         cfg = resolve_config(params, set_)
-        result, roll = run_evaluate(policy, cfg, episodes=episodes, seed=seed, device=device)
+        if radii_grid:
+            if rrd is not None:
+                raise FlockError("--radii-grid: record the paper's cell without --radii-grid (--rrd)")
+            _radii_grid(policy, cfg, episodes, seed, device, actions, json_out)
+            return
+        result, roll = run_evaluate(policy, cfg, episodes=episodes, seed=seed, device=device, actions=actions)
         if json_out is not None:
             json_out.parent.mkdir(parents=True, exist_ok=True)
             result = write_result(json_out, policy, result)

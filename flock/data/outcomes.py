@@ -14,6 +14,7 @@ import numpy as np
 from flock.config import EnvConfig
 from flock.data.dataset import Transitions, iter_episodes
 from flock.errors import FlockError
+from flock.world.dynamics import Dynamics
 from flock.world.expert import action_outcomes
 
 
@@ -24,7 +25,7 @@ def dataset_action_outcomes(
     episodes, steps, rewards, next_obs = [], [], [], []
     for ep in iter_episodes(paths, world=True):
         t = ep.num_steps
-        r, o = action_outcomes(ep.positions[:t], ep.velocities[:t], cfg)
+        r, o = action_outcomes(ep.positions[:t], ep.velocities[:t], cfg, radii=ep.radii)  # each step's radii
         rewards.append(r)
         next_obs.append(o)
         episodes.append(np.full(t, ep.episode, np.int64))
@@ -45,3 +46,43 @@ def outcomes_for_rows(
     if at.max(initial=0) >= len(keys) or not np.array_equal(keys[order][at], want):
         raise FlockError("the dataset's world states do not cover its transitions")
     return rewards[order][at], next_obs[order][at]
+
+
+def _match(episode: np.ndarray, step: np.ndarray, rows: Transitions) -> np.ndarray:
+    """For each of ``rows``, its index among stored states keyed by (episode, step); FlockError if one is missing."""
+    span = int(max(step.max(initial=0), rows.step.max(initial=0))) + 1
+    keys = episode * span + step
+    order = np.argsort(keys, kind="stable")
+    want = rows.episode * span + rows.step
+    at = np.searchsorted(keys[order], want)
+    at = np.minimum(at, max(len(keys) - 1, 0))
+    if len(keys) == 0 or not np.array_equal(keys[order][at], want):
+        raise FlockError("the dataset's world states do not cover its transitions")
+    return order[at]
+
+
+def velocity_outcomes(
+    paths: str | Path | Iterable[str | Path], rows: Transitions, velocities: np.ndarray, cfg: EnvConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """The reward (M, K) and next observation (M, K, 11, float32) of the agent moving by each of ``velocities``
+    (M, K, 2) from the stored world of each of ``rows``: any velocity's outcome, not just the one taken."""
+    episodes, steps, positions, vels, radii = [], [], [], [], []
+    for ep in iter_episodes(paths, world=True):
+        t = ep.num_steps
+        positions.append(ep.positions[:t])
+        vels.append(ep.velocities[:t])
+        episodes.append(np.full(t, ep.episode, np.int64))
+        steps.append(ep.step)
+        own = getattr(ep, "radii", None)
+        radii.append(np.broadcast_to(
+            np.asarray(own if own is not None else (cfg.inner_radius, cfg.outer_radius), np.float64), (t, 2)
+        ))  # fmt: skip
+    at = _match(np.concatenate(episodes), np.concatenate(steps), rows)
+    pos, vel, rad = (np.concatenate(x)[at] for x in (positions, vels, radii))
+    m, k = velocities.shape[:2]
+    if velocities.shape != (len(rows), k, 2):
+        raise ValueError(f"velocities: expected ({len(rows)}, K, 2), got {velocities.shape}")
+    dyn = Dynamics(cfg)
+    rad = np.ascontiguousarray(rad)
+    outs = [dyn.transition_velocities(pos, vel, velocities[:, j], rad) for j in range(k)]
+    return np.stack([o.reward for o in outs], 1), np.stack([o.obs for o in outs], 1).astype(np.float32)

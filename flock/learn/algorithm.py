@@ -44,6 +44,9 @@ class Algorithm:
 
     #: Whether one instance can train several seeds at once.
     batched: ClassVar[bool] = True
+    #: Online with a dataset: the share of every minibatch drawn from it (RLPD's symmetric
+    #: sampling: 0.5); 0 seeds the replay buffer with the dataset instead.
+    offline_fraction: float = 0.0
 
     cfg: Config
     #: The training seeds, one member each.
@@ -110,6 +113,12 @@ class Algorithm:
     def offline_arrays(self) -> tuple[torch.Tensor, ...]:
         """The training rows as tensors, indexed together to form a minibatch."""
         raise NotImplementedError
+
+    @classmethod
+    def candidates(cls, cfg: Config, rows: Any) -> np.ndarray | None:
+        """Velocities (M, K, 2) per dataset row whose outcomes, recomputed from the stored worlds, the
+        offline stage should receive as ``outcomes`` (continuous algorithms); None: none needed."""
+        return None
 
     def end_round(self, step: int, values: dict[str, float]) -> bool:
         """After the evaluation of a round (``values`` is its curve row); True stops training."""

@@ -2,7 +2,8 @@
 
 A checkpoint is a dict of tensors and plain values. Version 3 (this flock) holds:
 
-- ``format``, ``version``, ``algo`` (the registry name that wrote it), ``stage``,
+- ``format``, ``version``, ``algo`` (the registry name that wrote it), ``action``
+  (``discrete`` or ``continuous``; absent in older checkpoints, which are discrete), ``stage``,
   ``step`` and ``config`` (the whole config);
 - ``model``: the policy network's weights, all a policy or ``--init`` needs;
 - ``modules``: the state of everything else the algorithm holds (target nets,
@@ -54,6 +55,7 @@ def save_checkpoint(
     step: int,
     algo: str | None = None,
     modules: dict[str, Any] | None = None,
+    action: str = "discrete",
     **extra: Any,
 ) -> None:
     """Write a checkpoint atomically: the policy's weights, config, step, the algorithm's modules and ``extra``.
@@ -64,6 +66,7 @@ def save_checkpoint(
         "format": CHECKPOINT_FORMAT,
         "version": CHECKPOINT_VERSION,
         "algo": algo or V1_ALGOS.get(stage, stage),
+        "action": action,
         "stage": stage,
         "step": int(step),
         "config": config.to_dict(),
@@ -99,6 +102,11 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> dic
     return ckpt
 
 
+def checkpoint_action(ckpt: dict[str, Any]) -> str:
+    """The kind of actions a checkpoint's policy emits: ``discrete`` (also every checkpoint older than the key)."""
+    return str(ckpt.get("action", "discrete"))
+
+
 def network_from_checkpoint(ckpt: dict[str, Any], path: str | Path = "checkpoint") -> QNetwork:
     """Rebuild the checkpoint's Q-network from its own config; architecture mismatches are errors."""
     cfg = Config.from_dict(ckpt["config"])
@@ -114,6 +122,11 @@ def network_from_checkpoint(ckpt: dict[str, Any], path: str | Path = "checkpoint
 def init_from(net: QNetwork, path: str | Path) -> dict[str, Any]:
     """Copy a checkpoint's weights (and input normalisation) into ``net``; shapes must match."""
     ckpt = load_checkpoint(path)
+    if checkpoint_action(ckpt) != "discrete":
+        raise FlockError(
+            f"--init {path}: a checkpoint of continuous actions (--algo {ckpt['algo']}); a discrete "
+            "algorithm starts from a discrete one (bc, ddqn, dqn)"
+        )
     own = net.state_dict()
     theirs = ckpt["model"]
     if set(own) != set(theirs) or any(own[k].shape != theirs[k].shape for k in own):

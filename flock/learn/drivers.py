@@ -87,7 +87,7 @@ def save_state(
     """The resumable checkpoint of every seed, at a round boundary."""
     save_checkpoint(
         batch.checkpoint, net=algo.member(0), config=batch.cfg, stage=batch.stage, step=step,
-        algo=algo.name, modules=algo.modules(), algo_state=algo.state(),
+        algo=algo.name, action=algo.action, modules=algo.modules(), algo_state=algo.state(),
         resume={
             "seeds": list(algo.seeds), "configs": [r.cfg.to_dict() for r in batch.runs],
             "rngs": [g.bit_generator.state for g in rngs], "torch_rng": torch.get_rng_state(),
@@ -136,7 +136,7 @@ def finish(batch: SeedRuns, algo: Algorithm, step: int, **extra: Any) -> list[di
         more = {**own, **extra}
         save_checkpoint(
             run.model, net=algo.member(k), config=run.cfg, stage=run.stage, step=final_step,
-            algo=algo.name, **more,
+            algo=algo.name, action=algo.action, **more,
         )  # fmt: skip
         final = _evaluate(algo, run, k, final_step, None)
         metrics = {**summary(run.rows, final), **more, "algo": algo.name}
@@ -223,6 +223,24 @@ def run_offline(
     return finish(batch, algo, last)
 
 
+def _draw(
+    buffer: ReplayBuffer, offline: ReplayBuffer | None, fraction: float,
+    rngs: list[np.random.Generator], b: int, count: int,
+) -> tuple[torch.Tensor, ...]:  # fmt: skip
+    """``count`` minibatches of ``b`` rows per member: from the replay, or ``fraction`` of each from ``offline``."""
+    if offline is None:
+        return buffer.sample(rngs, b, count)
+    n_off = min(b - 1, max(1, round(b * fraction)))
+    n_on = b - n_off
+    on, off = buffer.sample(rngs, n_on, count), offline.sample(rngs, n_off, count)
+    s = len(rngs)
+    return tuple(
+        torch.cat([x.reshape(s, count, n_on, *x.shape[2:]), y.reshape(s, count, n_off, *y.shape[2:])], 2)
+        .reshape(s, count * b, *x.shape[2:])
+        for x, y in zip(on, off)
+    )
+
+
 def run_online(
     algo: Algorithm,
     batch: SeedRuns,
@@ -237,7 +255,8 @@ def run_online(
     Member k steps worlds ``world_seeds(seed_k, num_envs)``, the k-th block of one
     vector env. Truncation bootstraps: the final observation is stored and
     ``terminated`` stays False. ``dataset`` (Transitions) optionally seeds every
-    member's replay buffer. Checkpoints are written at the end of a vector step,
+    member's replay buffer or, when the algorithm sets ``offline_fraction`` (RLPD's
+    symmetric sampling), stays a replay of its own that fills that share of every minibatch. Checkpoints are written at the end of a vector step,
     where the worlds and the buffer match the step count.
     """
     from flock.envs import AutoresetMode, FlockVectorEnv  # gymnasium's, or flock's shim on gymnasium 1.0
@@ -246,12 +265,20 @@ def run_online(
     members, per = len(algo.seeds), on.num_envs
     rngs = _rngs(algo)
     buffer = ReplayBuffer(dq.buffer_size, transition_fields(algo.action), members=members)
-    if dataset is not None and len(dataset.obs):
-        keep = slice(-dq.buffer_size, None)
-        buffer.add_shared(
+    has_data = dataset is not None and len(dataset.obs) > 0
+    fraction = algo.offline_fraction if has_data else 0.0
+    offline: ReplayBuffer | None = None  # RLPD: the dataset as a replay of its own, a fixed share of each batch
+    if has_data:
+        keep = slice(None) if fraction > 0 else slice(-dq.buffer_size, None)
+        columns = (
             dataset.obs[keep], dataset.actions[keep], dataset.rewards[keep],
             dataset.next_obs[keep], dataset.terminated[keep],
         )  # fmt: skip
+        if fraction > 0:
+            offline = ReplayBuffer(len(columns[0]), transition_fields(algo.action), members=members)
+            offline.add_shared(*columns)
+        else:
+            buffer.add_shared(*columns)
     env = FlockVectorEnv(
         members * per,
         batch.cfg.env,
@@ -294,7 +321,7 @@ def run_online(
         while step < total:
             chunk = range(step + 1, min(step + per, total) + 1)
             updates = [s for s in chunk if s > on.learning_starts and s % dq.train_freq == 0]
-            batches = buffer.sample(rngs, b, len(updates)) if updates else None
+            batches = _draw(buffer, offline, fraction, rngs, b, len(updates)) if updates else None
             actions = algo.act(obs, step, rngs, batches)
             next_obs, rewards, terminated, truncated, info = env.step(actions)
             stored_next = np.where(truncated[:, None], info.get("final_obs", next_obs), next_obs)

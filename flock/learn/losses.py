@@ -58,3 +58,45 @@ def all_actions_loss(q_all: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 def cql_penalty(q_all: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
     """Discrete CQL: mean of logsumexp_a Q(s, a) - Q(s, a_data); pushes down unseen actions."""
     return (torch.logsumexp(q_all, -1) - q_all.gather(-1, actions.unsqueeze(-1)).squeeze(-1)).mean(-1)
+
+
+# -- continuous actions (TD3, DDPG, TD3+BC, continuous BC) ----------------------------------
+
+
+def smoothed_target_actions(actions: torch.Tensor, noise: torch.Tensor, noise_clip: float) -> torch.Tensor:
+    """TD3's target policy smoothing: ``clip(a' + clip(noise, -c, c), -1, 1)``."""
+    return (actions + noise.clamp(-noise_clip, noise_clip)).clamp(-1.0, 1.0)
+
+
+def td3_target(
+    q_next: torch.Tensor, rewards: torch.Tensor, terminated: torch.Tensor, gamma: float
+) -> torch.Tensor:
+    """y = r + gamma * (1 - terminated) * min_c Q_target_c(s', a'); ``q_next`` (S, C, B), C = 1 for DDPG."""
+    return rewards + gamma * (1.0 - terminated.float()) * q_next.min(-2).values
+
+
+def critic_loss(q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Each member's sum over its critics of the mean squared TD error: ``q`` (S, C, B), ``target`` (S, B) -> (S,)."""
+    return (q - target.unsqueeze(-2)).square().mean(-1).sum(-1)
+
+
+def actor_loss(q: torch.Tensor) -> torch.Tensor:
+    """The deterministic policy gradient's loss, ``-mean Q_1(s, pi(s))``: ``q`` (S, B) -> (S,)."""
+    return -q.mean(-1)
+
+
+def td3_bc_actor_loss(
+    q: torch.Tensor, pi: torch.Tensor, target: torch.Tensor, alpha: float, bc_weight: float = 1.0
+) -> torch.Tensor:
+    """TD3+BC (Fujimoto & Gu 2021): ``-lambda * mean Q(s, pi(s)) + bc_weight * mean (pi(s) - a)^2``.
+
+    ``lambda = alpha / mean |Q|`` over each member's minibatch, a constant (no gradient).
+    ``q`` (S, B), ``pi`` and ``target`` (S, B, 2) -> (S,).
+    """
+    lam = alpha / q.abs().mean(-1).detach().clamp_min(1e-8)
+    return -lam * q.mean(-1) + bc_weight * (pi - target).square().flatten(-2).mean(-1)
+
+
+def regression_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Continuous BC: mean squared error of the velocity, over the batch and both coordinates."""
+    return (pred - target).square().flatten(-2).mean(-1)

@@ -53,12 +53,12 @@ def run_train(
     ``init`` path may name each seed's checkpoint with ``{seed}``.
     """
     from flock.data import dataset as datasets
-    from flock.data.outcomes import outcomes_for_rows
+    from flock.data.outcomes import outcomes_for_rows, velocity_outcomes
     from flock.learn import algos, train
 
     stage = Stage(stage)
     algo = algo or algos.DEFAULT_ALGOS[stage.value]
-    algos.get(algo, stage.value)  # a bad name or stage fails before any work
+    cls = algos.get(algo, stage.value)  # a bad name or stage fails before any work
     _setup_torch(device)
     inits = _inits(init, seeds)
     if stage in (Stage.bc, Stage.offline) and not data:
@@ -67,9 +67,11 @@ def run_train(
     if stage is Stage.bc:
         if init is not None:
             raise FlockError("--stage bc trains from scratch; --init is for offline and online")
+        soft = cfg.bc.label_temperature > 0 and cls.action == "discrete"  # soft targets: the nine actions
         if seeds is None:
             tr, val = datasets.load(data, val_fraction=cfg.bc.val_fraction, seed=cfg.bc.seed)
-            targets = bc_targets(data, tr, cfg) if cfg.bc.label_temperature > 0 else None
+            check_action_kind(tr, cls, algo, data)
+            targets = bc_targets(data, tr, cfg) if soft else None
             return train.train_bc(cfg, tr, val, out, targets=targets, **kw)
         out_metrics = []
         for seed, folder in zip(seeds, train.seed_folders(out, seeds)):  # BC: one seed at a time
@@ -78,7 +80,8 @@ def run_train(
                 out_metrics.append(json.loads((folder / "metrics.json").read_text()))  # finished before
                 continue
             tr, val = datasets.load(data, val_fraction=cfg_k.bc.val_fraction, seed=seed)
-            targets = bc_targets(data, tr, cfg_k) if cfg_k.bc.label_temperature > 0 else None
+            check_action_kind(tr, cls, algo, data)
+            targets = bc_targets(data, tr, cfg_k) if soft else None
             seed_eval = None if on_eval is None else _labelled(on_eval, seed)
             out_metrics.append(
                 train.train_bc(cfg_k, tr, val, folder, targets=targets, **{**kw, "on_eval": seed_eval})
@@ -86,16 +89,36 @@ def run_train(
         return _score_seeds(out, seeds, out_metrics, cfg, device)
     if stage is Stage.offline:
         transitions = datasets.load(data)
-        outcomes = (
-            outcomes_for_rows(data, transitions, cfg.env)
-            if cfg.offline.all_actions and len(transitions)
-            else None
-        )
+        check_action_kind(transitions, cls, algo, data)
+        if cls.action == "continuous":
+            velocities = cls.candidates(cfg, transitions) if len(transitions) else None
+            outcomes = (
+                None
+                if velocities is None
+                else (velocities, *velocity_outcomes(data, transitions, velocities, cfg.env))
+            )
+        elif cfg.offline.all_actions and len(transitions):
+            outcomes = outcomes_for_rows(data, transitions, cfg.env)
+        else:
+            outcomes = None
         metrics = train.train_offline(cfg, transitions, out, init=inits, outcomes=outcomes, seeds=seeds, **kw)
     else:
         dataset = datasets.load(data) if data else None
+        if dataset is not None:
+            check_action_kind(dataset, cls, algo, data)
         metrics = train.train_online(cfg, out, init=inits, dataset=dataset, seeds=seeds, **kw)
     return metrics if seeds is None else _score_seeds(out, seeds, metrics, cfg, device)
+
+
+def check_action_kind(rows: Any, cls: Any, algo: str, data: list[Path] | None) -> None:
+    """A dataset's actions must be the algorithm's kind: one clear line otherwise."""
+    kind = rows.action_kind
+    if len(rows) and kind != cls.action:
+        where = ", ".join(str(p) for p in data or [])
+        raise FlockError(
+            f"--data {where}: a dataset of {kind} actions, but --algo {algo} learns {cls.action} ones "
+            f"(flock generate --actions {cls.action}, or a {kind} algorithm)"
+        )
 
 
 def _inits(init: Path | None, seeds: list[int] | None) -> Any:
@@ -133,15 +156,56 @@ def bc_targets(data: list[Path], tr: Any, cfg: Config) -> np.ndarray:
 
 
 def run_evaluate(
-    policy: str, cfg: Config, *, episodes: int | None, seed: int | None, device: str = "cpu"
+    policy: str,
+    cfg: Config,
+    *,
+    episodes: int | None,
+    seed: int | None,
+    device: str = "cpu",
+    actions: str | None = None,
 ) -> tuple[dict, Any]:
-    """Evaluate a policy spec (random, expert or a checkpoint) on the evaluation worlds."""
+    """Evaluate a policy spec (random, expert or a checkpoint) on the evaluation worlds.
+
+    ``actions`` picks the kind of the built-in policies (``continuous``: uniform
+    velocities, a*_c); a checkpoint must be of that kind when it is given.
+    """
     from flock.evaluate import evaluate
     from flock.pipeline.common import make_policy
 
+    if actions is not None and actions not in ("discrete", "continuous"):
+        raise FlockError(f"--actions {actions}: choose discrete or continuous")
     _setup_torch(device)
-    pol = make_policy(policy, seed=cfg.evaluate.seed, device=device)
+    pol = make_policy(policy, seed=cfg.evaluate.seed, device=device, actions=actions)
     return evaluate(pol, cfg, episodes=episodes, seed=seed)
+
+
+def run_radii_grid(
+    policy: str,
+    cfg: Config,
+    *,
+    episodes: int | None,
+    seed: int | None,
+    device: str = "cpu",
+    actions: str | None = None,
+    out: Path | None = None,
+) -> dict[str, Any]:
+    """A policy spec on the radii grid (SPEC 8); with ``out``, the grid as JSON and its heatmap beside it."""
+    from flock.evaluate import evaluate_radii_grid
+    from flock.pipeline.common import make_policy
+
+    if actions is not None and actions not in ("discrete", "continuous"):
+        raise FlockError(f"--actions {actions}: choose discrete or continuous")
+    _setup_torch(device)
+    pol = make_policy(policy, seed=cfg.evaluate.seed, device=device, actions=actions)
+    grid = evaluate_radii_grid(pol, cfg, episodes, seed)
+    if out is not None:
+        from flock.pipeline.common import write_result
+        from flock.pipeline.plots import plot_radii_grid
+
+        out.parent.mkdir(parents=True, exist_ok=True)
+        grid = write_result(out, policy, grid)
+        plot_radii_grid(grid, out.with_suffix(".png"), f"{policy} on the radii grid")
+    return grid
 
 
 class StageRecording:

@@ -17,6 +17,10 @@ ALGORITHMS: dict[str, str] = {
     "bc": "flock.learn.algos.bc:BC",
     "ddqn": "flock.learn.algos.ddqn:DoubleDQN",
     "dqn": "flock.learn.algos.dqn:DQN",
+    "cbc": "flock.learn.algos.cbc:ContinuousBC",
+    "td3bc": "flock.learn.algos.td3:TD3BC",
+    "td3": "flock.learn.algos.td3:TD3",
+    "ddpg": "flock.learn.algos.td3:DDPG",
 }
 #: The algorithm each stage runs unless ``--algo`` says otherwise.
 DEFAULT_ALGOS = {"bc": "bc", "offline": "ddqn", "online": "ddqn"}

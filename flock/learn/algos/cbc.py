@@ -1,0 +1,114 @@
+"""Continuous behaviour cloning: regression of the continuous expert a*_c (SPEC 7) on the actor network.
+
+Mean squared error between the actor's velocity and the dataset's a*_c labels
+(``expert_velocity``), with early stopping on the validation error: the policy kept
+is the epoch with the lowest. Its model file holds the actor alone, which
+``--init`` of ``td3bc`` (or of ``td3``) starts from. Settings: the ``bc`` section
+(epochs, batch size, learning rate, split, patience, seed) and ``td3.actor_hidden``.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from flock.config import Config
+from flock.errors import FlockError
+from flock.learn.actor_critic import Actor, ActorCritic, ContinuousPolicy
+from flock.learn.algorithm import Algorithm
+from flock.learn.losses import regression_loss
+from flock.learn.optim import LeanAdam, apply_loss
+
+
+def expert_velocities(rows: Any, what: str) -> np.ndarray:
+    """The a*_c labels of dataset rows (M, 2), or one clear line when the dataset has none."""
+    labels = getattr(rows, "expert_velocity", None)
+    if labels is None or not np.isfinite(labels).all():
+        raise FlockError(
+            f"{what}: the dataset holds no a*_c labels (expert_velocity); write it again with flock generate"
+        )
+    return np.asarray(labels, np.float32)
+
+
+class ContinuousBC(Algorithm):
+    """Supervised regression of a*_c by epochs, for the offline driver; ``--algo cbc``."""
+
+    name = "cbc"
+    action = "continuous"
+    stages = ("bc",)
+    schedule = "epochs"
+    #: As BC: seeds differ in their split and stop at their own epoch.
+    batched = False
+
+    def __init__(
+        self, cfg: Config, stage: str, *, device: torch.device, train: Any, val: Any, **_: Any
+    ) -> None:
+        bc = cfg.bc
+        if len(train.obs) == 0 or len(val.obs) == 0:
+            raise FlockError("cbc: the dataset has no transitions to train or validate on")
+        self.cfg, self.device, self.seeds = cfg, torch.device(device), [bc.seed]
+        self.total, self.batch_size, self.patience = bc.epochs, bc.batch_size, bc.patience
+        torch.manual_seed(bc.seed)
+        self.actor = Actor(1, cfg.td3.actor_hidden, cfg.dqn.negative_slope)
+        self.actor.set_normalization(train.obs.mean(0), train.obs.std(0))
+        self.actor.to(self.device).train()
+        self.lean = LeanAdam(self.actor, bc.lr, pad=True)
+        dev = self.device
+        self.x = torch.as_tensor(train.obs, dtype=torch.float32, device=dev)
+        self.y = torch.as_tensor(expert_velocities(train, "cbc"), device=dev)
+        self.xv = torch.as_tensor(val.obs, dtype=torch.float32, device=dev)[None]
+        self.yv = torch.as_tensor(expert_velocities(val, "cbc"), device=dev)[None]
+        self.best_mse, self.best_epoch, self.stale = float("inf"), 0, 0
+        self.best_state: dict[str, torch.Tensor] | None = None
+
+    def modules(self) -> dict[str, Any]:
+        return {"actor": self.actor, "optimizer": self.lean.opt}
+
+    def member(self, k: int) -> ActorCritic:
+        return ActorCritic(copy.deepcopy(self.actor))
+
+    def policy(self, name: str, k: int = 0) -> ContinuousPolicy:
+        return ContinuousPolicy(self.actor, name, self.device)
+
+    @classmethod
+    def policy_from_checkpoint(cls, ckpt: dict[str, Any], path: Any, device: str) -> ContinuousPolicy:
+        from flock.learn.algos.td3 import continuous_policy_from_checkpoint  # td3 imports this module
+
+        return continuous_policy_from_checkpoint(ckpt, Path(path), device)
+
+    def offline_arrays(self) -> tuple[torch.Tensor, ...]:
+        return self.x, self.y
+
+    def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, torch.Tensor]:
+        x, y = batch
+        return {"loss": apply_loss(self.lean, regression_loss(self.actor(x[None]), y[None]))}
+
+    def round_values(self) -> dict[str, float]:
+        with torch.no_grad():
+            return {"val_mse": float(regression_loss(self.actor(self.xv), self.yv)[0])}
+
+    def end_round(self, step: int, values: dict[str, float]) -> bool:
+        mse = values["val_mse"]
+        if mse < self.best_mse:
+            self.best_mse, self.best_epoch, self.stale = mse, step, 0
+            self.best_state = copy.deepcopy(self.actor.state_dict())
+            return False
+        self.stale += 1
+        return self.stale >= self.patience
+
+    def finish(self, step: int) -> tuple[int, dict[str, Any]]:
+        if self.best_state is not None:
+            self.actor.load_state_dict(self.best_state)
+        return self.best_epoch, {"best_epoch": self.best_epoch, "val_mse": self.best_mse}
+
+    def state(self) -> dict[str, Any]:
+        return {"best_mse": self.best_mse, "best_epoch": self.best_epoch, "stale": self.stale,
+                "best_state": self.best_state}  # fmt: skip
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        self.best_mse, self.best_epoch, self.stale = state["best_mse"], state["best_epoch"], state["stale"]
+        self.best_state = state["best_state"]

@@ -1,0 +1,337 @@
+"""TD3 (Fujimoto et al. 2018), DDPG (Lillicrap et al. 2016) and TD3+BC (Fujimoto & Gu 2021): one implementation.
+
+TD3 is DDPG with three changes, each a switch of the ``td3`` section:
+
+- ``twin_critics``: two critics, the target takes their minimum (DDPG: one);
+- ``policy_delay``: the actor and the targets move every d-th critic update (DDPG: 1);
+- ``target_noise``: clipped Gaussian noise on the target action (DDPG: 0).
+
+``--algo ddpg`` is this class with the three switched off (:class:`DDPG`), ``--algo td3``
+with the section's values. ``--algo td3bc`` (:class:`TD3BC`) is the offline stage: the
+actor loss adds a behaviour-cloning term, ``-lambda Q(s, pi(s)) + (pi(s) - a)^2`` with
+``lambda = alpha / mean |Q|``; ``a`` is the dataset's a*_c label by default
+(``td3.bc_target``). Since the stored worlds give the outcome of any velocity, the
+offline critics also back up ``td3.sampled_actions`` velocities per stored state
+around a*_c and the taken action, with their recomputed rewards and next states
+(:meth:`TD3BC.candidates`, :func:`flock.data.outcomes.velocity_outcomes`).
+
+Online, from scratch (``online.steps``) or fine-tuned from a ``td3bc``/``td3``/``ddpg``
+checkpoint (actor and critics; a ``cbc`` one gives the actor only) with the
+``td3.finetune_*`` settings for ``online.finetune_steps``; with ``--data`` fine-tuning
+draws half of every minibatch from the dataset (RLPD's symmetric sampling,
+``td3.symmetric_sampling``). Exploration noise comes from the driver's per-member
+generators, target noise from per-member torch generators kept in the checkpoint, so
+runs resume exactly and a member of a seed batch follows its single-seed run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+
+from flock.config import Config
+from flock.errors import FlockError
+from flock.learn.actor_critic import Actor, ActorCritic, ContinuousPolicy, Critic, flat_view, parts
+from flock.learn.algorithm import Algorithm
+from flock.learn.algos.cbc import expert_velocities
+from flock.learn.checkpoint import checkpoint_action, load_checkpoint
+from flock.learn.losses import actor_loss, critic_loss, smoothed_target_actions, td3_bc_actor_loss, td3_target
+from flock.learn.optim import LeanAdam, apply_loss
+
+
+def actor_from_checkpoint(ckpt: dict[str, Any], path: str | Path) -> Actor:
+    """The actor a continuous checkpoint holds, built from its own config."""
+    cfg = Config.from_dict(ckpt["config"])
+    actor = Actor(1, cfg.td3.actor_hidden, cfg.dqn.negative_slope)
+    try:
+        actor.load_state_dict(parts(ckpt["model"], "actor"))
+    except RuntimeError as exc:
+        first = str(exc).strip().splitlines()[0]
+        raise FlockError(f"{path}: weights do not fit the actor of its config ({first})") from None
+    return actor
+
+
+def continuous_policy_from_checkpoint(ckpt: dict[str, Any], path: Any, device: str) -> ContinuousPolicy:
+    actor = actor_from_checkpoint(ckpt, path).eval()
+    return ContinuousPolicy(actor, name=f"{ckpt['stage']}:{Path(path).name}", device=device)
+
+
+def check_continuous_init(path: str | Path, algo: str) -> dict[str, Any]:
+    """``--init``'s checkpoint, which must hold a continuous policy: one clear line otherwise."""
+    ckpt = load_checkpoint(path)
+    if checkpoint_action(ckpt) != "continuous":
+        raise FlockError(
+            f"--init {path}: a checkpoint of discrete actions (--algo {ckpt['algo']}); --algo {algo} "
+            "starts from a continuous one (cbc, td3bc, td3, ddpg)"
+        )
+    return ckpt
+
+
+class TD3(Algorithm):
+    """TD3 on the actor-critic ensembles of :mod:`flock.learn.actor_critic`, for the online driver."""
+
+    name = "td3"
+    action = "continuous"
+    stages: ClassVar[tuple[str, ...]] = ("online",)
+    loss_names = ("critic_loss", "actor_loss")
+    #: Settings of the ``td3`` section this algorithm pins (DDPG switches TD3's three off).
+    switches: ClassVar[dict[str, Any]] = {}
+
+    def __init__(
+        self,
+        cfg: Config,
+        stage: str,
+        *,
+        device: torch.device,
+        obs_mean: np.ndarray,
+        obs_std: np.ndarray,
+        init: str | Path | list[str | Path] | None = None,
+        data: Any = None,
+        outcomes: Any = None,
+        seeds: list[int] | None = None,
+    ) -> None:
+        t = dataclasses.replace(cfg.td3, **self.switches)
+        self.cfg, self.t, self.stage, self.device = cfg, t, stage, torch.device(device)
+        offline = stage == "offline"
+        self.seeds = list(seeds) if seeds is not None else [cfg.offline.seed if offline else cfg.online.seed]
+        inits = list(init) if isinstance(init, (list, tuple)) else [init] * len(self.seeds)
+        if len(inits) != len(self.seeds):
+            raise FlockError(f"{stage}: {len(inits)} --init checkpoints for {len(self.seeds)} seeds")
+        self.gamma = cfg.dqn.gamma
+        self.finetune = not offline and inits[0] is not None
+        self.policy_delay = t.policy_delay
+        self.target_noise, self.noise_clip, self.tau, self.alpha = (
+            t.target_noise,
+            t.noise_clip,
+            t.tau,
+            t.alpha,
+        )
+        if offline:
+            off = cfg.offline
+            self.total, self.batch_size, self.eval_every = off.steps, off.batch_size, off.eval_every
+            lrs, self.explore, self.random_steps, self.bc_weight = (t.actor_lr, t.critic_lr), 0.0, 0, 1.0
+        else:
+            on = cfg.online
+            self.total = on.finetune_steps if self.finetune else on.steps
+            self.batch_size = t.batch_size
+            lrs = (t.finetune_actor_lr, t.finetune_critic_lr) if self.finetune else (t.actor_lr, t.critic_lr)
+            self.explore = t.finetune_explore_noise if self.finetune else t.explore_noise
+            self.random_steps = 0 if self.finetune else t.random_steps
+            self.bc_weight = t.finetune_bc_weight if self.finetune else 0.0
+        #: Fraction of every online minibatch drawn from the dataset (with --data): RLPD.
+        self.offline_fraction = 0.5 if self.finetune and t.symmetric_sampling else 0.0
+        self.data, self.outcomes = data, outcomes
+        actors, critics = [], []
+        for seed, path in zip(self.seeds, inits):
+            torch.manual_seed(seed)  # each member starts as a single-seed run of its seed would
+            actor = Actor(1, t.actor_hidden, cfg.dqn.negative_slope)
+            critic = Critic(
+                1, 2 if t.twin_critics else 1, t.critic_hidden, cfg.dqn.negative_slope, t.layer_norm
+            )
+            actor.set_normalization(obs_mean, obs_std)
+            critic.set_normalization(obs_mean, obs_std)
+            if path is not None:
+                self._init_member(path, actor, critic)
+            actors.append(actor)
+            critics.append(critic)
+        dev = self.device
+        self.actor, self.critic = Actor.cat(actors).to(dev).train(), Critic.cat(critics).to(dev).train()
+        self.actor_target, self.critic_target = Actor.cat(actors).to(dev), Critic.cat(critics).to(dev)
+        self.actor_opt = LeanAdam(self.actor, lrs[0], pad=True)
+        self.critic_opt = LeanAdam(self.critic, lrs[1], pad=True)
+        self._actor_target_flat = flat_view(self.actor_target)
+        self._critic_target_flat = flat_view(self.critic_target)
+        self.gens = [torch.Generator(device=dev).manual_seed(seed) for seed in self.seeds]
+        self.updates = 0
+
+    def _init_member(self, path: str | Path, actor: Actor, critic: Critic) -> None:
+        """Copy a continuous checkpoint's actor (and its critics, when it holds them) into one member."""
+        ckpt = check_continuous_init(path, self.name)
+        state = ckpt["model"]
+        try:
+            actor.load_state_dict(parts(state, "actor"))
+        except RuntimeError:
+            raise FlockError(
+                f"--init {path}: its actor has another architecture than td3.actor_hidden={list(actor.hidden)}"
+            ) from None
+        theirs = parts(state, "critic")
+        if not theirs:  # a BC actor: fresh critics on the actor's normalisation
+            critic.obs_mean.copy_(actor.obs_mean)
+            critic.obs_std.copy_(actor.obs_std)
+            return
+        try:
+            critic.load_state_dict(theirs)
+        except RuntimeError:
+            raise FlockError(
+                f"--init {path}: its critics differ from td3.critic_hidden={list(critic.hidden)}, "
+                f"layer_norm={str(critic.layer_norm).lower()}, {critic.per} critic(s)"
+            ) from None
+
+    # -- what the drivers hold --------------------------------------------------------------
+
+    def modules(self) -> dict[str, Any]:
+        return {
+            "actor": self.actor, "critic": self.critic, "actor_target": self.actor_target,
+            "critic_target": self.critic_target, "actor_optimizer": self.actor_opt.opt,
+            "critic_optimizer": self.critic_opt.opt,
+        }  # fmt: skip
+
+    def ready(self) -> None:
+        self._explorer = ContinuousPolicy(self.actor, self.stage, self.device)
+
+    def member(self, k: int) -> ActorCritic:
+        return ActorCritic(self.actor.member(k), self.critic.member(k))
+
+    def policy(self, name: str, k: int = 0) -> ContinuousPolicy:
+        return ContinuousPolicy(self.actor.member(k).eval(), name, self.device)
+
+    @classmethod
+    def policy_from_checkpoint(cls, ckpt: dict[str, Any], path: Any, device: str) -> ContinuousPolicy:
+        return continuous_policy_from_checkpoint(ckpt, path, device)
+
+    def state(self) -> dict[str, Any]:
+        return {"updates": self.updates, "gens": [g.get_state() for g in self.gens]}
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        self.updates = int(state["updates"])
+        for g, s in zip(self.gens, state["gens"]):
+            g.set_state(s)
+
+    # -- the maths ----------------------------------------------------------------------------
+
+    def target_actions(self, next_obs: torch.Tensor) -> torch.Tensor:
+        """The target actor's velocities, smoothed with each member's clipped noise when ``target_noise`` > 0."""
+        a = self.actor_target(next_obs)
+        if self.target_noise == 0:
+            return a
+        noise = torch.stack([torch.randn(a.shape[1:], generator=g, device=a.device) for g in self.gens])
+        return smoothed_target_actions(a, noise * self.target_noise, self.noise_clip)
+
+    def critic_rows(self, batch: tuple[torch.Tensor, ...]) -> tuple[torch.Tensor, ...]:
+        """(obs, actions, rewards, next_obs, terminated) the critics back up from a minibatch."""
+        return batch[:5]
+
+    def actor_objective(
+        self, q: torch.Tensor, pi: torch.Tensor, batch: tuple[torch.Tensor, ...]
+    ) -> torch.Tensor:
+        """TD3's actor loss; fine-tuning with ``td3.finetune_bc_weight`` > 0 keeps TD3+BC's, towards the replayed action."""
+        if self.bc_weight == 0:
+            return actor_loss(q)
+        return td3_bc_actor_loss(q, pi, batch[1], self.alpha, self.bc_weight)
+
+    def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, torch.Tensor]:
+        obs, actions, rewards, next_obs, terminated = self.critic_rows(batch)
+        with torch.no_grad():
+            y = td3_target(
+                self.critic_target(next_obs, self.target_actions(next_obs)), rewards, terminated, self.gamma
+            )
+        out = {"critic_loss": apply_loss(self.critic_opt, critic_loss(self.critic(obs, actions), y))}
+        self.updates += 1
+        if self.updates % self.policy_delay == 0:
+            states = batch[0]
+            pi = self.actor(states)
+            q = self.critic(states, pi, detach=True, first=True)[
+                :, 0
+            ]  # the first critic, a constant function
+            out["actor_loss"] = apply_loss(self.actor_opt, self.actor_objective(q, pi, batch))
+            self._actor_target_flat.lerp_(self.actor_opt.flat.detach(), self.tau)
+            self._critic_target_flat.lerp_(self.critic_opt.flat.detach(), self.tau)
+        return out
+
+    # -- online ----------------------------------------------------------------------------------
+
+    def act(
+        self,
+        obs: np.ndarray,
+        step: int,
+        rngs: list[np.random.Generator],
+        upcoming: tuple[torch.Tensor, ...] | None,
+    ) -> np.ndarray:
+        """Uniform velocities for the first ``random_steps``, then the actor's plus Gaussian noise, clipped."""
+        worlds = len(obs) // len(self.seeds)
+        if step < self.random_steps:
+            return np.concatenate([g.uniform(-1.0, 1.0, (worlds, 2)) for g in rngs]).astype(np.float32)
+        noise = np.concatenate([g.normal(0.0, self.explore, (worlds, 2)) for g in rngs])
+        return np.clip(self._explorer.act(obs) + noise, -1.0, 1.0).astype(np.float32)
+
+
+class DDPG(TD3):
+    """DDPG: TD3 with one critic, no policy delay and no target smoothing; ``--algo ddpg``."""
+
+    name = "ddpg"
+    switches: ClassVar[dict[str, Any]] = {"twin_critics": False, "policy_delay": 1, "target_noise": 0.0}
+
+
+class TD3BC(TD3):
+    """TD3+BC on a continuous dataset, for the offline driver; ``--algo td3bc``."""
+
+    name = "td3bc"
+    stages: ClassVar[tuple[str, ...]] = ("offline",)
+
+    def __init__(self, cfg: Config, stage: str, **kw: Any) -> None:
+        data = kw["data"]
+        if not cfg.td3.normalize_states:
+            from flock.envs import observation_space
+
+            box = observation_space(cfg.env)
+            kw = {**kw, "obs_mean": (box.low + box.high) / 2, "obs_std": (box.high - box.low) / 2}
+        super().__init__(cfg, stage, **kw)
+        if cfg.td3.bc_target == "expert":
+            expert_velocities(data, "td3bc (td3.bc_target=expert)")
+        if cfg.td3.sampled_actions > 0 and self.outcomes is None:
+            raise FlockError("td3.sampled_actions: needs the sampled velocities' outcomes (pass outcomes)")
+
+    @classmethod
+    def candidates(cls, cfg: Config, rows: Any) -> np.ndarray | None:
+        """``td3.sampled_actions`` velocities per stored state (M, K, 2): a*_c itself, then Gaussians around
+        the taken action and a*_c in turn, clipped to the box. Part of the data: one fixed stream, whatever the seed."""
+        k = cfg.td3.sampled_actions
+        if k == 0:
+            return None
+        taken = np.asarray(rows.actions, np.float64)
+        expert = getattr(rows, "expert_velocity", None)
+        expert = taken if expert is None or not np.isfinite(expert).all() else np.asarray(expert, np.float64)
+        centres = np.stack([expert if j % 2 == 0 else taken for j in range(k)], 1)
+        noise = np.random.default_rng(20210612).normal(0.0, cfg.td3.sample_noise, centres.shape)
+        noise[:, 0] = 0.0
+        return np.clip(centres + noise, -1.0, 1.0)
+
+    def offline_arrays(self) -> tuple[torch.Tensor, ...]:
+        d, dev = self.data, self.device
+
+        def f32(x: Any) -> torch.Tensor:
+            return torch.as_tensor(np.asarray(x), dtype=torch.float32, device=dev)
+
+        target = d.expert_velocity if self.t.bc_target == "expert" else d.actions
+        arrays = [
+            f32(d.obs), f32(d.actions), f32(d.rewards), f32(d.next_obs),
+            torch.as_tensor(d.terminated, dtype=torch.bool, device=dev), f32(target),
+        ]  # fmt: skip
+        if self.outcomes is not None:  # the stored transition first, then the sampled velocities
+            vel, rew, nxt = self.outcomes
+            arrays += [
+                torch.cat([arrays[1][:, None], f32(vel)], 1),
+                torch.cat([arrays[2][:, None], f32(rew)], 1),
+                torch.cat([arrays[3][:, None], f32(nxt)], 1),
+                torch.cat([arrays[4][:, None], torch.zeros(rew.shape, dtype=torch.bool, device=dev)], 1),
+            ]
+        return tuple(arrays)
+
+    def critic_rows(self, batch: tuple[torch.Tensor, ...]) -> tuple[torch.Tensor, ...]:
+        if len(batch) == 6:
+            return batch[:5]
+        obs, vel, rew, nxt, term = batch[0], *batch[6:]
+        s, b, k = vel.shape[:3]
+        return (
+            obs.unsqueeze(2).expand(s, b, k, obs.shape[-1]).reshape(s, b * k, -1),
+            vel.reshape(s, b * k, -1), rew.reshape(s, b * k), nxt.reshape(s, b * k, -1), term.reshape(s, b * k),
+        )  # fmt: skip
+
+    def actor_objective(
+        self, q: torch.Tensor, pi: torch.Tensor, batch: tuple[torch.Tensor, ...]
+    ) -> torch.Tensor:
+        return td3_bc_actor_loss(q, pi, batch[5], self.alpha)
