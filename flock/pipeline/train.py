@@ -170,13 +170,18 @@ def run_evaluate(
     velocities, a*_c); a checkpoint must be of that kind when it is given.
     """
     from flock.evaluate import evaluate
+
+    return evaluate(_evaluated_policy(policy, cfg, device, actions), cfg, episodes=episodes, seed=seed)
+
+
+def _evaluated_policy(policy: str, cfg: Config, device: str, actions: str | None) -> Any:
+    """The policy a spec names, its ``--actions`` checked, with torch set up for it."""
     from flock.pipeline.common import make_policy
 
     if actions is not None and actions not in ("discrete", "continuous"):
         raise FlockError(f"--actions {actions}: choose discrete or continuous")
     _setup_torch(device)
-    pol = make_policy(policy, seed=cfg.evaluate.seed, device=device, actions=actions)
-    return evaluate(pol, cfg, episodes=episodes, seed=seed)
+    return make_policy(policy, seed=cfg.evaluate.seed, device=device, actions=actions)
 
 
 def run_radii_grid(
@@ -191,13 +196,8 @@ def run_radii_grid(
 ) -> dict[str, Any]:
     """A policy spec on the radii grid (SPEC 8); with ``out``, the grid as JSON and its heatmap beside it."""
     from flock.evaluate import evaluate_radii_grid
-    from flock.pipeline.common import make_policy
 
-    if actions is not None and actions not in ("discrete", "continuous"):
-        raise FlockError(f"--actions {actions}: choose discrete or continuous")
-    _setup_torch(device)
-    pol = make_policy(policy, seed=cfg.evaluate.seed, device=device, actions=actions)
-    grid = evaluate_radii_grid(pol, cfg, episodes, seed)
+    grid = evaluate_radii_grid(_evaluated_policy(policy, cfg, device, actions), cfg, episodes, seed)
     if out is not None:
         from flock.pipeline.common import write_result
         from flock.pipeline.plots import plot_radii_grid
