@@ -20,6 +20,8 @@ env:
   radii: fixed
   inner_radius_range: [2.0, 4.0]
   outer_radius_range: [6.0, 14.0]
+  # SPEC 8: append (inner, outer) to the observation (13 values), the reference for memory
+  observe_radii: false
 dqn:
   hidden: [64, 32, 16]
   negative_slope: 0.01
@@ -34,6 +36,18 @@ dqn:
   eps_decay_steps: 250000
   eval_every: 10000
   eval_episodes: 20
+drqn:
+  # SPEC 9: Linear 64 -> LeakyReLU -> LSTM 64 -> 32 -> 16 -> 9, no BatchNorm; whole episodes
+  # replayed from a zero state (17 episodes every 25 steps = Table 2's 34 transitions per step)
+  cell: lstm
+  input_size: 64
+  memory_size: 64
+  head: [32, 16]
+  batch_episodes: 17
+  train_every: 25
+  buffer_episodes: 2000
+  # offline: whole episodes per update; the schedule is the offline section's
+  offline_batch_episodes: 5
 generate:
   # 1000 episodes = the 50,000 expert transitions of the results table. epsilon: the pipeline's
   # dataset takes a uniformly random action 30% of the time (every step still labelled with a*),

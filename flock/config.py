@@ -96,6 +96,11 @@ class EnvConfig:
     outer_radius_range: tuple[float, float] = _help(
         "per_episode: R_o uniform on [low, high]; low must exceed the inner range's high", (6.0, 14.0)
     )
+    observe_radii: bool = _help(
+        "append the world's (inner, outer) radii to the observation (13 values, SPEC 8): the "
+        "reference for what memory can recover",
+        False,
+    )
 
     def __post_init__(self) -> None:
         for name in (
@@ -145,6 +150,7 @@ class EnvConfig:
             _require(low > 0, f"env.{name}", f"must be positive, got [{low}, {high}]")
             _require(low <= high, f"env.{name}", f"is inverted: low {low} > high {high}")
             object.__setattr__(self, name, (low, high))
+        _require(isinstance(self.observe_radii, bool), "env.observe_radii", "must be true or false")
         _require(
             self.inner_radius_range[1] < self.outer_radius_range[0],
             "env.inner_radius_range",
@@ -200,6 +206,42 @@ class DQNConfig:
             "eval_every",
             "eval_episodes",
         ):
+            _check_int(self, name, 1)
+
+
+@dataclass(frozen=True)
+class DRQNConfig:
+    """The recurrent Q-network (SPEC 9) and its whole-episode replay; the rest is the dqn section's."""
+
+    section = "drqn"
+
+    cell: Literal["lstm", "gru"] = _help("the recurrent layer: lstm or gru", "lstm")
+    input_size: int = _help("width of the Linear-LeakyReLU layer before the recurrent one", 64)
+    memory_size: int = _help("width of the LSTM or GRU state", 64)
+    head: tuple[int, ...] = _help("hidden widths of the Linear-LeakyReLU layers after it", (32, 16))
+    batch_episodes: int = _help("online: whole episodes per update (17 x 50 steps)", 17)
+    train_every: int = _help(
+        "online: environment steps between updates; 17 episodes of 50 steps every 25 steps replay "
+        "Table 2's 34 transitions per step",
+        25,
+    )
+    buffer_episodes: int = _help("online: replay capacity in episodes (2000 x 50 = Table 2's 100,000)", 2000)
+    offline_batch_episodes: int = _help(
+        "offline: whole episodes per update (5 x 50 = 250 transitions, near offline.batch_size); "
+        "offline.steps, offline.target_update and offline.eval_every count these updates",
+        5,
+    )
+
+    def __post_init__(self) -> None:
+        _require(self.cell in ("lstm", "gru"), "drqn.cell", f"must be lstm or gru, got {self.cell!r}")
+        _require(
+            isinstance(self.head, (tuple, list)) and all(isinstance(h, int) and h > 0 for h in self.head),
+            "drqn.head",
+            f"must be a list of positive integers, got {self.head!r}",
+        )
+        object.__setattr__(self, "head", tuple(self.head))
+        for name in ("input_size", "memory_size", "batch_episodes", "train_every", "buffer_episodes",
+                     "offline_batch_episodes"):
             _check_int(self, name, 1)
 
 
@@ -464,6 +506,7 @@ class Config:
     offline: OfflineConfig = field(default_factory=OfflineConfig)
     online: OnlineConfig = field(default_factory=OnlineConfig)
     td3: TD3Config = field(default_factory=TD3Config)
+    drqn: DRQNConfig = field(default_factory=DRQNConfig)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Plain nested dict (tuples as lists), fit for YAML, JSON and checkpoints."""

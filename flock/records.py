@@ -29,14 +29,22 @@ continuous a*_c (SPEC 7) in both kinds, so discrete and continuous datasets carr
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from dataclasses import fields as dataclass_fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from flock.world.spaces import ACTION_KINDS, ACTIONS, OBS_DIM, OBS_NAMES, ActionKind, check_action_kind
+from flock.world.spaces import (
+    ACTION_KINDS,
+    ACTIONS,
+    OBS_DIM,
+    OBS_DIM_WITH_RADII,
+    OBS_NAMES,
+    ActionKind,
+    check_action_kind,
+)
 
 __all__ = [
     "ACTION_FIELDS",
@@ -58,6 +66,7 @@ __all__ = [
     "rollout_to_episodes",
     "rollout_to_transitions",
     "truncation_flags",
+    "without_observed_radii",
 ]
 
 
@@ -109,7 +118,9 @@ FIELDS: tuple[Field, ...] = (
         "obs",
         (OBS_DIM,),
         "float32",
-        "observation before step t (SPEC 2): p, v, a, c, s (world units, world units/step), n (a count)",
+        "observation before step t (SPEC 2): p, v, a, c, s (world units, world units/step), n (a count); "
+        "a rollout with env.observe_radii has the world's inner, outer radii appended (13 values, SPEC 8), "
+        "datasets store the 11",
         states=True,
         columns=tuple(f"obs_{name}" for name in OBS_NAMES),
     ),
@@ -233,7 +244,7 @@ class Rollout:
     """
 
     seeds: np.ndarray  # (E,) int64, world e starts as FlockEnv().reset(seed=seeds[e])
-    obs: np.ndarray  # (T+1, E, 11) float32
+    obs: np.ndarray  # (T+1, E, 11) float32; (T+1, E, 13) with env.observe_radii: the radii appended
     actions: np.ndarray  # (T, E) int64 (discrete) or (T, E, 2) float32 (continuous), the action taken
     expert_actions: np.ndarray  # (T, E) int64, a* of obs[t]
     reynolds_velocity: np.ndarray  # (T, E, 2) float64
@@ -352,7 +363,10 @@ class Transitions:
 
 
 def check_rollout(r: Rollout) -> None:
-    """Raise ValueError unless every array of ``r`` has the shape and dtype :data:`FIELDS` gives it."""
+    """Raise ValueError unless every array of ``r`` has the shape and dtype :data:`FIELDS` gives it.
+
+    ``obs`` may also hold 13 values a state (a rollout with ``env.observe_radii``).
+    """
     kind = r.action_kind
     if r.positions.ndim != 4:
         raise ValueError(f"positions: expected (T+1, E, N, 2), got shape {r.positions.shape}")
@@ -364,8 +378,27 @@ def check_rollout(r: Rollout) -> None:
             continue
         a = getattr(r, f.name)
         want = (f.rows(t), e, *f.step_shape(n))
+        if f.name == "obs" and a.shape[-1:] == (OBS_DIM_WITH_RADII,):
+            want = (*want[:-1], OBS_DIM_WITH_RADII)  # env.observe_radii: the radii appended
         if a.shape != want or a.dtype != np.dtype(f.dtype):
             raise ValueError(f"{f.name}: expected {want} {f.dtype} ({kind} actions), got {a.shape} {a.dtype}")
+
+
+def without_observed_radii(r: Rollout) -> Rollout:
+    """``r`` with the 11-value observations datasets store: a rollout of ``env.observe_radii`` loses its
+    last two obs columns (the radii, which datasets keep in ``radii``); any other rollout comes back as is.
+
+    The dropped columns must equal the world's radii (float32) at every state, or this is a
+    ValueError: only the observed radii may be dropped.
+    """
+    if r.obs.shape[-1] != OBS_DIM_WITH_RADII:
+        return r
+    extra = r.obs[..., OBS_DIM:]
+    # One row a state; the last state (after the last step) is still the last step's world.
+    states = np.concatenate([r.radii, r.radii[-1:]]).astype(np.float32)
+    if extra.shape != states.shape or not np.array_equal(extra, states):
+        raise ValueError("obs: 13 values a state, but the last two are not the world's radii")
+    return replace(r, obs=np.ascontiguousarray(r.obs[..., :OBS_DIM]))
 
 
 def truncation_flags(t: int) -> tuple[np.ndarray, np.ndarray]:

@@ -1,6 +1,7 @@
 """Policies and batched rollouts.
 
-A policy (:class:`Policy`) maps a batch of observations ``(E, 11)`` and the env's
+A policy (:class:`Policy`) maps a batch of observations ``(E, 11)`` (``(E, 13)`` with
+``env.observe_radii``) and the env's
 ``info`` (which carries the expert label ``expert_action`` for those observations)
 to actions, and is told where episodes start so that it can keep state per world. :func:`rollout` runs one episode in each of a batch of seeded worlds
 and returns every per-step array that datasets, metrics and recordings need.
@@ -14,9 +15,11 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from flock.config import EnvConfig
+from flock.errors import FlockError
 from flock.records import Rollout
 from flock.world import sim
 from flock.world.dynamics import Backend
+from flock.world.spaces import OBS_DIM, OBS_DIM_WITH_RADII
 
 
 @runtime_checkable
@@ -26,7 +29,9 @@ class Policy(Protocol):
     ``reset(mask)`` starts new episodes in the worlds where ``mask`` (E,) is true: a
     recurrent policy clears those worlds' memory there. ``act(obs, info)`` gives the
     actions for observations (E, obs_dim): int64 indices (E,) for discrete actions,
-    float velocities (E, 2) for continuous ones.
+    float velocities (E, 2) for continuous ones. A policy whose network takes a fixed
+    number of observation values may say so in an ``obs_dim`` attribute (optional, not
+    part of the protocol): :func:`rollout` then refuses an env of another width in one line.
     """
 
     name: str
@@ -113,6 +118,26 @@ def builtin_policy(name: str, action_kind: str = "discrete", seed: int | None = 
     return cls(seed) if name == "random" else cls()
 
 
+def check_obs_width(policy: Policy, width: int, cfg: EnvConfig) -> None:
+    """One clear line (FlockError) when ``policy`` declares an ``obs_dim`` other than the env's ``width``.
+
+    The width is 11, or 13 with ``env.observe_radii`` (SPEC 8): a network trained on one
+    cannot act on the other, and torch's shape error would not say why.
+    """
+    want = getattr(policy, "obs_dim", None)
+    if want is None or int(want) == width:
+        return
+    if int(want) == OBS_DIM_WITH_RADII and width == OBS_DIM:
+        fix = "it was trained with env.observe_radii: true; set it (--set env.observe_radii=true)"
+    elif int(want) == OBS_DIM and width == OBS_DIM_WITH_RADII:
+        fix = "it was trained with env.observe_radii: false; set it (--set env.observe_radii=false)"
+    else:
+        fix = f"env.observe_radii is {str(cfg.observe_radii).lower()}"
+    raise FlockError(
+        f"policy {getattr(policy, 'name', policy)!r} takes {want} observation values, the env gives {width}: {fix}"
+    )
+
+
 def rollout(
     policy: Policy,
     seeds: int | Sequence[int],
@@ -136,6 +161,9 @@ def rollout(
     nine indices, or a velocity uniform on ``[-1, 1]^2``.
     ``label_continuous`` labels every state with a*_c too (``expert_velocity``;
     default: for continuous policies, NaN otherwise); datasets label both.
+    ``Rollout.obs`` is what the policy saw, the env's ``single_observation_space``:
+    11 values, or 13 with ``env.observe_radii`` (datasets store the first 11).
+    A policy with an ``obs_dim`` of another width is refused (:func:`check_obs_width`).
     """
     from flock.envs.boids import FlockVectorEnv
 
@@ -155,12 +183,14 @@ def rollout(
         len(seed_list), cfg, backend=backend, label_expert=True, continuous=continuous,
         label_continuous=label_continuous,
     )  # fmt: skip
+    width = env.single_observation_space.shape[0]
+    check_obs_width(policy, width, cfg)
     space = env.single_action_space
     rng = np.random.default_rng(seed)
     t_max, e, n = cfg.episode_steps, len(seed_list), cfg.population
     out = Rollout(
         seeds=np.array(seed_list, dtype=np.int64),
-        obs=np.empty((t_max + 1, e, sim.OBS_DIM), np.float32),
+        obs=np.empty((t_max + 1, e, width), np.float32),
         actions=np.empty((t_max, e, *space.shape), space.dtype),
         expert_actions=np.empty((t_max, e), np.int64),
         reynolds_velocity=np.empty((t_max, e, 2)),

@@ -552,12 +552,15 @@ def write_shard(path: str | Path, rollouts: Sequence[tuple[int, Rollout]], metad
     only when complete; on any error (Ctrl-C included) the temporary file is removed.
     ``metadata`` holds the dataset-level keys (and ``shard_index``); the shard's
     counts and return statistics are computed here. Same input, same bytes.
+    A rollout of ``env.observe_radii`` (13 obs values) is stored with its 11: the radii
+    have their own field (:func:`flock.records.without_observed_radii`).
     """
     from mcap.writer import CompressionType, Writer
 
     path = Path(path)
     if not rollouts:
         raise ValueError("write_shard: no episodes")
+    rollouts = [(first, records.without_observed_radii(r)) for first, r in rollouts]
     expected = rollouts[0][0]
     for first, r in rollouts:
         if first != expected:

@@ -29,7 +29,15 @@ from gymnasium.vector.utils import batch_space
 from flock.config import EnvConfig
 from flock.world import sim
 from flock.world.dynamics import Backend, Dynamics
-from flock.world.spaces import ACTION_HIGH, ACTION_LOW, ActionKind, agent_velocities
+from flock.world.spaces import (
+    ACTION_HIGH,
+    ACTION_LOW,
+    OBS_DIM,
+    OBS_DIM_WITH_RADII,
+    ActionKind,
+    agent_velocities,
+    append_radii,
+)
 
 # gymnasium 1.0 (which d3rlpy 2.8 pins) has no AutoresetMode: its vector envs always reset on the next step.
 try:
@@ -48,26 +56,46 @@ except ImportError:
 _ACTION_ROWS = tuple(sim.ACTIONS[[k]] for k in range(sim.N_ACTIONS))
 
 
+def observation_dim(cfg: EnvConfig) -> int:
+    """Values per observation: 11, or 13 with ``env.observe_radii`` (the world's inner, outer radii last)."""
+    return OBS_DIM_WITH_RADII if cfg.observe_radii else OBS_DIM
+
+
 def observation_space(cfg: EnvConfig, radii: np.ndarray | None = None) -> spaces.Box:
-    """The 11-value Box of SPEC section 2, with finite bounds.
+    """The 11-value Box of SPEC section 2, with finite bounds; 13 values with ``env.observe_radii``.
 
     ``radii``: the (inner, outer) radii the observations may come from (any array
-    of rows (inner, outer)); the bounds of ``c`` and ``s`` cover the largest.
-    Default: the config's.
+    of rows (inner, outer)); the bounds of ``c`` and ``s`` cover the largest, and
+    those of the two observed radii (``env.observe_radii``, SPEC 8) span them all.
+    Default: the config's (for the two radii, with ``per_episode`` radii, their ranges).
     """
     if radii is None:
         ro, ri = cfg.outer_radius, cfg.inner_radius
+        r = _possible_radii(cfg, sim.world_radii(cfg, 1))
     else:
         r = np.asarray(radii, dtype=np.float64).reshape(-1, 2)
         ri, ro = float(r[:, 0].max()), float(r[:, 1].max())
-    low = np.array([0, 0, -1, -1, -1, -1, -ro, -ro, -ri, -ri, 0], dtype=np.float32)
-    high = np.array([cfg.size, cfg.size, 1, 1, 1, 1, ro, ro, ri, ri, cfg.population - 1], dtype=np.float32)
-    return spaces.Box(low, high, dtype=np.float32)
+    low = [0, 0, -1, -1, -1, -1, -ro, -ro, -ri, -ri, 0]
+    high = [cfg.size, cfg.size, 1, 1, 1, 1, ro, ro, ri, ri, cfg.population - 1]
+    if cfg.observe_radii:
+        low += [r[:, 0].min(), r[:, 1].min()]
+        high += [r[:, 0].max(), r[:, 1].max()]
+    return spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32), dtype=np.float32)
 
 
 def _possible_radii(cfg: EnvConfig, radii: np.ndarray) -> np.ndarray:
-    """The radii a world may take: these, and under ``per_episode`` the largest of the ranges too."""
-    return radii if cfg.radii == "fixed" else np.vstack([radii, sim.radii_bounds(cfg)])
+    """The radii a world may take: these, and under ``per_episode`` the ends of the ranges too."""
+    if cfg.radii == "fixed":
+        return radii
+    lowest = [[cfg.inner_radius_range[0], cfg.outer_radius_range[0]]]
+    return np.vstack([radii, sim.radii_bounds(cfg), lowest])
+
+
+def _observed(cfg: EnvConfig, obs: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """The observations the agent gets: ``obs`` (E, ...) as they are, or with ``env.observe_radii`` each
+    world's radii (E, 2) appended (float32 either way)."""
+    obs = obs.astype(np.float32)
+    return append_radii(obs, radii) if cfg.observe_radii else obs
 
 
 def action_space(continuous: bool = False) -> spaces.Space:
@@ -130,6 +158,8 @@ class FlockEnv(gym.Env):
     velocity ``v``, mean velocity ``a`` of the neighbours within ``R_o``, their
     centre of mass minus ``p`` (``c``), ``p`` minus the centre of mass of the
     neighbours within ``R_i`` (``s``), and their count ``n`` (zeros when empty).
+    With ``env.observe_radii``: ``Box(13,)``, the world's ``(inner, outer)`` radii
+    appended (SPEC 8).
 
     **Reward**: ``w_f * eps_f + w_g * eps_g`` (paper equations 1-3): ``eps_f`` is
     minus the mean squared difference of (a, s, c) between the next observation and
@@ -147,7 +177,8 @@ class FlockEnv(gym.Env):
     With ``env.radii: per_episode`` every reset draws them (SPEC 8: uniform in
     ``env.inner_radius_range`` and ``env.outer_radius_range``, after the world, from
     the same generator); ``reset(options={"radii": (inner, outer)})`` pins them, and
-    ``info["radii"]`` reports them. They are not part of the observation. (``radii=``
+    ``info["radii"]`` reports them. They are part of the observation only with
+    ``env.observe_radii``, as its last two values. (``radii=``
     given a string is that config setting: ``FlockEnv(radii="per_episode")``.)
 
     The current world is ``positions`` and ``velocities`` (float64, ``(N, 2)``).
@@ -195,9 +226,8 @@ class FlockEnv(gym.Env):
         return self._obs()
 
     def _obs(self) -> np.ndarray:
-        return sim.observe(self.positions[None], self.velocities[None], self.config, self._radii)[0].astype(
-            np.float32
-        )
+        obs = sim.observe(self.positions[None], self.velocities[None], self.config, self._radii)
+        return _observed(self.config, obs, self._radii)[0]
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
@@ -231,7 +261,7 @@ class FlockEnv(gym.Env):
         self.steps += 1
         info = {"eps_f": float(tr.eps_f[0]), "eps_g": float(tr.eps_g[0]), "radii": self._radii[0].copy()}
         truncated = self.steps >= self.config.episode_steps
-        return tr.obs[0].astype(np.float32), float(tr.reward[0]), False, truncated, info
+        return _observed(self.config, tr.obs, self._radii)[0], float(tr.reward[0]), False, truncated, info
 
 
 class FlockVectorEnv(VectorEnv):
@@ -251,7 +281,7 @@ class FlockVectorEnv(VectorEnv):
     ``reynolds_velocity``, the continuous expert's ``expert_velocity`` (a*_c,
     SPEC 7: the best of the 33 x 33 grid velocities, (E, 2)) when
     ``label_continuous`` (default: for continuous actions), and every action's one-step reward ``action_rewards``
-    (E, 9) and next observation ``action_obs`` (E, 9, 11); the step then reuses the
+    (E, 9) and next observation ``action_obs`` (E, 9, 11; 13 with ``env.observe_radii``); the step then reuses the
     nine candidate worlds computed for the label, so labelling costs one expert
     evaluation a step.
     ``info`` always carries ``eps_f`` and ``eps_g`` (E,).
@@ -267,7 +297,9 @@ class FlockVectorEnv(VectorEnv):
     :meth:`set_radii`; with ``env.radii: per_episode`` each world draws its own at
     every reset, autoresets included (SPEC 8); ``reset(options={"radii": ...})`` pins
     them and ``info["radii"]`` (E, 2) reports those of the returned observations.
-    They are part of :meth:`get_state`.
+    They are part of :meth:`get_state`, and with ``env.observe_radii`` the last two
+    values of every observation returned (``info["final_obs"]`` holds the ending
+    episode's).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -325,14 +357,13 @@ class FlockVectorEnv(VectorEnv):
     def set_radii(self, radii: np.ndarray) -> tuple[np.ndarray, dict]:
         """Give the worlds new (inner, outer) radii (anything that broadcasts to (E, 2)), from the next step on.
 
-        Returns the current worlds' observations (E, 11) float32 and info under the
+        Returns the current worlds' observations (E, 11 or 13) float32 and info under the
         new radii (the expert labels when ``label_expert``), as ``reset`` would. The
         observation spaces widen if the new radii need it. Raises ValueError on
         radii the config would refuse (non-finite, ``inner > outer``, ``outer <= 0``).
         """
         self._set_radii(radii)
-        obs, info = self._observe()
-        return obs.astype(np.float32), info
+        return self._observe()
 
     def _set_radii(self, radii: np.ndarray) -> None:
         self._radii = sim.check_radii(radii, self.num_envs).copy()
@@ -361,7 +392,7 @@ class FlockVectorEnv(VectorEnv):
 
     def _observe(self) -> tuple[np.ndarray, dict]:
         obs = sim.observe(self.positions, self.velocities, self.config, self._radii)
-        return obs, {**self._label_info(), "radii": self._radii.copy()}
+        return _observed(self.config, obs, self._radii), {**self._label_info(), "radii": self._radii.copy()}
 
     def _label_info(self) -> dict:
         if not self.label_expert:
@@ -371,7 +402,7 @@ class FlockVectorEnv(VectorEnv):
             "expert_action": self._labels.expert_action,
             "reynolds_velocity": self._labels.reynolds_velocity,
             "action_rewards": self._labels.rewards,
-            "action_obs": self._labels.obs.astype(np.float32),
+            "action_obs": _observed(self.config, self._labels.obs, self._radii),
         }
         if self.label_continuous:
             info["expert_velocity"] = self.dynamics.label_continuous(
@@ -430,8 +461,7 @@ class FlockVectorEnv(VectorEnv):
         if options and "radii" in options:
             self._set_radii(options["radii"])
         self._needs_reset[:] = False
-        obs, info = self._observe()
-        return obs.astype(np.float32), info
+        return self._observe()
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         actions = np.asarray(actions)
@@ -464,7 +494,7 @@ class FlockVectorEnv(VectorEnv):
                 eps_g = np.where(restart, 0.0, eps_g)
                 truncated = truncated & ~restart
             else:
-                info["final_obs"] = obs.astype(np.float32).copy()
+                info["final_obs"] = _observed(self.config, obs, self._radii)  # the ending episodes' radii
                 info["_final_obs"] = restart.copy()
             self._draw(worlds)
             obs = obs.copy()
@@ -477,7 +507,7 @@ class FlockVectorEnv(VectorEnv):
         info["eps_f"] = eps_f
         info["eps_g"] = eps_g
         info["radii"] = self._radii.copy()
-        return obs.astype(np.float32), reward, terminated, truncated, info
+        return _observed(self.config, obs, self._radii), reward, terminated, truncated, info
 
 
 def _widened(space: spaces.Box, cfg: EnvConfig, radii: np.ndarray) -> spaces.Box:

@@ -120,51 +120,61 @@ class Members(nn.Module):
 
     @torch.no_grad()
     def set_normalization(self, mean: np.ndarray, std: np.ndarray) -> None:
-        """Standardise observations with this mean and std (11,) in every member; near-constant columns get std 1."""
+        """Standardise observations with this mean and std (obs_dim,) in every member; near-constant columns get std 1."""
         std_t = torch.as_tensor(np.asarray(std), dtype=torch.float32)
         self.obs_mean.copy_(torch.as_tensor(np.asarray(mean), dtype=torch.float32).expand_as(self.obs_mean))
         self.obs_std.copy_(torch.where(std_t > 1e-6, std_t, torch.ones_like(std_t)).expand_as(self.obs_std))
 
 
 class Actor(Members):
-    """Observations (S, B, 11) -> velocities (S, B, 2) in [-1, 1]^2, one deterministic policy per member."""
+    """Observations (S, B, obs_dim) -> velocities (S, B, 2) in [-1, 1]^2, one deterministic policy per member.
+
+    ``obs_dim`` is 11, or 13 with ``env.observe_radii``.
+    """
 
     def __init__(
-        self, members: int = 1, hidden: tuple[int, ...] = (64, 32, 16), negative_slope: float = 0.01
-    ) -> None:
+        self, members: int = 1, hidden: tuple[int, ...] = (64, 32, 16), negative_slope: float = 0.01,
+        obs_dim: int = OBS_DIM,
+    ) -> None:  # fmt: skip
         super().__init__()
         self.members, self.hidden, self.negative_slope = members, tuple(hidden), negative_slope
-        self.register_buffer("obs_mean", torch.zeros(members, 1, OBS_DIM))
-        self.register_buffer("obs_std", torch.ones(members, 1, OBS_DIM))
-        self.net = Stack(members, (OBS_DIM, *self.hidden, ACT_DIM), negative_slope, False)
+        self.obs_dim = int(obs_dim)
+        self.register_buffer("obs_mean", torch.zeros(members, 1, self.obs_dim))
+        self.register_buffer("obs_std", torch.ones(members, 1, self.obs_dim))
+        self.net = Stack(members, (self.obs_dim, *self.hidden, ACT_DIM), negative_slope, False)
 
     def spec(self) -> dict[str, Any]:
-        return {"members": self.members, "hidden": self.hidden, "negative_slope": self.negative_slope}
+        return {"members": self.members, "hidden": self.hidden, "negative_slope": self.negative_slope,
+                "obs_dim": self.obs_dim}  # fmt: skip
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return torch.tanh(self.net((obs - self.obs_mean) / self.obs_std))
 
 
 class Critic(Members):
-    """(observations (S, B, 11), velocities (S, B, 2)) -> Q (S, C, B): C critics per member.
+    """(observations (S, B, obs_dim), velocities (S, B, 2)) -> Q (S, C, B): C critics per member.
 
     The S * C critics are one :class:`Stack`; each member's C critics see the same rows.
     """
 
     def __init__(
         self, members: int = 1, critics: int = 2, hidden: tuple[int, ...] = (64, 64),
-        negative_slope: float = 0.01, layer_norm: bool = False,
+        negative_slope: float = 0.01, layer_norm: bool = False, obs_dim: int = OBS_DIM,
     ) -> None:  # fmt: skip
         super().__init__()
         self.members, self.per, self.hidden = members, critics, tuple(hidden)
         self.negative_slope, self.layer_norm = negative_slope, layer_norm
-        self.register_buffer("obs_mean", torch.zeros(members, 1, OBS_DIM))
-        self.register_buffer("obs_std", torch.ones(members, 1, OBS_DIM))
-        self.net = Stack(members * critics, (OBS_DIM + ACT_DIM, *self.hidden, 1), negative_slope, layer_norm)
+        self.obs_dim = int(obs_dim)
+        self.register_buffer("obs_mean", torch.zeros(members, 1, self.obs_dim))
+        self.register_buffer("obs_std", torch.ones(members, 1, self.obs_dim))
+        self.net = Stack(
+            members * critics, (self.obs_dim + ACT_DIM, *self.hidden, 1), negative_slope, layer_norm
+        )
 
     def spec(self) -> dict[str, Any]:
         return {"members": self.members, "critics": self.per, "hidden": self.hidden,
-                "negative_slope": self.negative_slope, "layer_norm": self.layer_norm}  # fmt: skip
+                "negative_slope": self.negative_slope, "layer_norm": self.layer_norm,
+                "obs_dim": self.obs_dim}  # fmt: skip
 
     def forward(
         self, obs: torch.Tensor, actions: torch.Tensor, detach: bool = False, first: bool = False
@@ -212,14 +222,16 @@ def flat_view(module: nn.Module, pad: int = 64) -> torch.Tensor:
 
 
 class ContinuousPolicy(StatelessPolicy):
-    """The deterministic policy of an actor's members, one per block of worlds: obs (S * W, 11) -> (S * W, 2)."""
+    """The deterministic policy of an actor's members, one per block of worlds: obs (S * W, obs_dim) -> (S * W, 2)."""
 
     action_kind = "continuous"
 
     def __init__(self, actor: Actor, name: str = "actor", device: str | torch.device = "cpu") -> None:
         self.actor, self.name, self.device = actor.to(device), name, torch.device(device)
+        #: Observation values the actor takes (11, or 13 with env.observe_radii): checked by rollouts.
+        self.obs_dim = actor.obs_dim
 
     @torch.inference_mode()
     def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
         x = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device)
-        return self.actor(x.reshape(self.actor.members, -1, OBS_DIM)).reshape(-1, ACT_DIM).cpu().numpy()
+        return self.actor(x.reshape(self.actor.members, -1, self.obs_dim)).reshape(-1, ACT_DIM).cpu().numpy()

@@ -47,6 +47,10 @@ class Algorithm:
     #: Online with a dataset: the share of every minibatch drawn from it (RLPD's symmetric
     #: sampling: 0.5); 0 seeds the replay buffer with the dataset instead.
     offline_fraction: float = 0.0
+    #: Online: environment steps between updates (None: ``dqn.train_freq``).
+    train_freq: int | None = None
+    #: Online replay capacity of a recurrent algorithm, in whole episodes (:class:`~flock.learn.replay.EpisodeReplay`).
+    replay_episodes: int = 0
 
     cfg: Config
     #: The training seeds, one member each.

@@ -31,6 +31,7 @@ from flock.config import Config
 from flock.errors import FlockError
 from flock.files import replacing
 from flock.learn.nets import QNetwork, build_network
+from flock.world.spaces import OBS_DIM, OBS_DIM_WITH_RADII
 
 CHECKPOINT_FORMAT = "flock-checkpoint"
 CHECKPOINT_VERSION = 3
@@ -107,10 +108,28 @@ def checkpoint_action(ckpt: dict[str, Any]) -> str:
     return str(ckpt.get("action", "discrete"))
 
 
+def saved_obs_dim(state: dict[str, Any], default: int = OBS_DIM) -> int:
+    """The input width of the network whose weights are ``state``: the length of its saved ``obs_mean``
+    (11, or 13 when it was trained with ``env.observe_radii``); ``default`` if it has none."""
+    mean = state.get("obs_mean")
+    return default if mean is None else int(mean.shape[-1])
+
+
+def check_init_width(path: str | Path, theirs: int, own: int) -> None:
+    """``--init`` must hold a network of the run's input width: one clear line naming env.observe_radii otherwise."""
+    if theirs != own:
+        raise FlockError(
+            f"--init {path}: its network takes {theirs} observation values, this run's takes {own} "
+            f"(env.observe_radii must be {'true' if theirs == OBS_DIM_WITH_RADII else 'false'}, as when it "
+            "was trained)"
+        )
+
+
 def network_from_checkpoint(ckpt: dict[str, Any], path: str | Path = "checkpoint") -> QNetwork:
-    """Rebuild the checkpoint's Q-network from its own config; architecture mismatches are errors."""
+    """Rebuild the checkpoint's Q-network from its own config, on the input width its weights hold
+    (the saved ``obs_mean``'s length); architecture mismatches are errors."""
     cfg = Config.from_dict(ckpt["config"])
-    net = build_network(cfg.dqn)
+    net = build_network(cfg.dqn, saved_obs_dim(ckpt["model"]))
     try:
         net.load_state_dict(ckpt["model"])
     except RuntimeError as exc:
@@ -120,15 +139,22 @@ def network_from_checkpoint(ckpt: dict[str, Any], path: str | Path = "checkpoint
 
 
 def init_from(net: QNetwork, path: str | Path) -> dict[str, Any]:
-    """Copy a checkpoint's weights (and input normalisation) into ``net``; shapes must match."""
+    """Copy a checkpoint's weights (and input normalisation) into ``net``; input width and shapes must match."""
     ckpt = load_checkpoint(path)
     if checkpoint_action(ckpt) != "discrete":
         raise FlockError(
             f"--init {path}: a checkpoint of continuous actions (--algo {ckpt['algo']}); a discrete "
             "algorithm starts from a discrete one (bc, ddqn, dqn)"
         )
+    if ckpt.get("recurrent", False):
+        raise FlockError(
+            f"--init {path}: a recurrent checkpoint (--algo {ckpt['algo']}); a feed-forward algorithm "
+            "starts from a feed-forward one (bc, ddqn, dqn); a recurrent one continues with --algo drqn"
+        )
     own = net.state_dict()
     theirs = ckpt["model"]
+    width = saved_obs_dim(own)
+    check_init_width(path, saved_obs_dim(theirs, width), width)
     if set(own) != set(theirs) or any(own[k].shape != theirs[k].shape for k in own):
         raise FlockError(
             f"{path}: --init checkpoint has another architecture than dqn.hidden={list(net.hidden)}"

@@ -31,7 +31,7 @@ from flock.errors import FlockError
 from flock.evaluate import evaluate, training_levels
 from flock.learn.algorithm import Algorithm
 from flock.learn.checkpoint import CHECKPOINT_VERSION, load_checkpoint, save_checkpoint
-from flock.learn.replay import ReplayBuffer, transition_fields
+from flock.learn.replay import EpisodeReplay, ReplayBuffer, transition_fields
 from flock.learn.run import LossMeter, OnEval, RunDir, SeedRuns, advance, check_finite, progress, summary
 
 #: Episode returns averaged into the curve's ``train_return``.
@@ -87,7 +87,8 @@ def save_state(
     """The resumable checkpoint of every seed, at a round boundary."""
     save_checkpoint(
         batch.checkpoint, net=algo.member(0), config=batch.cfg, stage=batch.stage, step=step,
-        algo=algo.name, action=algo.action, modules=algo.modules(), algo_state=algo.state(),
+        algo=algo.name, action=algo.action, recurrent=algo.recurrent, modules=algo.modules(),
+        algo_state=algo.state(),
         resume={
             "seeds": list(algo.seeds), "configs": [r.cfg.to_dict() for r in batch.runs],
             "rngs": [g.bit_generator.state for g in rngs], "torch_rng": torch.get_rng_state(),
@@ -136,7 +137,7 @@ def finish(batch: SeedRuns, algo: Algorithm, step: int, **extra: Any) -> list[di
         more = {**own, **extra}
         save_checkpoint(
             run.model, net=algo.member(k), config=run.cfg, stage=run.stage, step=final_step,
-            algo=algo.name, action=algo.action, **more,
+            algo=algo.name, action=algo.action, recurrent=algo.recurrent, **more,
         )  # fmt: skip
         final = _evaluate(algo, run, k, final_step, None)
         metrics = {**summary(run.rows, final), **more, "algo": algo.name}
@@ -223,8 +224,11 @@ def run_offline(
     return finish(batch, algo, last)
 
 
+Replay = ReplayBuffer | EpisodeReplay
+
+
 def _draw(
-    buffer: ReplayBuffer, offline: ReplayBuffer | None, fraction: float,
+    buffer: Replay, offline: Replay | None, fraction: float,
     rngs: list[np.random.Generator], b: int, count: int,
 ) -> tuple[torch.Tensor, ...]:  # fmt: skip
     """``count`` minibatches of ``b`` rows per member: from the replay, or ``fraction`` of each from ``offline``."""
@@ -264,10 +268,25 @@ def run_online(
     dq, on = batch.cfg.dqn, batch.cfg.online
     members, per = len(algo.seeds), on.num_envs
     rngs = _rngs(algo)
-    buffer = ReplayBuffer(dq.buffer_size, transition_fields(algo.action), members=members)
+    env = FlockVectorEnv(
+        members * per,
+        batch.cfg.env,
+        autoreset_mode=AutoresetMode.SAME_STEP,
+        continuous=algo.action == "continuous",
+    )
+    fields = transition_fields(algo.action, env.single_observation_space.shape[0])
+    steps = batch.cfg.env.episode_steps
+
+    def replay(rows: int) -> Replay:
+        """A replay of ``rows`` transitions: whole episodes for a recurrent algorithm."""
+        if algo.recurrent:
+            return EpisodeReplay(max(1, rows // steps), fields, steps, members * per, members)
+        return ReplayBuffer(rows, fields, members=members)
+
+    buffer = replay(algo.replay_episodes * steps if algo.recurrent else dq.buffer_size)
     has_data = dataset is not None and len(dataset.obs) > 0
     fraction = algo.offline_fraction if has_data else 0.0
-    offline: ReplayBuffer | None = None  # RLPD: the dataset as a replay of its own, a fixed share of each batch
+    offline: Replay | None = None  # RLPD: the dataset as a replay of its own, a fixed share of each batch
     if has_data:
         keep = slice(None) if fraction > 0 else slice(-dq.buffer_size, None)
         columns = (
@@ -275,16 +294,10 @@ def run_online(
             dataset.next_obs[keep], dataset.terminated[keep],
         )  # fmt: skip
         if fraction > 0:
-            offline = ReplayBuffer(len(columns[0]), transition_fields(algo.action), members=members)
+            offline = replay(len(columns[0]))
             offline.add_shared(*columns)
         else:
             buffer.add_shared(*columns)
-    env = FlockVectorEnv(
-        members * per,
-        batch.cfg.env,
-        autoreset_mode=AutoresetMode.SAME_STEP,
-        continuous=algo.action == "continuous",
-    )
     obs, _ = env.reset(seed=[w for seed in algo.seeds for w in world_seeds(seed, per)])
     algo.reset(np.ones(members * per, dtype=bool))
     ckpt = resume_state(batch, algo) if resume else None
@@ -305,6 +318,7 @@ def run_online(
         running = state["running"].numpy().copy()
     algo.ready()
     total, b = algo.total, algo.batch_size
+    freq = algo.train_freq or dq.train_freq
 
     def checkpoint() -> None:
         save_state(
@@ -320,14 +334,15 @@ def run_online(
         task = bar.add_task(batch.stage, total=total, completed=step, info="") if bar else None
         while step < total:
             chunk = range(step + 1, min(step + per, total) + 1)
-            updates = [s for s in chunk if s > on.learning_starts and s % dq.train_freq == 0]
+            ready = buffer.size > 0  # a recurrent replay holds nothing until the first episodes end
+            updates = [s for s in chunk if ready and s > on.learning_starts and s % freq == 0]
             batches = _draw(buffer, offline, fraction, rngs, b, len(updates)) if updates else None
             actions = algo.act(obs, step, rngs, batches)
             next_obs, rewards, terminated, truncated, info = env.step(actions)
             stored_next = np.where(truncated[:, None], info.get("final_obs", next_obs), next_obs)
-            buffer.add(obs, actions, rewards, stored_next, terminated)
-            running += rewards
             ended = truncated | terminated
+            buffer.add(obs, actions, rewards, stored_next, terminated, ended=ended)
+            running += rewards
             for e in np.flatnonzero(ended):
                 returns[e // per].append(float(running[e]))
                 running[e] = 0.0

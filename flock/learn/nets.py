@@ -45,19 +45,22 @@ class Block(nn.Module):
 
 
 class QNetwork(nn.Module):
-    """Observation (B, 11) -> one value per action (B, 9).
+    """Observation (B, obs_dim) -> one value per action (B, 9); ``obs_dim`` is 11, or 13 with ``env.observe_radii``.
 
     BatchNorm's mode is an argument of :meth:`forward` (``train_bn``) rather than
     the module's train/eval state, so a training step can evaluate the next states
     with running statistics without toggling modes on every update.
     """
 
-    def __init__(self, hidden: tuple[int, ...] = (64, 32, 16), negative_slope: float = 0.01) -> None:
+    def __init__(
+        self, hidden: tuple[int, ...] = (64, 32, 16), negative_slope: float = 0.01, obs_dim: int = OBS_DIM
+    ) -> None:
         super().__init__()
         self.hidden = tuple(hidden)
-        self.register_buffer("obs_mean", torch.zeros(OBS_DIM))
-        self.register_buffer("obs_std", torch.ones(OBS_DIM))
-        widths = (OBS_DIM, *self.hidden)
+        self.obs_dim = int(obs_dim)
+        self.register_buffer("obs_mean", torch.zeros(self.obs_dim))
+        self.register_buffer("obs_std", torch.ones(self.obs_dim))
+        widths = (self.obs_dim, *self.hidden)
         self.blocks = nn.ModuleList(Block(a, b, negative_slope) for a, b in zip(widths[:-1], widths[1:]))
         self.head = nn.Linear(widths[-1], N_ACTIONS)
 
@@ -69,7 +72,7 @@ class QNetwork(nn.Module):
 
     @torch.no_grad()
     def set_normalization(self, mean: np.ndarray, std: np.ndarray) -> None:
-        """Standardise inputs with this mean and std (11,); near-constant columns get std 1."""
+        """Standardise inputs with this mean and std (obs_dim,); near-constant columns get std 1."""
         std_t = torch.as_tensor(std, dtype=torch.float32)
         self.obs_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
         self.obs_std.copy_(torch.where(std_t > 1e-6, std_t, torch.ones_like(std_t)))
@@ -119,7 +122,7 @@ class EnsembleBlock(nn.Module):
 
 
 class QEnsemble(nn.Module):
-    """S independent Table 2 networks as one module: (S, B, 11) -> (S, B, 9).
+    """S independent Table 2 networks as one module: (S, B, obs_dim) -> (S, B, 9).
 
     The layout of critic ensembles in offline-RL libraries: stacked weights and
     batched matmuls, normalisation statistics per member, so S small networks train
@@ -129,15 +132,17 @@ class QEnsemble(nn.Module):
     """
 
     def __init__(
-        self, members: int, hidden: tuple[int, ...] = (64, 32, 16), negative_slope: float = 0.01
-    ) -> None:
+        self, members: int, hidden: tuple[int, ...] = (64, 32, 16), negative_slope: float = 0.01,
+        obs_dim: int = OBS_DIM,
+    ) -> None:  # fmt: skip
         super().__init__()
         self.members = members
         self.hidden = tuple(hidden)
         self.negative_slope = negative_slope
-        self.register_buffer("obs_mean", torch.zeros(members, 1, OBS_DIM))
-        self.register_buffer("obs_std", torch.ones(members, 1, OBS_DIM))
-        widths = (OBS_DIM, *self.hidden)
+        self.obs_dim = int(obs_dim)
+        self.register_buffer("obs_mean", torch.zeros(members, 1, self.obs_dim))
+        self.register_buffer("obs_std", torch.ones(members, 1, self.obs_dim))
+        widths = (self.obs_dim, *self.hidden)
         self.blocks = nn.ModuleList(
             EnsembleBlock(members, a, b, negative_slope) for a, b in zip(widths[:-1], widths[1:])
         )
@@ -154,7 +159,7 @@ class QEnsemble(nn.Module):
     def stack(cls, nets: list[QNetwork]) -> QEnsemble:
         """One member per network, holding a copy of its weights and statistics."""
         first = nets[0]
-        ens = cls(len(nets), first.hidden, first.blocks[0].negative_slope)
+        ens = cls(len(nets), first.hidden, first.blocks[0].negative_slope, first.obs_dim)
         for k, net in enumerate(nets):
             ens.load_member(k, net)
         return ens.to(first.obs_mean.device)
@@ -170,7 +175,7 @@ class QEnsemble(nn.Module):
     @torch.no_grad()
     def member(self, k: int) -> QNetwork:
         """Member ``k`` as an ordinary :class:`QNetwork` (a copy), the network a model file holds."""
-        net = QNetwork(self.hidden, self.negative_slope).to(self.obs_mean.device)
+        net = QNetwork(self.hidden, self.negative_slope, self.obs_dim).to(self.obs_mean.device)
         for mine, theirs in self._pairs(net):
             theirs.copy_(mine[k].reshape(theirs.shape) if theirs.dim() == 1 else mine[k].T)
         return net.train(self.training)
@@ -188,7 +193,7 @@ class QEnsemble(nn.Module):
 
 
 class SingleQ(nn.Module):
-    """One :class:`QNetwork` seen as an ensemble of one: (1, B, 11) -> (1, B, 9).
+    """One :class:`QNetwork` seen as an ensemble of one: (1, B, obs_dim) -> (1, B, 9).
 
     A run of one seed trains through this view, on TorchScript and ``F.batch_norm``:
     faster than a :class:`QEnsemble` of one, and the same bits as flock's runs before
@@ -213,23 +218,24 @@ class SingleQ(nn.Module):
         return SingleQ(torch.jit.script(self.net))
 
 
-def build_network(cfg: DQNConfig) -> QNetwork:
-    """The Table 2 network for a config."""
-    return QNetwork(cfg.hidden, cfg.negative_slope)
+def build_network(cfg: DQNConfig, obs_dim: int = OBS_DIM) -> QNetwork:
+    """The Table 2 network for a config, on ``obs_dim`` inputs (13 with ``env.observe_radii``)."""
+    return QNetwork(cfg.hidden, cfg.negative_slope, obs_dim)
 
 
 # -- acting --------------------------------------------------------------------
 
 
 class EnsemblePolicy(StatelessPolicy):
-    """The greedy policies of an ensemble's members, one per block of worlds: obs (S * W, 11) -> (S * W,)."""
+    """The greedy policies of an ensemble's members, one per block of worlds: obs (S * W, obs_dim) -> (S * W,)."""
 
     def __init__(self, net: torch.nn.Module, members: int, name: str = "q") -> None:
         self.net, self.members, self.name = net, members, name
 
     @torch.inference_mode()
     def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
-        x = torch.as_tensor(np.asarray(obs, dtype=np.float32)).reshape(self.members, -1, OBS_DIM)
+        obs = np.asarray(obs, dtype=np.float32)
+        x = torch.as_tensor(obs).reshape(self.members, -1, obs.shape[-1])
         return self.net(x, False).argmax(-1).reshape(-1).cpu().numpy().astype(np.int64)
 
 
@@ -240,6 +246,8 @@ class QPolicy(StatelessPolicy):
         self.net = net.to(device)
         self.name = name
         self.device = torch.device(device)
+        #: Observation values the network takes (11, or 13 with env.observe_radii): checked by rollouts.
+        self.obs_dim = int(net.obs_mean.shape[-1])
 
     @torch.inference_mode()
     def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:

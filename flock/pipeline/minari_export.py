@@ -125,6 +125,8 @@ def export_minari(path: str | Path, dataset_id: str | None = None, *, force: boo
     ds_id = dataset_id
     namespace = check_dataset_id(ds_id)
     cfg = _dataset_config(infos)
+    # The stored observations are the 11 values, whatever env.observe_radii the data was generated with.
+    cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, observe_radii=False))
 
     root = Path(get_dataset_path())
     final = root / ds_id

@@ -56,6 +56,32 @@ OBS_FIELDS = {
 OBS_NAMES = ("p_x", "p_y", "v_x", "v_y", "a_x", "a_y", "c_x", "c_y", "s_x", "s_y", "n")
 #: Indices of (a_x, a_y, s_x, s_y, c_x, c_y) in the observation, for eps_f.
 FLOCKING_TERMS = np.array([4, 5, 8, 9, 6, 7])
+#: Values ``env.observe_radii`` appends to the observation (SPEC 8): the world's (inner, outer) radii.
+RADII_NAMES = ("inner_radius", "outer_radius")
+#: Width of an observation with the radii appended: 13.
+OBS_DIM_WITH_RADII = OBS_DIM + len(RADII_NAMES)
+
+
+def append_radii(obs: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """``obs`` (..., 11) with each row's (inner, outer) radii appended as the last two columns (..., 13).
+
+    ``radii`` has shape ``(*lead, 2)`` where ``lead`` are the first axes of ``obs``;
+    any further axes of ``obs`` (say the nine actions' next observations (M, 9, 11)
+    of the M rows of ``radii`` (M, 2)) share their row's radii. The result has the
+    dtype of ``obs``. This is the observation of ``env.observe_radii: true`` (SPEC 8),
+    for the env and for training data alike. Raises ValueError on mismatched shapes.
+    """
+    obs = np.asarray(obs)
+    r = np.asarray(radii)
+    extra = obs.ndim - r.ndim
+    lead_ok = extra >= 0 and r.shape[:-1] == obs.shape[: r.ndim - 1]
+    if obs.shape[-1:] != (OBS_DIM,) or r.shape[-1:] != (2,) or not lead_ok:
+        raise ValueError(
+            f"append_radii: expected obs (..., {OBS_DIM}) and radii (lead, 2) over its first axes, got "
+            f"{obs.shape} and {r.shape}"
+        )
+    r = np.broadcast_to(r.reshape(*r.shape[:-1], *(1,) * extra, 2), (*obs.shape[:-1], 2))
+    return np.concatenate([obs, r.astype(obs.dtype, copy=False)], axis=-1)
 
 
 def check_action_kind(kind: str) -> None:

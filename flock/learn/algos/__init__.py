@@ -21,6 +21,8 @@ ALGORITHMS: dict[str, str] = {
     "td3bc": "flock.learn.algos.td3:TD3BC",
     "td3": "flock.learn.algos.td3:TD3",
     "ddpg": "flock.learn.algos.td3:DDPG",
+    "rbc": "flock.learn.algos.rbc:RecurrentBC",
+    "drqn": "flock.learn.algos.drqn:DRQN",
 }
 #: The algorithm each stage runs unless ``--algo`` says otherwise.
 DEFAULT_ALGOS = {"bc": "bc", "offline": "ddqn", "online": "ddqn"}

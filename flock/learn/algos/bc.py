@@ -43,7 +43,7 @@ class BC(Algorithm):
         self.cfg, self.device, self.seeds = cfg, device, [bc.seed]
         self.total, self.batch_size, self.patience = bc.epochs, bc.batch_size, bc.patience
         torch.manual_seed(bc.seed)
-        self.net = build_network(cfg.dqn)
+        self.net = build_network(cfg.dqn, train.obs.shape[1])  # 13 inputs with env.observe_radii
         self.net.set_normalization(train.obs.mean(0), train.obs.std(0))
         self.net.to(device).train()
         self.opt = torch.optim.Adam(self.net.parameters(), lr=bc.lr)

@@ -53,7 +53,7 @@ class ContinuousBC(Algorithm):
         self.cfg, self.device, self.seeds = cfg, torch.device(device), [bc.seed]
         self.total, self.batch_size, self.patience = bc.epochs, bc.batch_size, bc.patience
         torch.manual_seed(bc.seed)
-        self.actor = Actor(1, cfg.td3.actor_hidden, cfg.dqn.negative_slope)
+        self.actor = Actor(1, cfg.td3.actor_hidden, cfg.dqn.negative_slope, train.obs.shape[1])
         self.actor.set_normalization(train.obs.mean(0), train.obs.std(0))
         self.actor.to(self.device).train()
         self.lean = LeanAdam(self.actor, bc.lr, pad=True)

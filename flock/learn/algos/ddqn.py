@@ -38,8 +38,11 @@ def epsilon_at(step: int, start: float, end: float, decay_steps: int) -> float:
 
 
 def new_q(cfg: Config, init: str | Path | None, mean: np.ndarray, std: np.ndarray) -> QNetwork:
-    """The Table 2 network with this input normalisation, or the weights (and normalisation) of ``init``."""
-    net = build_network(cfg.dqn)
+    """The Table 2 network with this input normalisation, or the weights (and normalisation) of ``init``.
+
+    Its input width is the normalisation's: 11, or 13 with ``env.observe_radii``.
+    """
+    net = build_network(cfg.dqn, len(mean))
     net.set_normalization(mean, std)
     if init is not None:
         init_from(net, init)

@@ -38,7 +38,7 @@ from flock.errors import FlockError
 from flock.learn.actor_critic import Actor, ActorCritic, ContinuousPolicy, Critic, flat_view, parts
 from flock.learn.algorithm import Algorithm
 from flock.learn.algos.cbc import expert_velocities
-from flock.learn.checkpoint import checkpoint_action, load_checkpoint
+from flock.learn.checkpoint import check_init_width, checkpoint_action, load_checkpoint, saved_obs_dim
 from flock.learn.losses import actor_loss, critic_loss, smoothed_target_actions, td3_bc_actor_loss, td3_target
 from flock.learn.optim import LeanAdam, apply_loss
 
@@ -46,9 +46,10 @@ from flock.learn.optim import LeanAdam, apply_loss
 def actor_from_checkpoint(ckpt: dict[str, Any], path: str | Path) -> Actor:
     """The actor a continuous checkpoint holds, built from its own config."""
     cfg = Config.from_dict(ckpt["config"])
-    actor = Actor(1, cfg.td3.actor_hidden, cfg.dqn.negative_slope)
+    state = parts(ckpt["model"], "actor")
+    actor = Actor(1, cfg.td3.actor_hidden, cfg.dqn.negative_slope, saved_obs_dim(state))
     try:
-        actor.load_state_dict(parts(ckpt["model"], "actor"))
+        actor.load_state_dict(state)
     except RuntimeError as exc:
         first = str(exc).strip().splitlines()[0]
         raise FlockError(f"{path}: weights do not fit the actor of its config ({first})") from None
@@ -128,9 +129,10 @@ class TD3(Algorithm):
         actors, critics = [], []
         for seed, path in zip(self.seeds, inits):
             torch.manual_seed(seed)  # each member starts as a single-seed run of its seed would
-            actor = Actor(1, t.actor_hidden, cfg.dqn.negative_slope)
+            width = len(obs_mean)  # 13 with env.observe_radii
+            actor = Actor(1, t.actor_hidden, cfg.dqn.negative_slope, width)
             critic = Critic(
-                1, 2 if t.twin_critics else 1, t.critic_hidden, cfg.dqn.negative_slope, t.layer_norm
+                1, 2 if t.twin_critics else 1, t.critic_hidden, cfg.dqn.negative_slope, t.layer_norm, width
             )
             actor.set_normalization(obs_mean, obs_std)
             critic.set_normalization(obs_mean, obs_std)
@@ -152,6 +154,7 @@ class TD3(Algorithm):
         """Copy a continuous checkpoint's actor (and its critics, when it holds them) into one member."""
         ckpt = check_continuous_init(path, self.name)
         state = ckpt["model"]
+        check_init_width(path, saved_obs_dim(parts(state, "actor"), actor.obs_dim), actor.obs_dim)
         try:
             actor.load_state_dict(parts(state, "actor"))
         except RuntimeError:
