@@ -107,3 +107,236 @@ stages:
       - flock
     outs:
       - data/seeds/report
+
+  # -- variable radii and memory (SPEC 8 and 9, the paper's third and second proposals) -----------------
+  # Everything trains on worlds whose radii are drawn per episode (env.radii=per_episode) and is scored on
+  # the SPEC 8 grid. The question: does memory (DRQN) recover what the radii change, as the feed-forward
+  # policy that observes them does? Run it all with   dvc repro studies/dvc.yaml:radii_report
+
+  radii_dataset:
+    desc: expert episodes whose radii are drawn per episode (SPEC 8), labelled with a*
+    wdir: ..
+    cmd: >-
+      flock generate --out data/radii/dataset --set env.radii=per_episode --no-progress
+    deps:
+      - flock
+    params:
+      - env
+      - generate
+    outs:
+      - data/radii/dataset
+
+  radii_bc:
+    desc: feed-forward behaviour cloning on the variable-radii dataset
+    wdir: ..
+    cmd: >-
+      flock train --stage bc --algo bc --data data/radii/dataset --out data/radii/bc --set env.radii=per_episode --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - flock
+    params:
+      - env
+      - dqn
+      - drqn
+      - bc
+      - evaluate
+    outs:
+      - data/radii/bc
+
+  radii_offline:
+    desc: feed-forward offline Double DQN (all nine actions per stored state) from its BC
+    wdir: ..
+    cmd: >-
+      flock train --stage offline --algo ddqn --data data/radii/dataset --init data/radii/bc/model.pt
+      --out data/radii/offline --set env.radii=per_episode --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - data/radii/bc
+      - flock
+    params:
+      - env
+      - dqn
+      - drqn
+      - offline
+      - evaluate
+    outs:
+      - data/radii/offline
+
+  radii_online:
+    desc: feed-forward online fine-tuning from its offline checkpoint, replay seeded with the dataset
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo ddqn --init data/radii/offline/model.pt --data data/radii/dataset
+      --out data/radii/online --set env.radii=per_episode --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - data/radii/offline
+      - flock
+    params:
+      - env
+      - dqn
+      - drqn
+      - online
+      - evaluate
+    outs:
+      - data/radii/online
+
+  radii_drqn_bc:
+    desc: recurrent (DRQN, SPEC 9) behaviour cloning on the variable-radii dataset
+    wdir: ..
+    cmd: >-
+      flock train --stage bc --algo rbc --data data/radii/dataset --out data/radii/drqn_bc --set env.radii=per_episode --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - flock
+    params:
+      - env
+      - dqn
+      - drqn
+      - bc
+      - evaluate
+    outs:
+      - data/radii/drqn_bc
+
+  radii_drqn_offline:
+    desc: recurrent (DRQN, SPEC 9) offline Double DQN (all nine actions per stored state) from its BC
+    wdir: ..
+    cmd: >-
+      flock train --stage offline --algo drqn --data data/radii/dataset --init data/radii/drqn_bc/model.pt
+      --out data/radii/drqn_offline --set env.radii=per_episode --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - data/radii/drqn_bc
+      - flock
+    params:
+      - env
+      - dqn
+      - drqn
+      - offline
+      - evaluate
+    outs:
+      - data/radii/drqn_offline
+
+  radii_drqn_online:
+    desc: recurrent (DRQN, SPEC 9) online fine-tuning from its offline checkpoint, replay seeded with the dataset
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo drqn --init data/radii/drqn_offline/model.pt --data data/radii/dataset
+      --out data/radii/drqn_online --set env.radii=per_episode --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - data/radii/drqn_offline
+      - flock
+    params:
+      - env
+      - dqn
+      - drqn
+      - online
+      - evaluate
+    outs:
+      - data/radii/drqn_online
+
+  radii_observe_bc:
+    desc: feed-forward observing the radii (env.observe_radii, 13 inputs) behaviour cloning on the variable-radii dataset
+    wdir: ..
+    cmd: >-
+      flock train --stage bc --algo bc --data data/radii/dataset --out data/radii/observe_bc --set env.radii=per_episode --set env.observe_radii=true --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - flock
+    params:
+      - env
+      - dqn
+      - drqn
+      - bc
+      - evaluate
+    outs:
+      - data/radii/observe_bc
+
+  radii_observe_offline:
+    desc: feed-forward observing the radii (env.observe_radii, 13 inputs) offline Double DQN (all nine actions per stored state) from its BC
+    wdir: ..
+    cmd: >-
+      flock train --stage offline --algo ddqn --data data/radii/dataset --init data/radii/observe_bc/model.pt
+      --out data/radii/observe_offline --set env.radii=per_episode --set env.observe_radii=true --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - data/radii/observe_bc
+      - flock
+    params:
+      - env
+      - dqn
+      - drqn
+      - offline
+      - evaluate
+    outs:
+      - data/radii/observe_offline
+
+  radii_observe_online:
+    desc: feed-forward observing the radii (env.observe_radii, 13 inputs) online fine-tuning from its offline checkpoint, replay seeded with the dataset
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo ddqn --init data/radii/observe_offline/model.pt --data data/radii/dataset
+      --out data/radii/observe_online --set env.radii=per_episode --set env.observe_radii=true --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - data/radii/observe_offline
+      - flock
+    params:
+      - env
+      - dqn
+      - drqn
+      - online
+      - evaluate
+    outs:
+      - data/radii/observe_online
+
+  radii_grid:
+    desc: every policy on the SPEC 8 radii grid (each cell normalised by its own random and a*) and on per-episode radii
+    wdir: ..
+    cmd:
+      - flock evaluate --policy data/radii/bc/model.pt --radii-grid --json data/radii/grid/bc.json
+      - flock evaluate --policy data/radii/offline/model.pt --radii-grid --json data/radii/grid/offline.json
+      - flock evaluate --policy data/radii/online/model.pt --radii-grid --json data/radii/grid/online.json
+      - flock evaluate --policy data/radii/drqn_bc/model.pt --radii-grid --json data/radii/grid/drqn_bc.json
+      - flock evaluate --policy data/radii/drqn_offline/model.pt --radii-grid --json data/radii/grid/drqn_offline.json
+      - flock evaluate --policy data/radii/drqn_online/model.pt --radii-grid --json data/radii/grid/drqn_online.json
+      - flock evaluate --policy data/radii/observe_bc/model.pt --radii-grid --json data/radii/grid/observe_bc.json --set env.observe_radii=true
+      - flock evaluate --policy data/radii/observe_offline/model.pt --radii-grid --json data/radii/grid/observe_offline.json --set env.observe_radii=true
+      - flock evaluate --policy data/radii/observe_online/model.pt --radii-grid --json data/radii/grid/observe_online.json --set env.observe_radii=true
+      - flock evaluate --policy data/radii/bc/model.pt --json data/radii/grid/bc_per_episode.json --set env.radii=per_episode
+      - flock evaluate --policy data/radii/offline/model.pt --json data/radii/grid/offline_per_episode.json --set env.radii=per_episode
+      - flock evaluate --policy data/radii/online/model.pt --json data/radii/grid/online_per_episode.json --set env.radii=per_episode
+      - flock evaluate --policy data/radii/drqn_bc/model.pt --json data/radii/grid/drqn_bc_per_episode.json --set env.radii=per_episode
+      - flock evaluate --policy data/radii/drqn_offline/model.pt --json data/radii/grid/drqn_offline_per_episode.json --set env.radii=per_episode
+      - flock evaluate --policy data/radii/drqn_online/model.pt --json data/radii/grid/drqn_online_per_episode.json --set env.radii=per_episode
+      - flock evaluate --policy data/radii/observe_bc/model.pt --json data/radii/grid/observe_bc_per_episode.json --set env.radii=per_episode --set env.observe_radii=true
+      - flock evaluate --policy data/radii/observe_offline/model.pt --json data/radii/grid/observe_offline_per_episode.json --set env.radii=per_episode --set env.observe_radii=true
+      - flock evaluate --policy data/radii/observe_online/model.pt --json data/radii/grid/observe_online_per_episode.json --set env.radii=per_episode --set env.observe_radii=true
+    deps:
+      - data/radii/bc
+      - data/radii/offline
+      - data/radii/online
+      - data/radii/drqn_bc
+      - data/radii/drqn_offline
+      - data/radii/drqn_online
+      - data/radii/observe_bc
+      - data/radii/observe_offline
+      - data/radii/observe_online
+      - flock
+    params:
+      - env
+      - evaluate
+    outs:
+      - data/radii/grid
+
+  radii_report:
+    desc: the radii study's table (grid mean, worst cell, paper cell, isolated steps) and heatmaps
+    wdir: ..
+    cmd: >-
+      flock report --radii --data data/radii --out data/radii/report
+    deps:
+      - data/radii/grid
+      - flock
+    outs:
+      - data/radii/report

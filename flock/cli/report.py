@@ -9,7 +9,7 @@ import typer
 
 from flock.cli.common import ParamsOpt, SetOpt, guarded
 from flock.pipeline.common import resolve_config
-from flock.pipeline.report import run_report
+from flock.pipeline.report import run_radii_report, run_report
 
 
 def register(app: typer.Typer) -> None:
@@ -30,10 +30,20 @@ def register(app: typer.Typer) -> None:
                 "--strip-policy", help="policy of the frame strip (default: the online model, else expert)"
             ),
         ] = None,
+        radii: Annotated[
+            bool,
+            typer.Option(
+                "--radii",
+                help="the radii study's report instead (studies/dvc.yaml): --data holds grid/NAME.json",
+            ),
+        ] = False,
         params: ParamsOpt = None,
         set_: SetOpt = None,
     ) -> None:
         """Write the results table, the learning curves (paper Figure 3) and a frame strip (Figure 4)."""
+        if radii:
+            typer.echo(f"report: {run_radii_report(root, out)}")
+            return
         cfg = resolve_config(params, set_)
         path = run_report(root, out, cfg, strip_policy)
         typer.echo(f"report: {path}")
