@@ -7,7 +7,14 @@ gymnasium's ``LunarLanderContinuous`` convention: the same env with ``continuous
 
 from __future__ import annotations
 
+import os
 from importlib.metadata import PackageNotFoundError, version
+
+# MKL's matrix products may round differently with their operands' memory alignment, so a
+# seed's member of an ensemble could drift from the same seed run alone (seen with AVX2 on
+# AMD EPYC). Strict conditional numerical reproducibility keeps the bits; MKL reads it at
+# its first call, so it must be set before flock runs any torch maths. A user's own value wins.
+os.environ.setdefault("MKL_CBWR", "AUTO,STRICT")
 
 import gymnasium as gym
 
