@@ -214,14 +214,16 @@ def chain(data, tmp_path_factory):
 
 
 @pytest.mark.parametrize("stage", ["rbc", "off", "on"])
-def test_each_recurrent_stage_writes_a_recurrent_policy_that_evaluates(chain, stage):
+def test_each_recurrent_stage_writes_a_recurrent_policy_that_evaluates_and_records(chain, stage, tmp_path):
     ckpt = torch.load(chain / stage / "model.pt", weights_only=True)
     assert ckpt["recurrent"] is True and ckpt["algo"] in ("rbc", "drqn")
     assert "rnn.weight_hh_l0" in ckpt["model"]
     policy = load_policy(chain / stage / "model.pt")
     assert isinstance(policy, RecurrentQPolicy)
-    r = invoke("evaluate", "--policy", chain / stage / "model.pt", "--set", "evaluate.episodes=3")
+    rrd = tmp_path / "eval.rrd"
+    r = invoke("evaluate", "--policy", chain / stage / "model.pt", "--set", "evaluate.episodes=3", "--rrd", rrd)
     assert r.exit_code == 0, r.output
+    assert rrd.stat().st_size > 1000
 
 
 def test_online_drqn_learns_from_scratch_with_a_gru(tmp_path):
