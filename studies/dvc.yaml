@@ -340,3 +340,148 @@ stages:
       - flock
     outs:
       - data/radii/report
+
+  # -- the radii study over training seeds (SPEC 10): the two fine-tuned chains that answer the memory
+  # question, three seeds each (seed k trains BC, offline and fine-tuning with seed k). Run it with
+  #   dvc repro studies/dvc.yaml:radii_seeds_report
+
+  radii_seeds_bc:
+    desc: feed-forward behaviour cloning on the variable-radii dataset, seeds 0-2
+    wdir: ..
+    cmd: >-
+      flock train --stage bc --algo bc --seeds 0-2 --data data/radii/dataset --out data/radii_seeds/bc --set env.radii=per_episode --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - flock
+    params:
+      - env
+      - dqn
+      - drqn
+      - bc
+      - evaluate
+    outs:
+      - data/radii_seeds/bc
+
+  radii_seeds_offline:
+    desc: feed-forward offline from each seed's BC, seeds 0-2
+    wdir: ..
+    cmd: >-
+      flock train --stage offline --algo ddqn --seeds 0-2 --data data/radii/dataset --init data/radii_seeds/bc/seed_{seed}/model.pt
+      --out data/radii_seeds/offline --set env.radii=per_episode --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - data/radii_seeds/bc
+      - flock
+    params:
+      - env
+      - dqn
+      - drqn
+      - offline
+      - evaluate
+    outs:
+      - data/radii_seeds/offline
+
+  radii_seeds_online:
+    desc: feed-forward fine-tuning from each seed's offline checkpoint, seeds 0-2
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo ddqn --seeds 0-2 --data data/radii/dataset --init data/radii_seeds/offline/seed_{seed}/model.pt
+      --out data/radii_seeds/online --set env.radii=per_episode --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - data/radii_seeds/offline
+      - flock
+    params:
+      - env
+      - dqn
+      - drqn
+      - online
+      - evaluate
+    outs:
+      - data/radii_seeds/online
+
+  radii_seeds_drqn_bc:
+    desc: recurrent (DRQN) behaviour cloning on the variable-radii dataset, seeds 0-2
+    wdir: ..
+    cmd: >-
+      flock train --stage bc --algo rbc --seeds 0-2 --data data/radii/dataset --out data/radii_seeds/drqn_bc --set env.radii=per_episode --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - flock
+    params:
+      - env
+      - dqn
+      - drqn
+      - bc
+      - evaluate
+    outs:
+      - data/radii_seeds/drqn_bc
+
+  radii_seeds_drqn_offline:
+    desc: recurrent (DRQN) offline from each seed's BC, seeds 0-2
+    wdir: ..
+    cmd: >-
+      flock train --stage offline --algo drqn --seeds 0-2 --data data/radii/dataset --init data/radii_seeds/drqn_bc/seed_{seed}/model.pt
+      --out data/radii_seeds/drqn_offline --set env.radii=per_episode --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - data/radii_seeds/drqn_bc
+      - flock
+    params:
+      - env
+      - dqn
+      - drqn
+      - offline
+      - evaluate
+    outs:
+      - data/radii_seeds/drqn_offline
+
+  radii_seeds_drqn_online:
+    desc: recurrent (DRQN) fine-tuning from each seed's offline checkpoint, seeds 0-2
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo drqn --seeds 0-2 --data data/radii/dataset --init data/radii_seeds/drqn_offline/seed_{seed}/model.pt
+      --out data/radii_seeds/drqn_online --set env.radii=per_episode --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - data/radii_seeds/drqn_offline
+      - flock
+    params:
+      - env
+      - dqn
+      - drqn
+      - online
+      - evaluate
+    outs:
+      - data/radii_seeds/drqn_online
+
+  radii_seeds_grid:
+    desc: each seed of both fine-tuned chains on the SPEC 8 radii grid
+    wdir: ..
+    cmd:
+      - flock evaluate --policy data/radii_seeds/online/seed_0/model.pt --radii-grid --json data/radii_seeds/grid/online/seed_0.json
+      - flock evaluate --policy data/radii_seeds/online/seed_1/model.pt --radii-grid --json data/radii_seeds/grid/online/seed_1.json
+      - flock evaluate --policy data/radii_seeds/online/seed_2/model.pt --radii-grid --json data/radii_seeds/grid/online/seed_2.json
+      - flock evaluate --policy data/radii_seeds/drqn_online/seed_0/model.pt --radii-grid --json data/radii_seeds/grid/drqn_online/seed_0.json
+      - flock evaluate --policy data/radii_seeds/drqn_online/seed_1/model.pt --radii-grid --json data/radii_seeds/grid/drqn_online/seed_1.json
+      - flock evaluate --policy data/radii_seeds/drqn_online/seed_2/model.pt --radii-grid --json data/radii_seeds/grid/drqn_online/seed_2.json
+    deps:
+      - data/radii_seeds/online
+      - data/radii_seeds/drqn_online
+      - flock
+    params:
+      - env
+      - evaluate
+    outs:
+      - data/radii_seeds/grid
+
+  radii_seeds_report:
+    desc: the memory answer over seeds (IQM, 95% interval, probability of improvement) and mean heatmaps
+    wdir: ..
+    cmd: >-
+      flock report --radii --data data/radii_seeds --out data/radii_seeds/report
+    deps:
+      - data/radii_seeds/grid
+      - flock
+    outs:
+      - data/radii_seeds/report

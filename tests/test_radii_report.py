@@ -46,3 +46,33 @@ def test_a_folder_without_grids_is_one_line(tmp_path):
     (tmp_path / "grid" / "online.json").write_text("{not json")
     r = runner.invoke(app, ["report", "--radii", "--data", str(tmp_path), "--out", str(tmp_path / "rep")])
     assert r.exit_code != 0 and "not a readable result" in r.output and "Traceback" not in r.output
+
+
+def test_seed_folders_give_iqm_intervals_and_the_probability_of_improvement(tmp_path):
+    root = tmp_path / "seeds"
+    cfg = load_config(None, ["evaluate.episodes=2"])
+    base = evaluate_radii_grid(builtin_policy("expert", seed=0), cfg)
+    means = {"online": [0.90, 0.92, 0.91], "drqn_online": [0.95, 0.96, 0.97]}
+    for name, values in means.items():
+        (root / "grid" / name).mkdir(parents=True)
+        for k, v in enumerate(values):
+            grid = {
+                **base,
+                "cells": [{**c, "normalized_score": v} for c in base["cells"]],
+                "grid_mean": v,
+                "grid_worst": v,
+            }
+            (root / "grid" / name / f"seed_{k}.json").write_text(json.dumps(grid))
+    r = runner.invoke(app, ["report", "--radii", "--data", str(root), "--out", str(tmp_path / "rep")])
+    assert r.exit_code == 0, r.output
+    summary = json.loads((tmp_path / "rep" / "radii.json").read_text())
+    rec = summary["rows"]["drqn_online"]["grid_mean"]
+    assert rec["n"] == 3 and rec["iqm"] == pytest.approx(0.96)
+    assert 0.95 - 1e-9 <= rec["ci_low"] < rec["ci_high"] <= 0.97 + 1e-9
+    assert summary["memory"]["grid_mean_gain"] == pytest.approx(0.05)
+    assert summary["memory"]["grid_mean_poi"]["poi"] == 1.0
+    text = (tmp_path / "rep" / "radii.md").read_text()
+    assert "| DRQN fine-tuned | 3 | 0.960 [" in text and "P(a DRQN seed beats" in text
+    (root / "grid" / "online.json").write_text(json.dumps(base))  # a second layout beside the first
+    r = runner.invoke(app, ["report", "--radii", "--data", str(root), "--out", str(tmp_path / "rep2")])
+    assert r.exit_code != 0 and "keep one layout" in r.output and "Traceback" not in r.output

@@ -4,9 +4,21 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from flock.errors import FlockError
 
-STAGES = ("bc", "offline", "online", "online_scratch", "online_scratch_dqn", "cbc", "td3bc", "td3", "ddpg_scratch")
+STAGES = (
+    "bc",
+    "offline",
+    "online",
+    "online_scratch",
+    "online_scratch_dqn",
+    "cbc",
+    "td3bc",
+    "td3",
+    "ddpg_scratch",
+)
 
 
 def run_report(root: Path, out: Path, cfg, strip_policy: str | None = None) -> Path:
@@ -107,49 +119,157 @@ def radii_table(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def radii_seed_summary(grids: dict[str, list[dict]]) -> dict[str, object]:
+    """Over each policy's training seeds: IQM and 95% interval of grid mean, worst cell and paper cell (SPEC 10).
+
+    ``grids`` maps a policy to one grid per seed. The memory answer compares DRQN
+    fine-tuned with feed-forward fine-tuned: the IQM gains and the probability
+    that a DRQN seed beats a feed-forward one, with its interval.
+    """
+    from flock.stats import compare_runs, summarize
+
+    rows: dict[str, dict] = {}
+    for name, seeds in grids.items():
+        paper = [next(c for c in g["cells"] if (c["inner"], c["outer"]) == (3.0, 10.0)) for g in seeds]
+        rows[name] = {
+            "seeds": len(seeds),
+            "grid_mean": summarize([g["grid_mean"] for g in seeds]),
+            "grid_worst": summarize([g["grid_worst"] for g in seeds]),
+            "paper_cell": summarize([c["normalized_score"] for c in paper]),
+            "isolated_fraction_grid": float(np.mean([g["isolated_fraction_grid"] for g in seeds])),
+            "isolated_fraction_paper_cell": float(np.mean([c["isolated_fraction"] for c in paper])),
+        }
+    answer: dict[str, object] = {}
+    if "online" in rows and "drqn_online" in rows:
+        ff, rec = rows["online"], rows["drqn_online"]
+
+        def values(row: dict, key: str) -> list[float]:
+            return row[key]["values"]
+
+        answer = {
+            "grid_mean_gain": rec["grid_mean"]["iqm"] - ff["grid_mean"]["iqm"],
+            "paper_cell_gain": rec["paper_cell"]["iqm"] - ff["paper_cell"]["iqm"],
+            "grid_mean_poi": compare_runs(values(rec, "grid_mean"), values(ff, "grid_mean")),
+            "paper_cell_poi": compare_runs(values(rec, "paper_cell"), values(ff, "paper_cell")),
+            "target_grid_mean_gain": 0.02,
+            "target_paper_cell_within": 0.01,
+        }
+        if "observe_online" in rows:
+            answer["observe_grid_mean_gain"] = (
+                rows["observe_online"]["grid_mean"]["iqm"] - ff["grid_mean"]["iqm"]
+            )
+    return {"rows": rows, "memory": answer}
+
+
+def radii_seed_table(summary: dict) -> str:
+    """Markdown of :func:`radii_seed_summary`: IQM [95% CI] over seeds."""
+
+    def cell(s: dict) -> str:
+        return f"{s['iqm']:.3f} [{s['ci_low']:.3f}, {s['ci_high']:.3f}]"
+
+    lines = [
+        "| policy | seeds | grid mean | worst cell | paper cell (3, 10) | isolated steps, grid | isolated, paper cell |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name, label in RADII_POLICIES.items():
+        r = summary["rows"].get(name)
+        if r is not None:
+            lines.append(
+                f"| {label} | {r['seeds']} | {cell(r['grid_mean'])} | {cell(r['grid_worst'])} | {cell(r['paper_cell'])}"
+                f" | {r['isolated_fraction_grid']:.3f} | {r['isolated_fraction_paper_cell']:.3f} |"
+            )
+    return "\n".join(lines)
+
+
+def _mean_grid(seeds: list[dict]) -> dict:
+    """The cell-by-cell mean of a policy's seed grids, shaped like one grid (for its heatmap)."""
+    cells = [
+        {**c, "normalized_score": float(np.mean([g["cells"][i]["normalized_score"] for g in seeds]))}
+        for i, c in enumerate(seeds[0]["cells"])
+    ]
+    scores = [c["normalized_score"] for c in cells]
+    return {**seeds[0], "cells": cells, "grid_mean": float(np.mean(scores)), "grid_worst": float(min(scores))}
+
+
+def _read_grid(path: Path) -> dict:
+    grid = _read_result(path)
+    if not isinstance(grid, dict) or "cells" not in grid:
+        raise FlockError(f"{path}: not a radii grid (flock evaluate --radii-grid)")
+    return grid
+
+
 def run_radii_report(root: Path, out: Path) -> Path:
-    """The radii study's report from ``root/grid/``: ``out/radii.md``, ``out/radii.json`` and one heatmap per policy."""
+    """The radii study's report from ``root/grid/``: ``out/radii.md``, ``out/radii.json`` and one heatmap per policy.
+
+    ``grid/NAME.json`` is one training seed's grid (and ``grid/NAME_per_episode.json``
+    its score on per-episode radii); ``grid/NAME/seed_<k>.json`` are a policy's seeds,
+    summarised by IQM and 95% intervals (:func:`radii_seed_summary`).
+    """
     import json
 
     from flock.files import write_atomic
     from flock.pipeline.plots import plot_radii_grid
 
     folder = root / "grid"
-    grids, per_episode = {}, {}
+    grids, per_episode, seeded = {}, {}, {}
     for name in RADII_POLICIES:
         for table, suffix in ((grids, ""), (per_episode, "_per_episode")):
             path = folder / f"{name}{suffix}.json"
             if path.is_file():
-                try:
-                    table[name] = json.loads(path.read_text())
-                except (OSError, ValueError) as exc:
-                    raise FlockError(f"{path}: not a readable result ({exc.__class__.__name__})") from None
-    if not grids:
-        raise FlockError(f"{folder}: no radii grids (flock evaluate --radii-grid --json {folder}/NAME.json)")
-    for name, g in grids.items():
-        if "cells" not in g:
-            raise FlockError(f"{folder / name}.json: not a radii grid (flock evaluate --radii-grid)")
+                table[name] = _read_grid(path) if not suffix else _read_result(path)
+        files = sorted((folder / name).glob("seed_*.json"), key=lambda p: int(p.stem.split("_")[1]))
+        if files:
+            seeded[name] = [_read_grid(p) for p in files]
+    if not grids and not seeded:
+        raise FlockError(
+            f"{folder}: no radii grids (flock evaluate --radii-grid --json {folder}/NAME.json, or NAME/seed_K.json)"
+        )
+    if grids and seeded:
+        raise FlockError(
+            f"{folder}: holds both one-seed grids (NAME.json) and seed folders (NAME/); keep one layout"
+        )
     out.mkdir(parents=True, exist_ok=True)
-    summary = radii_summary(grids, per_episode)
     figures = []
-    for name, g in grids.items():
-        plot_radii_grid(g, out / f"grid_{name}.png", RADII_POLICIES[name])
+    for name, g in (grids or {k: _mean_grid(v) for k, v in seeded.items()}).items():
+        title = RADII_POLICIES[name] + (f", mean of {len(seeded[name])} seeds" if seeded else "")
+        plot_radii_grid(g, out / f"grid_{name}.png", title)
         figures.append(f"![{RADII_POLICIES[name]}](grid_{name}.png)")
+    if seeded:
+        summary = radii_seed_summary(seeded)
+        table = radii_seed_table(summary)
+        seeds_line = (
+            "Each row is a set of training seeds: the IQM of its final scores with the 95% percentile-bootstrap",
+            "interval (SPEC 10); with three seeds the interval spans the seeds' range.",
+        )
+    else:
+        summary = radii_summary(grids, per_episode)
+        table = radii_table(summary)
+        seeds_line = (
+            "One training seed per row (a single-seed result): differences of a few thousandths are within the",
+            "seed-to-seed spread.",
+        )
     mem = summary["memory"]
     text = [
         "# Variable radii and memory (SPEC 8, 9)",
         "",
-        "Every policy below except the first trained on worlds whose radii are drawn per episode. Scores are",
-        "normalised per cell (that cell's random 0, a* 1), each cell on the same evaluation worlds. One training",
-        "seed per row: differences of a few thousandths are within the seed-to-seed spread.",
+        "Every policy below except the fixed-radius one trained on worlds whose radii are drawn per episode. Scores",
+        "are normalised per cell (that cell's random 0, a* 1), each cell on the same evaluation worlds.",
+        *seeds_line,
         "",
-        radii_table(summary),
+        table,
         "",
     ]
     if mem:
+        poi = mem.get("grid_mean_poi")
         text += [
             f"**Does memory help?** DRQN fine-tuned minus feed-forward fine-tuned: {mem['grid_mean_gain']:+.3f} in grid "
             f"mean (target +0.02), {mem['paper_cell_gain']:+.3f} on the paper's cell (target: no worse than -0.01)."
+            + (
+                f" P(a DRQN seed beats a feed-forward seed in grid mean) = {poi['poi']:.2f} "
+                f"[{poi['ci_low']:.2f}, {poi['ci_high']:.2f}]."
+                if poi
+                else ""
+            )
             + (
                 f" Observing the radii gives {mem['observe_grid_mean_gain']:+.3f}: what memory could recover."
                 if "observe_grid_mean_gain" in mem
@@ -162,3 +282,12 @@ def run_radii_report(root: Path, out: Path) -> Path:
     path = out / "radii.md"
     write_atomic(path, "\n".join(text) + "\n")
     return path
+
+
+def _read_result(path: Path) -> dict:
+    import json
+
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise FlockError(f"{path}: not a readable result ({exc.__class__.__name__})") from None
