@@ -534,6 +534,7 @@ stages:
       - flock/learn
       - flock/viz
       - flock/pipeline
+      - flock/stats.py
     params:
       - env
       - evaluate
