@@ -368,51 +368,6 @@ stages:
           x: step
           y: eval_reward
 
-  ddpg_scratch:
-    desc: DDPG from scratch at the paper's 500,000-step budget, against Double DQN (online_scratch)
-    cmd: flock train --stage online --algo ddpg --out data/ddpg_scratch --no-progress
-    deps:
-      - flock/__init__.py
-      - flock/cli
-      - flock/config.py
-      - flock/errors.py
-      - flock/files.py
-      - flock/world
-      - flock/records.py
-      - flock/envs
-      - flock/rollout.py
-      - flock/metrics.py
-      - flock/evaluate.py
-      - flock/data
-      - flock/learn
-      - flock/viz
-      - flock/pipeline
-    params:
-      - env
-      - dqn
-      - evaluate
-      - td3
-      - online.steps
-      - online.num_envs
-      - online.learning_starts
-      - online.checkpoint_every
-      - online.seed
-    outs:
-      - data/ddpg_scratch/model.pt
-      - data/ddpg_scratch/checkpoint.pt
-      - data/ddpg_scratch/config.yaml
-      - data/ddpg_scratch/timing.json
-      - data/ddpg_scratch/curve.png
-      - data/ddpg_scratch/run.rrd
-    metrics:
-      - data/ddpg_scratch/metrics.json:
-          cache: false
-    plots:
-      - data/ddpg_scratch/curve.csv:
-          cache: false
-          x: step
-          y: eval_reward
-
   evaluate:
     desc: every policy, plus random and the expert, on the same evaluation worlds
     cmd:
@@ -427,7 +382,6 @@ stages:
       - flock evaluate --policy data/cbc/model.pt --json data/evaluate/cbc.json --rrd data/evaluate/cbc.rrd
       - flock evaluate --policy data/td3bc/model.pt --json data/evaluate/td3bc.json --rrd data/evaluate/td3bc.rrd
       - flock evaluate --policy data/td3/model.pt --json data/evaluate/td3.json --rrd data/evaluate/td3.rrd
-      - flock evaluate --policy data/ddpg_scratch/model.pt --json data/evaluate/ddpg_scratch.json --rrd data/evaluate/ddpg_scratch.rrd
     deps:
       - data/bc/model.pt
       - data/offline/model.pt
@@ -436,7 +390,6 @@ stages:
       - data/cbc/model.pt
       - data/td3bc/model.pt
       - data/td3/model.pt
-      - data/ddpg_scratch/model.pt
       - flock/__init__.py
       - flock/cli
       - flock/config.py
@@ -467,7 +420,6 @@ stages:
       - data/evaluate/cbc.rrd
       - data/evaluate/td3bc.rrd
       - data/evaluate/td3.rrd
-      - data/evaluate/ddpg_scratch.rrd
     metrics:
       - data/evaluate/random.json:
           cache: false
@@ -491,8 +443,6 @@ stages:
           cache: false
       - data/evaluate/td3.json:
           cache: false
-      - data/evaluate/ddpg_scratch.json:
-          cache: false
 
   report:
     desc: results table, learning curves (paper Figure 3) and a 200-step frame strip (Figure 4)
@@ -509,7 +459,6 @@ stages:
       - data/evaluate/cbc.json
       - data/evaluate/td3bc.json
       - data/evaluate/td3.json
-      - data/evaluate/ddpg_scratch.json
       - data/bc/curve.csv
       - data/offline/curve.csv
       - data/online/curve.csv
@@ -517,7 +466,6 @@ stages:
       - data/cbc/curve.csv
       - data/td3bc/curve.csv
       - data/td3/curve.csv
-      - data/ddpg_scratch/curve.csv
       - data/online/model.pt
       - flock/__init__.py
       - flock/cli

@@ -95,6 +95,32 @@ stages:
     outs:
       - data/studies/online_scratch_dqn
 
+  scratch_ddpg:
+    desc: >-
+      DDPG (TD3 with twin critics, delayed actor updates and target smoothing off) from scratch at the
+      paper's 500,000 steps, against Double DQN from scratch (data/online_scratch of the main pipeline);
+      one seed, scored on the evaluation worlds (moved here from the main pipeline for its time)
+    wdir: ..
+    cmd:
+      - flock train --stage online --algo ddpg --out data/studies/ddpg_scratch --no-progress
+      - >-
+        flock evaluate --policy data/studies/ddpg_scratch/model.pt
+        --json data/studies/ddpg_scratch/evaluation.json --rrd data/studies/ddpg_scratch/evaluation.rrd
+    deps:
+      - flock
+    params:
+      - env
+      - dqn
+      - evaluate
+      - td3
+      - online.steps
+      - online.num_envs
+      - online.learning_starts
+      - online.checkpoint_every
+      - online.seed
+    outs:
+      - data/studies/ddpg_scratch
+
   seeds_report:
     desc: mean, IQM and 95% CI per stage, probabilities of improvement, learning curves with bands
     wdir: ..

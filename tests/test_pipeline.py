@@ -12,9 +12,9 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 STAGES = [
     "generate", "bc", "offline", "online", "online_scratch",
-    "generate_continuous", "cbc", "td3bc", "td3", "ddpg_scratch", "evaluate", "report",
+    "generate_continuous", "cbc", "td3bc", "td3", "evaluate", "report",
 ]  # fmt: skip
-TRAINED = ["bc", "offline", "online", "online_scratch", "cbc", "td3bc", "td3", "ddpg_scratch"]
+TRAINED = ["bc", "offline", "online", "online_scratch", "cbc", "td3bc", "td3"]
 POLICIES = ["random", "expert", "random_continuous", "expert_continuous", *TRAINED]
 
 pytestmark = pytest.mark.slow
