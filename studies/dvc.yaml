@@ -262,6 +262,61 @@ stages:
     outs:
       - data/radii/drqn_online
 
+  radii_gru_bc:
+    desc: recurrent behaviour cloning with a GRU in place of the LSTM (drqn.cell=gru)
+    wdir: ..
+    cmd: >-
+      flock train --stage bc --algo rbc --data data/radii/dataset --out data/radii/gru_bc --set env.radii=per_episode --set drqn.cell=gru --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - flock
+    params:
+      - env
+      - dqn
+      - drqn
+      - bc
+      - evaluate
+    outs:
+      - data/radii/gru_bc
+
+  radii_gru_offline:
+    desc: offline DRQN with a GRU (all nine actions per stored step) from its BC
+    wdir: ..
+    cmd: >-
+      flock train --stage offline --algo drqn --data data/radii/dataset --init data/radii/gru_bc/model.pt
+      --out data/radii/gru_offline --set env.radii=per_episode --set drqn.cell=gru --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - data/radii/gru_bc
+      - flock
+    params:
+      - env
+      - dqn
+      - drqn
+      - offline
+      - evaluate
+    outs:
+      - data/radii/gru_offline
+
+  radii_gru_online:
+    desc: online DRQN fine-tuning with a GRU from its offline checkpoint, replay seeded with the dataset
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo drqn --init data/radii/gru_offline/model.pt --data data/radii/dataset
+      --out data/radii/gru_online --set env.radii=per_episode --set drqn.cell=gru --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - data/radii/gru_offline
+      - flock
+    params:
+      - env
+      - dqn
+      - drqn
+      - online
+      - evaluate
+    outs:
+      - data/radii/gru_online
+
   radii_observe_bc:
     desc: feed-forward observing the radii (env.observe_radii, 13 inputs) behaviour cloning on the variable-radii dataset
     wdir: ..
@@ -327,6 +382,9 @@ stages:
       - flock evaluate --policy data/radii/drqn_bc/model.pt --radii-grid --json data/radii/grid/drqn_bc.json
       - flock evaluate --policy data/radii/drqn_offline/model.pt --radii-grid --json data/radii/grid/drqn_offline.json
       - flock evaluate --policy data/radii/drqn_online/model.pt --radii-grid --json data/radii/grid/drqn_online.json
+      - flock evaluate --policy data/radii/gru_bc/model.pt --radii-grid --json data/radii/grid/gru_bc.json
+      - flock evaluate --policy data/radii/gru_offline/model.pt --radii-grid --json data/radii/grid/gru_offline.json
+      - flock evaluate --policy data/radii/gru_online/model.pt --radii-grid --json data/radii/grid/gru_online.json
       - flock evaluate --policy data/radii/observe_bc/model.pt --radii-grid --json data/radii/grid/observe_bc.json --set env.observe_radii=true
       - flock evaluate --policy data/radii/observe_offline/model.pt --radii-grid --json data/radii/grid/observe_offline.json --set env.observe_radii=true
       - flock evaluate --policy data/radii/observe_online/model.pt --radii-grid --json data/radii/grid/observe_online.json --set env.observe_radii=true
@@ -336,6 +394,9 @@ stages:
       - flock evaluate --policy data/radii/drqn_bc/model.pt --json data/radii/grid/drqn_bc_per_episode.json --set env.radii=per_episode
       - flock evaluate --policy data/radii/drqn_offline/model.pt --json data/radii/grid/drqn_offline_per_episode.json --set env.radii=per_episode
       - flock evaluate --policy data/radii/drqn_online/model.pt --json data/radii/grid/drqn_online_per_episode.json --set env.radii=per_episode
+      - flock evaluate --policy data/radii/gru_bc/model.pt --json data/radii/grid/gru_bc_per_episode.json --set env.radii=per_episode
+      - flock evaluate --policy data/radii/gru_offline/model.pt --json data/radii/grid/gru_offline_per_episode.json --set env.radii=per_episode
+      - flock evaluate --policy data/radii/gru_online/model.pt --json data/radii/grid/gru_online_per_episode.json --set env.radii=per_episode
       - flock evaluate --policy data/radii/observe_bc/model.pt --json data/radii/grid/observe_bc_per_episode.json --set env.radii=per_episode --set env.observe_radii=true
       - flock evaluate --policy data/radii/observe_offline/model.pt --json data/radii/grid/observe_offline_per_episode.json --set env.radii=per_episode --set env.observe_radii=true
       - flock evaluate --policy data/radii/observe_online/model.pt --json data/radii/grid/observe_online_per_episode.json --set env.radii=per_episode --set env.observe_radii=true
@@ -346,6 +407,9 @@ stages:
       - data/radii/drqn_bc
       - data/radii/drqn_offline
       - data/radii/drqn_online
+      - data/radii/gru_bc
+      - data/radii/gru_offline
+      - data/radii/gru_online
       - data/radii/observe_bc
       - data/radii/observe_offline
       - data/radii/observe_online

@@ -231,6 +231,8 @@ def test_online_drqn_learns_from_scratch_with_a_gru(tmp_path):
     metrics = train.train_online(cfg, tmp_path / "g", algo="drqn")
     assert np.isfinite(metrics["normalized_score"])
     assert "rnn.weight_hh_l0" in torch.load(tmp_path / "g" / "model.pt", weights_only=True)["model"]
+    policy = load_policy(tmp_path / "g" / "model.pt")  # the checkpoint says GRU; no --set needed
+    assert isinstance(policy.net.rnn, torch.nn.GRU)
 
 
 def test_a_feed_forward_checkpoint_is_refused_where_a_recurrent_one_is_expected(chain, data, tmp_path):
