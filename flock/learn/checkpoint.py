@@ -129,7 +129,11 @@ def network_from_checkpoint(ckpt: dict[str, Any], path: str | Path = "checkpoint
     """Rebuild the checkpoint's Q-network from its own config, on the input width its weights hold
     (the saved ``obs_mean``'s length); architecture mismatches are errors."""
     cfg = Config.from_dict(ckpt["config"])
-    net = build_network(cfg.dqn, saved_obs_dim(ckpt["model"]))
+    return load_weights(build_network(cfg.dqn, saved_obs_dim(ckpt["model"])), ckpt, path)
+
+
+def load_weights(net: torch.nn.Module, ckpt: dict[str, Any], path: str | Path) -> Any:
+    """``net`` holding the checkpoint's weights; weights that do not fit its architecture are one line."""
     try:
         net.load_state_dict(ckpt["model"])
     except RuntimeError as exc:

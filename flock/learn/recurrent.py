@@ -123,15 +123,12 @@ def recurrent_from_checkpoint(ckpt: dict[str, Any], path: str | Path = "checkpoi
             f"{path}: a feed-forward checkpoint (--algo {ckpt['algo']}); a recurrent one is expected "
             "(--algo rbc or drqn)"
         )
+    from flock.learn.checkpoint import load_weights, saved_obs_dim
+
     cfg = Config.from_dict(ckpt["config"])
-    width = int(ckpt["model"]["obs_mean"].shape[0])
-    net = build_recurrent(cfg.drqn, cfg.dqn.negative_slope, width)
-    try:
-        net.load_state_dict(ckpt["model"])
-    except RuntimeError as exc:
-        first = str(exc).strip().splitlines()[0]
-        raise FlockError(f"{path}: weights do not fit the network of its config ({first})") from None
-    return net
+    return load_weights(
+        build_recurrent(cfg.drqn, cfg.dqn.negative_slope, saved_obs_dim(ckpt["model"])), ckpt, path
+    )
 
 
 def init_recurrent(net: RecurrentQNetwork, path: str | Path) -> dict[str, Any]:
@@ -163,7 +160,9 @@ class RecurrentQPolicy:
     length than the current state starts a fresh batch of worlds.
     """
 
-    def __init__(self, net: RecurrentQNetwork, name: str = "drqn", device: str | torch.device = "cpu") -> None:
+    def __init__(
+        self, net: RecurrentQNetwork, name: str = "drqn", device: str | torch.device = "cpu"
+    ) -> None:
         self.net = net.to(device).eval()
         self.name = name
         self.device = torch.device(device)
@@ -196,3 +195,22 @@ class RecurrentQPolicy:
 
     def __call__(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
         return self.act(obs, info)
+
+
+class RecurrentPolicies:
+    """The policies of a recurrent learner (its ``net`` on its ``device``): one mixin for rbc and drqn."""
+
+    net: RecurrentQNetwork
+    device: torch.device
+
+    def policy(self, name: str, k: int = 0) -> RecurrentQPolicy:
+        """A frozen copy of the network, acting greedily with one state per world."""
+        import copy
+
+        return RecurrentQPolicy(copy.deepcopy(self.net), name, self.device)
+
+    @classmethod
+    def policy_from_checkpoint(cls, ckpt: dict[str, Any], path: Any, device: str) -> RecurrentQPolicy:
+        """The greedy policy of a saved recurrent network (``flock evaluate --policy``)."""
+        net = recurrent_from_checkpoint(ckpt, path)
+        return RecurrentQPolicy(net, name=f"{ckpt['stage']}:{Path(path).name}", device=device)

@@ -28,13 +28,7 @@ from flock.learn.algorithm import Algorithm
 from flock.learn.algos.ddqn import epsilon_at
 from flock.learn.losses import all_actions_loss, all_actions_target, cql_penalty, double_dqn_target, td_loss
 from flock.learn.optim import LeanAdam, apply_loss
-from flock.learn.recurrent import (
-    RecurrentQNetwork,
-    RecurrentQPolicy,
-    build_recurrent,
-    init_recurrent,
-    recurrent_from_checkpoint,
-)
+from flock.learn.recurrent import RecurrentPolicies, RecurrentQNetwork, build_recurrent, init_recurrent
 from flock.world.sim import N_ACTIONS
 
 
@@ -60,7 +54,9 @@ def episodes_of(rows: Any, steps: int) -> np.ndarray:
     """
     n = len(rows.obs)
     if n % steps or not np.array_equal(rows.step, np.tile(np.arange(steps), n // steps)):
-        raise FlockError(f"recurrent learners need whole episodes of env.episode_steps = {steps} steps in order")
+        raise FlockError(
+            f"recurrent learners need whole episodes of env.episode_steps = {steps} steps in order"
+        )
     e = n // steps
     obs = rows.obs.reshape(e, steps, -1)
     nxt = rows.next_obs.reshape(e, steps, -1)
@@ -69,7 +65,9 @@ def episodes_of(rows: Any, steps: int) -> np.ndarray:
     return np.concatenate([obs, nxt[:, -1:]], 1)
 
 
-def new_recurrent(cfg: Config, init: str | Path | None, mean: np.ndarray, std: np.ndarray) -> RecurrentQNetwork:
+def new_recurrent(
+    cfg: Config, init: str | Path | None, mean: np.ndarray, std: np.ndarray
+) -> RecurrentQNetwork:
     """The SPEC 9 network with this input normalisation, or the weights (and normalisation) of ``init``."""
     net = build_recurrent(cfg.drqn, cfg.dqn.negative_slope, len(mean))
     net.set_normalization(mean, std)
@@ -78,7 +76,7 @@ def new_recurrent(cfg: Config, init: str | Path | None, mean: np.ndarray, std: n
     return net
 
 
-class DRQN(Algorithm):
+class DRQN(RecurrentPolicies, Algorithm):
     """Double DQN on whole episodes with the recurrent Q-network, for the offline and the online driver."""
 
     name = "drqn"
@@ -119,7 +117,9 @@ class DRQN(Algorithm):
                 raise FlockError("offline: the dataset has no transitions")
             self.episode_obs = episodes_of(data, self.steps)
             if off.all_actions and (outcomes is None or len(outcomes[0]) != len(data.obs)):
-                raise FlockError("offline.all_actions: needs every stored state's nine outcomes (pass outcomes)")
+                raise FlockError(
+                    "offline.all_actions: needs every stored state's nine outcomes (pass outcomes)"
+                )
         else:
             finetune = init is not None
             self.total = on.finetune_steps if finetune else on.steps
@@ -127,7 +127,11 @@ class DRQN(Algorithm):
             self.cql_alpha = on.finetune_cql_alpha if finetune else 0.0
             self.eps_start = on.finetune_eps_start if finetune else dq.eps_start
             self.batch_size, self.train_freq = dr.batch_episodes, dr.train_every
-            self.replay_episodes, self.target_update, self.all_actions = dr.buffer_episodes, dq.target_update, False
+            self.replay_episodes, self.target_update, self.all_actions = (
+                dr.buffer_episodes,
+                dq.target_update,
+                False,
+            )
         self.data, self.outcomes = data, outcomes
         torch.manual_seed(self.seeds[0])
         self.net = new_recurrent(cfg, init, obs_mean, obs_std).to(device).train()
@@ -141,14 +145,6 @@ class DRQN(Algorithm):
 
     def member(self, k: int) -> RecurrentQNetwork:
         return self.net
-
-    def policy(self, name: str, k: int = 0) -> RecurrentQPolicy:
-        return RecurrentQPolicy(copy.deepcopy(self.net), name, self.device)
-
-    @classmethod
-    def policy_from_checkpoint(cls, ckpt: dict[str, Any], path: Any, device: str) -> RecurrentQPolicy:
-        net = recurrent_from_checkpoint(ckpt, path)
-        return RecurrentQPolicy(net, name=f"{ckpt['stage']}:{Path(path).name}", device=device)
 
     def log_values(self) -> dict[str, float]:
         return {} if self.epsilon is None else {"epsilon": self.epsilon}
@@ -185,7 +181,11 @@ class DRQN(Algorithm):
 
             def next_values(net: RecurrentQNetwork) -> torch.Tensor:
                 states = net.states(seq)  # (L, B, T, H): the state that saw obs[0..t]
-                rep = states.unsqueeze(3).expand(-1, -1, -1, N_ACTIONS, -1).reshape(states.shape[0], b * t * N_ACTIONS, -1)
+                rep = (
+                    states.unsqueeze(3)
+                    .expand(-1, -1, -1, N_ACTIONS, -1)
+                    .reshape(states.shape[0], b * t * N_ACTIONS, -1)
+                )
                 return net.step_from(flat_next, rep).reshape(b, t, N_ACTIONS, N_ACTIONS)
 
             y = all_actions_target(next_values(self.net), next_values(self.target), rewards, self.gamma)

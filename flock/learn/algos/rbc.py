@@ -8,8 +8,6 @@ logits initialise offline DRQN (``--init``). Settings: the ``bc`` and ``drqn`` s
 
 from __future__ import annotations
 
-import copy
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -20,11 +18,11 @@ from flock.errors import FlockError
 from flock.learn.algos.bc import BC
 from flock.learn.algos.drqn import episodes_of
 from flock.learn.losses import bc_loss
-from flock.learn.recurrent import RecurrentQPolicy, build_recurrent, recurrent_from_checkpoint
+from flock.learn.recurrent import RecurrentPolicies, build_recurrent
 from flock.world.sim import N_ACTIONS
 
 
-class RecurrentBC(BC):
+class RecurrentBC(RecurrentPolicies, BC):
     """Supervised learning of a* on whole episodes by epochs; early stopping and checkpoints are BC's."""
 
     name = "rbc"
@@ -59,14 +57,6 @@ class RecurrentBC(BC):
         self.yv = torch.as_tensor(val.expert_actions.reshape(-1), dtype=torch.int64, device=device)
         self.best_acc, self.best_epoch, self.stale = -1.0, 0, 0
         self.best_state: dict[str, torch.Tensor] | None = None
-
-    def policy(self, name: str, k: int = 0) -> RecurrentQPolicy:
-        return RecurrentQPolicy(copy.deepcopy(self.net), name, self.device)
-
-    @classmethod
-    def policy_from_checkpoint(cls, ckpt: dict[str, Any], path: Any, device: str) -> RecurrentQPolicy:
-        net = recurrent_from_checkpoint(ckpt, path)
-        return RecurrentQPolicy(net, name=f"{ckpt['stage']}:{Path(path).name}", device=device)
 
     def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, torch.Tensor]:
         x, y = batch
