@@ -83,7 +83,12 @@ def plot_learning_curves(
             (
                 ["online_scratch", "ddpg_scratch", "td3", "online"],
                 "environment steps",
-                "from scratch: DDPG vs Double DQN; fine-tuning: TD3 vs DDQN",
+                (
+                    "from scratch: DDPG vs Double DQN"
+                    if "ddpg_scratch" in curves
+                    else "from scratch: Double DQN"
+                )
+                + "; fine-tuning: TD3 vs DDQN",
             ),
             (["cbc"], "epoch", "continuous behaviour cloning"),
             (["td3bc"], "gradient update", "TD3+BC offline"),
@@ -152,7 +157,9 @@ def plot_radii_grid(grid: dict[str, Any], path: Path, title: str) -> None:
     inner, outer = grid["inner"], grid["outer"]
     scores = np.array([c["normalized_score"] for c in grid["cells"]]).reshape(len(inner), len(outer))
     fig, ax = plt.subplots(figsize=(4.6, 3.8), dpi=110)
-    im = ax.imshow(scores, cmap="viridis", origin="lower", vmin=min(0.8, scores.min()), vmax=max(1.02, scores.max()))
+    im = ax.imshow(
+        scores, cmap="viridis", origin="lower", vmin=min(0.8, scores.min()), vmax=max(1.02, scores.max())
+    )
     for i in range(len(inner)):
         for j in range(len(outer)):
             shade = "black" if im.norm(scores[i, j]) > 0.6 else "white"
