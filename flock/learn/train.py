@@ -80,14 +80,18 @@ def seed_folders(out: str | Path, seeds: list[int]) -> list[Path]:
     return [Path(out) / f"seed_{seed}" for seed in seeds]
 
 
-def _batch(stage: str, cfg: Config, out: str | Path, seeds: list[int] | None, logger: Logger | None) -> Any:
-    """The seed runs of a stage: the configured seed in ``out``, or each of ``seeds`` in its seed folder."""
-    if seeds is None:
-        return seeded_runs(stage, [cfg], [out], logger=logger)
+def _check_seeds(seeds: list[int]) -> None:
     if not seeds:
         raise FlockError("seeds: give at least one seed")
     if len(set(seeds)) != len(seeds):
         raise FlockError(f"seeds: {seeds} repeats a seed")
+
+
+def _batch(stage: str, cfg: Config, out: str | Path, seeds: list[int] | None, logger: Logger | None) -> Any:
+    """The seed runs of a stage: the configured seed in ``out``, or each of ``seeds`` in its seed folder."""
+    if seeds is None:
+        return seeded_runs(stage, [cfg], [out], logger=logger)
+    _check_seeds(seeds)
     cfgs = [apply_overrides(cfg, [f"{stage}.seed={s}"]) for s in seeds]
     return seeded_runs(stage, cfgs, seed_folders(out, seeds), Path(out) / "checkpoint.pt", logger)
 
@@ -96,13 +100,15 @@ def _result(metrics: list[dict[str, Any]], seeds: list[int] | None) -> Any:
     return metrics[0] if seeds is None else metrics
 
 
-def _one_by_one(run: Any, stage: str, cfg: Config, out: str | Path, seeds: list[int], init: Any, resume: bool) -> list:
+def _one_by_one(
+    run: Any, stage: str, cfg: Config, out: str | Path, seeds: list[int], init: Any, resume: bool
+) -> list:
     """Seeds of an algorithm that is not seed-batched, trained one after the other into their folders.
 
     ``init`` is one checkpoint for every seed or a list of one per seed; with ``resume``
     a seed whose folder already holds its metrics is read back, not retrained.
     """
-    _batch(stage, cfg, out, seeds, None)  # the same checks on the list of seeds
+    _check_seeds(seeds)
     inits = init if isinstance(init, list) else [init] * len(seeds)
     metrics = []
     for seed, folder, init_k in zip(seeds, seed_folders(out, seeds), inits):
