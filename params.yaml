@@ -115,8 +115,14 @@ td3:
   alpha: 2.5
   normalize_states: true
   bc_target: expert
+  # TD3+BC's critics back up 8 sampled velocities per stored state (a*_c, then 7 uniform on the box),
+  # their outcomes stepped from the stored worlds, and learn the cloned actor's values for 5000
+  # updates before it moves (without both, the actor leaves a*_c wherever the critics extrapolate)
   sampled_actions: 8
+  sampled_uniform: 7
   sample_noise: 0.3
+  actor_backups: false
+  critic_warmup: 5000
   finetune_actor_lr: 0.0001
   finetune_critic_lr: 0.0001
   finetune_explore_noise: 0.05

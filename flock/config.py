@@ -446,7 +446,20 @@ class TD3Config:
         "stored world and backed up by the critics (around a*_c and the taken action); 0: dataset actions only",
         8,
     )
+    sampled_uniform: int = _help(
+        "TD3+BC: how many of the sampled_actions are drawn uniformly on the box instead (a*_c stays first)", 7
+    )
     sample_noise: float = _help("std of the Gaussian around a*_c and the taken action for sampled_actions", 0.3)
+    actor_backups: bool = _help(
+        "TD3+BC: the critics also back up the actor's own velocity at every minibatch state, its reward and "
+        "next state stepped from the stored world (no extrapolated Q at the actor's actions)",
+        False,
+    )
+    critic_warmup: int = _help(
+        "TD3+BC: the first critic_warmup updates fit the critics (and their targets) to the --init actor, "
+        "which stays fixed; 0: the actor moves from the first update",
+        5000,
+    )
     finetune_actor_lr: float = _help("actor learning rate when fine-tuning from a checkpoint (--init)", 1e-4)
     finetune_critic_lr: float = _help("critic learning rate when fine-tuning from a checkpoint (--init)", 1e-4)
     finetune_explore_noise: float = _help("exploration noise std when fine-tuning (--init)", 0.05)
@@ -474,12 +487,14 @@ class TD3Config:
                 f"td3.{name}",
                 f"must be a non-empty list of positive integers, got {value!r}",
             )
-        for name in ("layer_norm", "twin_critics", "normalize_states", "symmetric_sampling"):
+        for name in ("layer_norm", "twin_critics", "normalize_states", "symmetric_sampling", "actor_backups"):
             _require(isinstance(getattr(self, name), bool), f"td3.{name}", "must be true or false")
         _check_int(self, "policy_delay", 1)
         _check_int(self, "batch_size", 1)
         _check_int(self, "random_steps", 0)
         _check_int(self, "sampled_actions", 0)
+        _check_int(self, "critic_warmup", 0)
+        _check_int(self, "sampled_uniform", 0)
         for name in ("actor_lr", "critic_lr", "finetune_actor_lr", "finetune_critic_lr", "alpha"):
             _check_number(self, name, positive=True)
         for name in ("target_noise", "noise_clip", "explore_noise", "sample_noise", "finetune_explore_noise",

@@ -469,3 +469,21 @@ def episodes_to_transitions(episodes: Sequence[Episode], cls: type[Transitions] 
 def rollout_to_transitions(r: Rollout, first_episode: int = 0, cls: type[Transitions] = Transitions) -> Any:
     """The steps of ``r``, episode-major (world 0's T steps first), as the dataset loader returns them."""
     return episodes_to_transitions(rollout_to_episodes(r, first_episode), cls)
+
+
+@dataclass(frozen=True)
+class VelocityOutcomes:
+    """What the continuous offline stage knows beyond its rows: sampled velocities and the stored worlds.
+
+    ``velocities`` (M, K, 2) per row, their recomputed ``rewards`` (M, K) and
+    ``next_obs`` (M, K, obs width); the world each row's step started from,
+    ``positions`` and ``world_velocities`` (M, N, 2) and ``radii`` (M, 2), from
+    which the outcome of any other velocity can be stepped (SPEC 7).
+    """
+
+    velocities: np.ndarray
+    rewards: np.ndarray
+    next_obs: np.ndarray
+    positions: np.ndarray
+    world_velocities: np.ndarray
+    radii: np.ndarray

@@ -24,7 +24,7 @@ SMALL = [
     "dqn.eval_episodes=2", "evaluate.episodes=2", "bc.epochs=3", "offline.steps=40", "offline.eval_every=20",
     "offline.batch_size=16", "online.steps=240", "online.finetune_steps=240", "online.num_envs=4",
     "online.learning_starts=40", "online.checkpoint_every=80", "dqn.eval_every=80", "td3.random_steps=60",
-    "td3.batch_size=16", "td3.sampled_actions=3",
+    "td3.batch_size=16", "td3.sampled_actions=3", "td3.critic_warmup=10",
 ]  # fmt: skip
 
 
@@ -150,6 +150,60 @@ def test_policy_delay_moves_the_actor_and_targets_every_second_update_only():
     torch.testing.assert_close(
         algo._critic_target_flat, torch.lerp(target0, algo.critic_opt.flat.detach(), 0.005), rtol=0, atol=1e-6
     )
+
+
+def test_critic_warmup_holds_the_actor_while_the_critics_and_their_targets_learn():
+    cfg = small_cfg("td3.critic_warmup=4")
+    algo = TD3(cfg, "offline", device=torch.device("cpu"), obs_mean=np.zeros(11), obs_std=np.ones(11))
+    algo.ready()
+    actor0, actor_target0 = algo.actor_opt.flat.detach().clone(), algo._actor_target_flat.clone()
+    for k in range(1, 5):
+        critic_target = algo._critic_target_flat.clone()
+        out = algo.update(_batch(seed=k))
+        assert "actor_loss" not in out
+        assert torch.equal(algo.actor_opt.flat, actor0) and torch.equal(algo._actor_target_flat, actor_target0)
+        moved = not torch.equal(algo._critic_target_flat, critic_target)
+        assert moved == (k % 2 == 0)  # the critics' targets follow at TD3's delayed rate
+    algo.update(_batch(seed=5))
+    assert "actor_loss" in algo.update(_batch(seed=6))
+    assert not torch.equal(algo.actor_opt.flat, actor0)
+    online = _algo(TD3, "td3.critic_warmup=4")  # online runs do not warm up
+    online.update(_batch(seed=1))
+    assert "actor_loss" in online.update(_batch(seed=2))
+
+
+def test_actor_backups_step_the_stored_worlds_with_the_actors_velocity(cdata):
+    import gymnasium as gym
+
+    import flock
+    from flock.data import dataset as datasets
+    from flock.data.outcomes import velocity_outcomes
+
+    cfg = small_cfg("td3.actor_backups=true")
+    rows = datasets.load(cdata)
+    outcomes = velocity_outcomes(cdata, rows, TD3BC.candidates(cfg, rows), cfg.env)
+    algo = TD3BC(cfg, "offline", device=torch.device("cpu"), obs_mean=rows.obs.mean(0),
+                 obs_std=rows.obs.std(0) + 1e-6, data=rows, outcomes=outcomes)  # fmt: skip
+    arrays = algo.offline_arrays()
+    idx = torch.tensor([[3, 0, 57, 120]])
+    batch = tuple(a[idx] for a in arrays)
+    obs, pi, rew, nxt, term = algo.actor_outcomes(batch[0], batch[-1])
+    with torch.no_grad():
+        torch.testing.assert_close(pi, algo.actor(batch[0]))
+    env = gym.make(flock.CONTINUOUS_ENV_ID).unwrapped
+    for j, row in enumerate(idx[0].tolist()):
+        o, _ = env.reset(options={"positions": outcomes.positions[row], "velocities": outcomes.world_velocities[row]})
+        np.testing.assert_allclose(o, obs[0, j].numpy(), rtol=1e-6, atol=1e-5)  # the row's own world
+        o2, r, *_ = env.step(pi[0, j].numpy())
+        assert r == pytest.approx(float(rew[0, j]), rel=1e-5, abs=1e-5)
+        np.testing.assert_allclose(o2, nxt[0, j].numpy(), rtol=1e-6, atol=1e-5)
+    assert not term.any()
+    # the critics see the stored row, the sampled velocities and the actor's, in that order
+    critic_obs, critic_vel = algo.critic_rows(batch)[:2]
+    k = 1 + cfg.td3.sampled_actions
+    assert critic_vel.shape == (1, 4 * k + 4, 2)
+    torch.testing.assert_close(critic_vel[0, -4:], pi[0])
+    torch.testing.assert_close(critic_obs[0, -4:], batch[0][0])
 
 
 def test_ddpg_is_td3_with_the_three_switches_off():

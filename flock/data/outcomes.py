@@ -14,8 +14,10 @@ import numpy as np
 from flock.config import EnvConfig
 from flock.data.dataset import Transitions, iter_episodes
 from flock.errors import FlockError
+from flock.records import VelocityOutcomes
 from flock.world.dynamics import Dynamics
 from flock.world.expert import action_outcomes
+from flock.world.spaces import OBS_DIM
 
 
 def dataset_action_outcomes(
@@ -61,11 +63,10 @@ def _match(episode: np.ndarray, step: np.ndarray, rows: Transitions) -> np.ndarr
     return order[at]
 
 
-def velocity_outcomes(
-    paths: str | Path | Iterable[str | Path], rows: Transitions, velocities: np.ndarray, cfg: EnvConfig
-) -> tuple[np.ndarray, np.ndarray]:
-    """The reward (M, K) and next observation (M, K, 11, float32) of the agent moving by each of ``velocities``
-    (M, K, 2) from the stored world of each of ``rows``: any velocity's outcome, not just the one taken."""
+def row_worlds(
+    paths: str | Path | Iterable[str | Path], rows: Transitions, cfg: EnvConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The stored world each of ``rows`` started from: positions and velocities (M, N, 2), radii (M, 2)."""
     episodes, steps, positions, vels, radii = [], [], [], [], []
     for ep in iter_episodes(paths, world=True):
         t = ep.num_steps
@@ -78,11 +79,22 @@ def velocity_outcomes(
             np.asarray(own if own is not None else (cfg.inner_radius, cfg.outer_radius), np.float64), (t, 2)
         ))  # fmt: skip
     at = _match(np.concatenate(episodes), np.concatenate(steps), rows)
-    pos, vel, rad = (np.concatenate(x)[at] for x in (positions, vels, radii))
+    pos, vel, rad = (np.ascontiguousarray(np.concatenate(x)[at]) for x in (positions, vels, radii))
+    return pos, vel, rad
+
+
+def velocity_outcomes(
+    paths: str | Path | Iterable[str | Path], rows: Transitions, velocities: np.ndarray, cfg: EnvConfig
+) -> VelocityOutcomes:
+    """The reward (M, K) and next observation (M, K, 11, float32) of the agent moving by each of ``velocities``
+    (M, K, 2) from the stored world of each of ``rows`` (any velocity's outcome, not just the one taken),
+    with those worlds."""
     m, k = velocities.shape[:2]
     if velocities.shape != (len(rows), k, 2):
         raise ValueError(f"velocities: expected ({len(rows)}, K, 2), got {velocities.shape}")
+    pos, vel, rad = row_worlds(paths, rows, cfg)
     dyn = Dynamics(cfg)
-    rad = np.ascontiguousarray(rad)
     outs = [dyn.transition_velocities(pos, vel, velocities[:, j], rad) for j in range(k)]
-    return np.stack([o.reward for o in outs], 1), np.stack([o.obs for o in outs], 1).astype(np.float32)
+    rewards = np.stack([o.reward for o in outs], 1) if k else np.zeros((m, 0))
+    next_obs = np.stack([o.obs for o in outs], 1) if k else np.zeros((m, 0, OBS_DIM))
+    return VelocityOutcomes(velocities, rewards, next_obs.astype(np.float32), pos, vel, rad)

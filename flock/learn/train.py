@@ -34,6 +34,7 @@ from flock.learn.algos.ddqn import epsilon_at
 from flock.learn.drivers import run_offline, run_online, seeded_runs
 from flock.learn.replay import TRANSITION_FIELDS, ReplayBuffer
 from flock.learn.run import Logger, OnEval
+from flock.records import VelocityOutcomes
 from flock.world.spaces import OBS_DIM, append_radii
 
 __all__ = [
@@ -59,12 +60,18 @@ def observed_rows(cfg: Config, rows: Any) -> Any:
 def observed_outcomes(cfg: Config, rows: Any, outcomes: tuple[np.ndarray, ...] | None) -> Any:
     """Recomputed outcomes of ``rows`` as the agent of ``cfg`` observes them.
 
-    ``outcomes`` ends with the next observations (M, K, 11) of K actions or velocities
-    per row (``(rewards, next_obs)`` of all nine actions, or ``(velocities, rewards,
-    next_obs)``); with ``env.observe_radii`` each row's radii are appended to its K next
+    ``outcomes`` holds the next observations (M, K, 11) of K actions or velocities
+    per row (``(rewards, next_obs)`` of all nine actions, or a :class:`VelocityOutcomes`);
+    with ``env.observe_radii`` each row's radii are appended to its K next
     observations (M, K, 13). Otherwise they come back as they are.
     """
-    if outcomes is None or not cfg.env.observe_radii or outcomes[-1].shape[-1] != OBS_DIM:
+    if outcomes is None or not cfg.env.observe_radii:
+        return outcomes
+    if isinstance(outcomes, VelocityOutcomes):
+        if outcomes.next_obs.shape[-1] != OBS_DIM:
+            return outcomes
+        return dataclasses.replace(outcomes, next_obs=append_radii(outcomes.next_obs, rows.radii))
+    if outcomes[-1].shape[-1] != OBS_DIM:
         return outcomes
     return (*outcomes[:-1], append_radii(outcomes[-1], rows.radii))
 

@@ -95,7 +95,7 @@ def run_train(
             outcomes = (
                 None
                 if velocities is None
-                else (velocities, *velocity_outcomes(data, transitions, velocities, cfg.env))
+                else velocity_outcomes(data, transitions, velocities, cfg.env)
             )
         elif cfg.offline.all_actions and len(transitions):
             outcomes = outcomes_for_rows(data, transitions, cfg.env)

@@ -12,8 +12,14 @@ actor loss adds a behaviour-cloning term, ``-lambda Q(s, pi(s)) + (pi(s) - a)^2`
 ``lambda = alpha / mean |Q|``; ``a`` is the dataset's a*_c label by default
 (``td3.bc_target``). Since the stored worlds give the outcome of any velocity, the
 offline critics also back up ``td3.sampled_actions`` velocities per stored state
-around a*_c and the taken action, with their recomputed rewards and next states
-(:meth:`TD3BC.candidates`, :func:`flock.data.outcomes.velocity_outcomes`).
+(a*_c, then ``td3.sampled_uniform`` uniform on the box, the rest around a*_c and the
+taken action), with their recomputed rewards and next states
+(:meth:`TD3BC.candidates`, :func:`flock.data.outcomes.velocity_outcomes`), and, with
+``td3.actor_backups``, the actor's own velocity at every minibatch state. For the first
+``td3.critic_warmup`` updates only the critics learn (the ``--init`` actor's values).
+Without the uniform samples and the warm-up, the critics extrapolate at velocities far
+from the data, most of all where the agent sees no neighbour, and the actor follows them
+away from a*_c there (0.69 against 0.99 for the cloned actor, one seed).
 
 Online, from scratch (``online.steps``) or fine-tuned from a ``td3bc``/``td3``/``ddpg``
 checkpoint (actor and critics; a ``cbc`` one gives the actor only) with the
@@ -41,6 +47,8 @@ from flock.learn.algos.cbc import expert_velocities
 from flock.learn.checkpoint import check_init_width, checkpoint_action, load_checkpoint, saved_obs_dim
 from flock.learn.losses import actor_loss, critic_loss, smoothed_target_actions, td3_bc_actor_loss, td3_target
 from flock.learn.optim import LeanAdam, apply_loss
+from flock.world.dynamics import Dynamics
+from flock.world.spaces import append_radii
 
 
 def actor_from_checkpoint(ckpt: dict[str, Any], path: str | Path) -> Actor:
@@ -115,6 +123,7 @@ class TD3(Algorithm):
             off = cfg.offline
             self.total, self.batch_size, self.eval_every = off.steps, off.batch_size, off.eval_every
             lrs, self.explore, self.random_steps, self.bc_weight = (t.actor_lr, t.critic_lr), 0.0, 0, 1.0
+            self.warmup = t.critic_warmup
         else:
             on = cfg.online
             self.total = on.finetune_steps if self.finetune else on.steps
@@ -123,6 +132,7 @@ class TD3(Algorithm):
             self.explore = t.finetune_explore_noise if self.finetune else t.explore_noise
             self.random_steps = 0 if self.finetune else t.random_steps
             self.bc_weight = t.finetune_bc_weight if self.finetune else 0.0
+            self.warmup = 0
         #: Fraction of every online minibatch drawn from the dataset (with --data): RLPD.
         self.offline_fraction = 0.5 if self.finetune and t.symmetric_sampling else 0.0
         self.data, self.outcomes = data, outcomes
@@ -234,12 +244,14 @@ class TD3(Algorithm):
             )
         out = {"critic_loss": apply_loss(self.critic_opt, critic_loss(self.critic(obs, actions), y))}
         self.updates += 1
-        if self.updates % self.policy_delay == 0:
+        if self.updates % self.policy_delay != 0:
+            return out
+        if self.updates <= self.warmup:  # the critics learn the fixed actor's values first
+            self._critic_target_flat.lerp_(self.critic_opt.flat.detach(), self.tau)
+        else:
             states = batch[0]
             pi = self.actor(states)
-            q = self.critic(states, pi, detach=True, first=True)[
-                :, 0
-            ]  # the first critic, a constant function
+            q = self.critic(states, pi, detach=True, first=True)[:, 0]  # the first critic, a constant function
             out["actor_loss"] = apply_loss(self.actor_opt, self.actor_objective(q, pi, batch))
             self._actor_target_flat.lerp_(self.actor_opt.flat.detach(), self.tau)
             self._critic_target_flat.lerp_(self.critic_opt.flat.detach(), self.tau)
@@ -285,23 +297,29 @@ class TD3BC(TD3):
         super().__init__(cfg, stage, **kw)
         if cfg.td3.bc_target == "expert":
             expert_velocities(data, "td3bc (td3.bc_target=expert)")
-        if cfg.td3.sampled_actions > 0 and self.outcomes is None:
-            raise FlockError("td3.sampled_actions: needs the sampled velocities' outcomes (pass outcomes)")
+        if (cfg.td3.sampled_actions > 0 or cfg.td3.actor_backups) and self.outcomes is None:
+            raise FlockError("td3.sampled_actions, td3.actor_backups: need the stored worlds (pass outcomes)")
+        self._dynamics = Dynamics(cfg.env)
 
     @classmethod
     def candidates(cls, cfg: Config, rows: Any) -> np.ndarray | None:
         """``td3.sampled_actions`` velocities per stored state (M, K, 2): a*_c itself, then Gaussians around
-        the taken action and a*_c in turn, clipped to the box. Part of the data: one fixed stream, whatever the seed."""
+        the taken action and a*_c in turn, clipped to the box; the last ``td3.sampled_uniform`` of them
+        uniform on the box instead. Part of the data: fixed streams, whatever the seed."""
         k = cfg.td3.sampled_actions
-        if k == 0:
-            return None
+        if k == 0:  # actor backups still need the stored worlds
+            return np.zeros((len(rows.obs), 0, 2)) if cfg.td3.actor_backups else None
         taken = np.asarray(rows.actions, np.float64)
         expert = getattr(rows, "expert_velocity", None)
         expert = taken if expert is None or not np.isfinite(expert).all() else np.asarray(expert, np.float64)
         centres = np.stack([expert if j % 2 == 0 else taken for j in range(k)], 1)
         noise = np.random.default_rng(20210612).normal(0.0, cfg.td3.sample_noise, centres.shape)
         noise[:, 0] = 0.0
-        return np.clip(centres + noise, -1.0, 1.0)
+        out = np.clip(centres + noise, -1.0, 1.0)
+        u = min(cfg.td3.sampled_uniform, k - 1)
+        if u:  # the last u anywhere in the box: the critics see real outcomes wherever the actor may go
+            out[:, k - u :] = np.random.default_rng(20210613).uniform(-1.0, 1.0, (len(out), u, 2))
+        return out
 
     def offline_arrays(self) -> tuple[torch.Tensor, ...]:
         d, dev = self.data, self.device
@@ -315,23 +333,51 @@ class TD3BC(TD3):
             torch.as_tensor(d.terminated, dtype=torch.bool, device=dev), f32(target),
         ]  # fmt: skip
         if self.outcomes is not None:  # the stored transition first, then the sampled velocities
-            vel, rew, nxt = self.outcomes
+            o = self.outcomes
             arrays += [
-                torch.cat([arrays[1][:, None], f32(vel)], 1),
-                torch.cat([arrays[2][:, None], f32(rew)], 1),
-                torch.cat([arrays[3][:, None], f32(nxt)], 1),
-                torch.cat([arrays[4][:, None], torch.zeros(rew.shape, dtype=torch.bool, device=dev)], 1),
+                torch.cat([arrays[1][:, None], f32(o.velocities)], 1),
+                torch.cat([arrays[2][:, None], f32(o.rewards)], 1),
+                torch.cat([arrays[3][:, None], f32(o.next_obs)], 1),
+                torch.cat([arrays[4][:, None], torch.zeros(o.rewards.shape, dtype=torch.bool, device=dev)], 1),
             ]
+        if self.t.actor_backups:  # each row's index, to step its stored world with the actor's velocity
+            arrays.append(torch.arange(len(d.obs), device=dev))
         return tuple(arrays)
 
     def critic_rows(self, batch: tuple[torch.Tensor, ...]) -> tuple[torch.Tensor, ...]:
-        if len(batch) == 6:
-            return batch[:5]
-        obs, vel, rew, nxt, term = batch[0], *batch[6:]
-        s, b, k = vel.shape[:3]
+        """The stored transitions, the sampled velocities' and, with ``td3.actor_backups``, the actor's own."""
+        if self.outcomes is None:
+            rows = batch[:5]
+        else:
+            obs, vel, rew, nxt, term = batch[0], *batch[6:10]
+            s, b, k = vel.shape[:3]
+            rows = (
+                obs.unsqueeze(2).expand(s, b, k, obs.shape[-1]).reshape(s, b * k, -1),
+                vel.reshape(s, b * k, -1), rew.reshape(s, b * k), nxt.reshape(s, b * k, -1), term.reshape(s, b * k),
+            )  # fmt: skip
+        if not self.t.actor_backups:
+            return rows
+        own = self.actor_outcomes(batch[0], batch[-1])
+        return tuple(torch.cat([a, c], 1) for a, c in zip(rows, own))
+
+    def actor_outcomes(self, obs: torch.Tensor, idx: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """(obs, pi(s), reward, next_obs, terminated) of every member's actor from the rows ``idx`` (S, B):
+        each stored world stepped with the actor's velocity, so the critics learn the value of what the
+        actor does, not an extrapolation of it (the stored worlds make this exact)."""
+        o = self.outcomes
+        with torch.no_grad():
+            pi = self.actor(obs)
+        rows = idx.reshape(-1).cpu().numpy()
+        out = self._dynamics.transition_velocities(
+            o.positions[rows], o.world_velocities[rows], pi.reshape(-1, 2).cpu().double().numpy(), o.radii[rows]
+        )
+        nxt = out.obs if obs.shape[-1] == out.obs.shape[-1] else append_radii(out.obs, o.radii[rows])
+        shape = idx.shape
+        dev = obs.device
         return (
-            obs.unsqueeze(2).expand(s, b, k, obs.shape[-1]).reshape(s, b * k, -1),
-            vel.reshape(s, b * k, -1), rew.reshape(s, b * k), nxt.reshape(s, b * k, -1), term.reshape(s, b * k),
+            obs, pi, torch.as_tensor(out.reward, dtype=torch.float32, device=dev).reshape(shape),
+            torch.as_tensor(nxt, dtype=torch.float32, device=dev).reshape(*shape, -1),
+            torch.zeros(shape, dtype=torch.bool, device=dev),
         )  # fmt: skip
 
     def actor_objective(
