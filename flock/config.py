@@ -447,7 +447,9 @@ class TD3Config:
         8,
     )
     sampled_uniform: int = _help(
-        "TD3+BC: how many of the sampled_actions are drawn uniformly on the box instead (a*_c stays first)", 7
+        "TD3+BC: how many of the sampled_actions are drawn uniformly on the box instead (a*_c stays first, "
+        "so at most sampled_actions - 1)",
+        7,
     )
     sample_noise: float = _help("std of the Gaussian around a*_c and the taken action for sampled_actions", 0.3)
     actor_backups: bool = _help(
