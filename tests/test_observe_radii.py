@@ -37,7 +37,7 @@ SMALL = [
     "bc.epochs=2", "offline.steps=20", "offline.eval_every=10", "offline.batch_size=16",
     "online.steps=80", "online.num_envs=4", "online.learning_starts=20", "online.checkpoint_every=40",
     "dqn.eval_every=40", "dqn.batch_size=16", "td3.random_steps=20", "td3.batch_size=16",
-    "td3.sampled_actions=3",
+    "td3.sampled_actions=3", "td3.critic_warmup=4", "td3.actor_backups=true",
 ]  # fmt: skip
 
 
