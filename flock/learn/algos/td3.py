@@ -246,15 +246,13 @@ class TD3(Algorithm):
         self.updates += 1
         if self.updates % self.policy_delay != 0:
             return out
-        if self.updates <= self.warmup:  # the critics learn the fixed actor's values first
-            self._critic_target_flat.lerp_(self.critic_opt.flat.detach(), self.tau)
-        else:
+        if self.updates > self.warmup:  # during a warm-up the critics learn the fixed actor's values
             states = batch[0]
             pi = self.actor(states)
             q = self.critic(states, pi, detach=True, first=True)[:, 0]  # the first critic, a constant function
             out["actor_loss"] = apply_loss(self.actor_opt, self.actor_objective(q, pi, batch))
             self._actor_target_flat.lerp_(self.actor_opt.flat.detach(), self.tau)
-            self._critic_target_flat.lerp_(self.critic_opt.flat.detach(), self.tau)
+        self._critic_target_flat.lerp_(self.critic_opt.flat.detach(), self.tau)
         return out
 
     # -- online ----------------------------------------------------------------------------------
