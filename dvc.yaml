@@ -279,7 +279,7 @@ stages:
           y: eval_reward
 
   td3bc:
-    desc: TD3+BC offline from the continuous BC actor (alpha 2.5, normalized states)
+    desc: TD3+BC offline from the continuous BC actor (alpha 0.5, normalized states)
     cmd: flock train --stage offline --algo td3bc --data data/dataset_continuous --init data/cbc/model.pt --out data/td3bc --no-progress
     deps:
       - data/dataset_continuous

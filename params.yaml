@@ -112,7 +112,9 @@ td3:
   batch_size: 34
   explore_noise: 0.1
   random_steps: 10000
-  alpha: 2.5
+  # the pipeline's TD3+BC weighs the Q term at alpha 0.5 (Fujimoto & Gu's 2.5 is the default outside
+  # this project): at 2.5 the critics' values where the agent sees no neighbour pull it off a*_c
+  alpha: 0.5
   normalize_states: true
   bc_target: expert
   # TD3+BC's critics back up 8 sampled velocities per stored state (a*_c, then 7 uniform on the box),

@@ -26,9 +26,13 @@ def test_defaults_are_the_papers_tables():
 
 
 def test_params_yaml_holds_the_defaults():
-    # one documented difference: the pipeline's dataset explores with 30% random actions
-    assert load_config(ROOT / "params.yaml") == apply_overrides(Config(), ["generate.epsilon=0.3"])
+    # two documented differences: the pipeline's dataset explores with 30% random actions, and its
+    # TD3+BC weighs the Q term at alpha 0.5 (measured; Fujimoto & Gu's 2.5 stays the default)
+    assert load_config(ROOT / "params.yaml") == apply_overrides(
+        Config(), ["generate.epsilon=0.3", "td3.alpha=0.5"]
+    )
     assert Config().generate.epsilon == 0.0
+    assert Config().td3.alpha == 2.5
 
 
 @pytest.mark.parametrize(
