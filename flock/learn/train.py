@@ -107,7 +107,7 @@ def _result(metrics: list[dict[str, Any]], seeds: list[int] | None) -> Any:
     return metrics[0] if seeds is None else metrics
 
 
-def _one_by_one(
+def one_by_one(
     run: Any, stage: str, cfg: Config, out: str | Path, seeds: list[int], init: Any, resume: bool
 ) -> list:
     """Seeds of an algorithm that is not seed-batched, trained one after the other into their folders.
@@ -184,7 +184,7 @@ def train_offline(
         raise FlockError("offline: the dataset has no transitions")
     if seeds is not None and not cls.batched:
         kw = dict(algo=algo, outcomes=outcomes, device=device, resume=resume, progress=progress)
-        return _one_by_one(
+        return one_by_one(
             lambda c, o, i: train_offline(c, data, o, init=i, logger=logger, on_eval=on_eval, **kw),
             "offline", cfg, out, seeds, init, resume,
         )  # fmt: skip
@@ -222,7 +222,7 @@ def train_online(
     cls = algos.get(algo, "online")
     if seeds is not None and not cls.batched:
         kw = dict(algo=algo, dataset=dataset, device=device, resume=resume, progress=progress)
-        return _one_by_one(
+        return one_by_one(
             lambda c, o, i: train_online(c, o, init=i, logger=logger, on_eval=on_eval, **kw),
             "online", cfg, out, seeds, init, resume,
         )  # fmt: skip

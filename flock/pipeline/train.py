@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 from enum import Enum
 from pathlib import Path
@@ -11,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from flock.config import Config, apply_overrides
+from flock.config import Config
 from flock.errors import FlockError
 
 
@@ -68,24 +67,18 @@ def run_train(
         if init is not None:
             raise FlockError("--stage bc trains from scratch; --init is for offline and online")
         soft = cfg.bc.label_temperature > 0 and cls.action == "discrete"  # soft targets: the nine actions
-        if seeds is None:
-            tr, val = datasets.load(data, val_fraction=cfg.bc.val_fraction, seed=cfg.bc.seed)
-            check_action_kind(tr, cls, algo, data)
-            targets = bc_targets(data, tr, cfg) if soft else None
-            return train.train_bc(cfg, tr, val, out, targets=targets, **kw)
-        out_metrics = []
-        for seed, folder in zip(seeds, train.seed_folders(out, seeds)):  # BC: one seed at a time
-            cfg_k = apply_overrides(cfg, [f"bc.seed={seed}"])
-            if resume and (folder / "evaluation.json").is_file() and (folder / "metrics.json").is_file():
-                out_metrics.append(json.loads((folder / "metrics.json").read_text()))  # finished before
-                continue
-            tr, val = datasets.load(data, val_fraction=cfg_k.bc.val_fraction, seed=seed)
+
+        def clone(cfg_k: Config, folder: Path, labelled: bool) -> dict:
+            tr, val = datasets.load(data, val_fraction=cfg_k.bc.val_fraction, seed=cfg_k.bc.seed)
             check_action_kind(tr, cls, algo, data)
             targets = bc_targets(data, tr, cfg_k) if soft else None
-            seed_eval = None if on_eval is None else _labelled(on_eval, seed)
-            out_metrics.append(
-                train.train_bc(cfg_k, tr, val, folder, targets=targets, **{**kw, "on_eval": seed_eval})
-            )
+            seed_eval = _labelled(on_eval, cfg_k.bc.seed) if labelled and on_eval is not None else on_eval
+            return train.train_bc(cfg_k, tr, val, folder, targets=targets, **{**kw, "on_eval": seed_eval})
+
+        if seeds is None:
+            return clone(cfg, Path(out), labelled=False)
+        # BC is not seed-batched: one seed after the other, each on its own validation split
+        out_metrics = train.one_by_one(lambda c, f, _: clone(c, f, True), "bc", cfg, out, seeds, None, resume)
         return _score_seeds(out, seeds, out_metrics, cfg, device)
     if stage is Stage.offline:
         transitions = datasets.load(data)
@@ -93,9 +86,7 @@ def run_train(
         if cls.action == "continuous":
             velocities = cls.candidates(cfg, transitions) if len(transitions) else None
             outcomes = (
-                None
-                if velocities is None
-                else velocity_outcomes(data, transitions, velocities, cfg.env)
+                None if velocities is None else velocity_outcomes(data, transitions, velocities, cfg.env)
             )
         elif cfg.offline.all_actions and len(transitions):
             outcomes = outcomes_for_rows(data, transitions, cfg.env)
