@@ -71,6 +71,43 @@ stages:
     outs:
       - data/seeds/online_scratch
 
+  seeds_cbc:
+    desc: continuous BC (regression on a*_c), 5 seeds (each its own train/validation split, initial weights and order)
+    wdir: ..
+    cmd: >-
+      flock train --stage bc --algo cbc --data data/dataset_continuous --out data/seeds/cbc --seeds 5
+      --no-progress --no-record
+    deps:
+      - data/dataset_continuous
+      - flock
+    params:
+      - env
+      - dqn
+      - td3
+      - bc
+      - evaluate
+    outs:
+      - data/seeds/cbc
+
+  seeds_td3bc:
+    desc: TD3+BC, 5 seeds, seed k from continuous BC seed k (the sampled velocities are part of the data)
+    wdir: ..
+    cmd: >-
+      flock train --stage offline --algo td3bc --data data/dataset_continuous
+      --init data/seeds/cbc/seed_{seed}/model.pt --out data/seeds/td3bc --seeds 5 --no-progress --no-record
+    deps:
+      - data/dataset_continuous
+      - data/seeds/cbc
+      - flock
+    params:
+      - env
+      - dqn
+      - td3
+      - offline
+      - evaluate
+    outs:
+      - data/seeds/td3bc
+
   scratch_dqn:
     desc: >-
       vanilla DQN (the target net picks and evaluates) from scratch at 500,000 steps, otherwise the
@@ -124,12 +161,14 @@ stages:
   seeds_report:
     desc: mean, IQM and 95% CI per stage, probabilities of improvement, learning curves with bands
     wdir: ..
-    cmd: flock aggregate data/seeds --out data/seeds/report
+    cmd: flock aggregate data/seeds --out data/seeds/report --compare td3bc:cbc
     deps:
       - data/seeds/bc
       - data/seeds/offline
       - data/seeds/online
       - data/seeds/online_scratch
+      - data/seeds/cbc
+      - data/seeds/td3bc
       - flock
     outs:
       - data/seeds/report
