@@ -108,6 +108,25 @@ stages:
     outs:
       - data/seeds/td3bc
 
+  seeds_td3:
+    desc: TD3 fine-tuning (100,000 steps, RLPD), 5 seeds, seed k from TD3+BC seed k
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt
+      --data data/dataset_continuous --out data/seeds/td3 --seeds 5 --no-progress --no-record
+    deps:
+      - data/dataset_continuous
+      - data/seeds/td3bc
+      - flock
+    params:
+      - env
+      - dqn
+      - td3
+      - evaluate
+      - online
+    outs:
+      - data/seeds/td3
+
   scratch_dqn:
     desc: >-
       vanilla DQN (the target net picks and evaluates) from scratch at 500,000 steps, otherwise the
@@ -161,7 +180,7 @@ stages:
   seeds_report:
     desc: mean, IQM and 95% CI per stage, probabilities of improvement, learning curves with bands
     wdir: ..
-    cmd: flock aggregate data/seeds --out data/seeds/report --compare td3bc:cbc
+    cmd: flock aggregate data/seeds --out data/seeds/report --compare td3bc:cbc --compare td3:td3bc
     deps:
       - data/seeds/bc
       - data/seeds/offline
@@ -169,6 +188,7 @@ stages:
       - data/seeds/online_scratch
       - data/seeds/cbc
       - data/seeds/td3bc
+      - data/seeds/td3
       - flock
     outs:
       - data/seeds/report
