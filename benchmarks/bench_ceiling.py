@@ -51,11 +51,16 @@ def _actions(policy: Policy) -> Callable[[np.ndarray], np.ndarray]:
     return lambda obs: np.asarray(policy.act(obs, {}))
 
 
-def plan(cfg: Config, seeds: list[int], depth: int) -> dict[str, float]:
+def starts_alone(cfg: Config, seeds: list[int]) -> np.ndarray:
+    """Which evaluation worlds start with no neighbour of the agent within R_o: the same for every row."""
+    obs, _ = FlockVectorEnv(len(seeds), cfg.env).reset(seed=seeds)
+    return obs[:, 10] == 0
+
+
+def plan(cfg: Config, seeds: list[int], depth: int, alone: np.ndarray) -> dict[str, float]:
     """One greedy episode per world of the depth-``depth`` look-ahead planner: mean reward, isolation, seconds."""
     env = FlockVectorEnv(len(seeds), cfg.env)
-    obs, _ = env.reset(seed=seeds)
-    alone = obs[:, 10] == 0
+    env.reset(seed=seeds)
     total = np.zeros(len(seeds))
     isolated = 0
     t0 = time.perf_counter()
@@ -95,14 +100,9 @@ def to_centre(size: float) -> Callable[[np.ndarray], np.ndarray]:
     return lambda obs: np.clip(10.0 * (size / 2 - obs[:, :2]), -1.0, 1.0)
 
 
-def scored(policy: Policy, cfg: Config, seeds: list[int]) -> dict[str, float]:
+def scored(policy: Policy, cfg: Config, seeds: list[int], alone: np.ndarray) -> dict[str, float]:
     r = rollout(policy, seeds, cfg.env)
-    alone = r.obs[0, :, 10] == 0
-    return {
-        **split(r.returns, alone),
-        "isolated_steps": float((r.eps_g < 0).mean()),
-        "start_alone": float(alone.mean()),
-    }
+    return {**split(r.returns, alone), "isolated_steps": float((r.eps_g < 0).mean())}
 
 
 def main() -> None:
@@ -129,24 +129,22 @@ def main() -> None:
     except (FlockError, ValueError) as err:
         sys.exit(f"bench_ceiling: {err}")
     random_r, expert_r = reference_returns(cfg, seeds)
+    alone = starts_alone(cfg, seeds)
     rows: dict[str, dict[str, float]] = {}
     for depth in range(1, args.depth + 1):
         name = "a* (1-step)" if depth == 1 else f"{depth}-step look-ahead"
-        rows[name] = plan(cfg, seeds, depth)
+        rows[name] = plan(cfg, seeds, depth, alone)
     for name, policy in policies.items():
-        rows[name] = scored(policy, cfg, seeds)
-    rows["a*_c"] = scored(builtin_policy("expert", "continuous"), cfg, seeds)
+        rows[name] = scored(policy, cfg, seeds, alone)
+    rows["a*_c"] = scored(builtin_policy("expert", "continuous"), cfg, seeds, alone)
     if not cfg.env.observe_radii:
         bounds = {"a*_c, to the centre when alone": to_centre(cfg.env.size)}
         bounds.update({f"a*_c, {name} when alone": _actions(p) for name, p in policies.items()
                        if getattr(p, "action_kind", "discrete") == "continuous"})  # fmt: skip
-        for name, alone in bounds.items():
-            rows[name] = scored(AloneBound(name, alone), cfg, seeds)
-    starts = rows["a*_c"]["start_alone"]
-    for row in rows.values():
-        row.pop("start_alone", None)
+        for name, when_alone in bounds.items():
+            rows[name] = scored(AloneBound(name, when_alone), cfg, seeds, alone)
     print(
-        f"{len(seeds)} evaluation episodes ({starts:.0%} start alone); random {random_r:.1f}, a* {expert_r:.1f}"
+        f"{len(seeds)} evaluation episodes ({alone.mean():.0%} start alone); random {random_r:.1f}, a* {expert_r:.1f}"
     )
     print(
         f"{'policy':<44} {'mean reward':>12} {'score':>7} {'alone':>8} {'flock':>7} {'isolated':>9} {'seconds':>8}"
