@@ -6,7 +6,7 @@ Measures env-steps/s (one env step = the action world, the Reynolds world and th
 reward) of: AgentPy's bare model, an env built on it (the baseline), FlockEnv as
 ``gym.make`` returns it, FlockVectorEnv at E = 1, 64, 1024, 4096, the plain-numpy
 reference at E = 1024, FlockVectorEnv at E = 1024 with continuous actions and
-with per-world radii (SPEC 8's ranges), and a* labelling plus stepping against a
+with per-world radii (the ranges of docs/spec.md, section 8), and a* labelling plus stepping against a
 one-step look-ahead over the AgentPy env. Reports ratios against the baseline measured in
 the same run, and the kernels' first-call compile time (fresh cache) and cached
 load time, each in a fresh process.

@@ -1,4 +1,4 @@
-"""The continuous expert a*_c (SPEC 7): labelling and stepping with it, on one core.
+"""The continuous expert a*_c (docs/spec.md, section 7): labelling and stepping with it, on one core.
 
     python benchmarks/bench_expert_continuous.py [--states 500000] [--worlds 10000] [--json out.json]
 

@@ -1,7 +1,7 @@
 """flock: teach an agent to flock, from Reynolds-expert data to Double DQN.
 
 Importing flock registers the gymnasium environments ``flock/Flock-v0`` (the nine discrete
-actions) and ``flock/FlockContinuous-v0`` (the agent's velocity in ``Box(-1, 1, (2,))``, SPEC 7;
+actions) and ``flock/FlockContinuous-v0`` (the agent's velocity in ``Box(-1, 1, (2,))``, docs/spec.md, section 7;
 gymnasium's ``LunarLanderContinuous`` convention: the same env with ``continuous=True``).
 """
 

@@ -1,7 +1,7 @@
 """Typed configuration: the one place where flock's numbers live.
 
 Defaults are the paper's Table 1 (the world) and Table 2 (Double DQN), with the
-details that ``shared/SPEC.md`` pins down. ``params.yaml`` holds the same
+details that ``docs/spec.md`` pins down. ``params.yaml`` holds the same
 values for the DVC pipeline; :func:`load_config` reads it and
 :func:`apply_overrides` applies ``section.key=value`` strings from the CLI.
 Every dataclass validates itself on construction and raises
@@ -67,7 +67,7 @@ def _check_int(obj: Any, name: str, minimum: int) -> None:
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """The boids world, the agent's observation and the reward (paper Table 1, SPEC 1-3)."""
+    """The boids world, the agent's observation and the reward (paper Table 1, docs/spec.md, sections 1-3)."""
 
     section = "env"
 
@@ -89,7 +89,7 @@ class EnvConfig:
     grouping_offset: float = _help("constant of eps_g = -(offset + distance to centre) when alone", 10.0)
     radii: Literal["fixed", "per_episode"] = _help(
         "fixed: every world has inner_radius and outer_radius (the paper's); per_episode: each "
-        "episode draws its own at reset, uniform in the two ranges below (SPEC 8)",
+        "episode draws its own at reset, uniform in the two ranges below (docs/spec.md, section 8)",
         "fixed",
     )
     inner_radius_range: tuple[float, float] = _help("per_episode: R_i uniform on [low, high]", (2.0, 4.0))
@@ -97,7 +97,7 @@ class EnvConfig:
         "per_episode: R_o uniform on [low, high]; low must exceed the inner range's high", (6.0, 14.0)
     )
     observe_radii: bool = _help(
-        "append the world's (inner, outer) radii to the observation (13 values, SPEC 8): the "
+        "append the world's (inner, outer) radii to the observation (13 values, docs/spec.md, section 8): the "
         "reference for what memory can recover",
         False,
     )
@@ -161,7 +161,7 @@ class EnvConfig:
 
 @dataclass(frozen=True)
 class DQNConfig:
-    """Double DQN hyperparameters (paper Table 2, SPEC 5)."""
+    """Double DQN hyperparameters (paper Table 2, docs/spec.md, section 5)."""
 
     section = "dqn"
 
@@ -211,7 +211,7 @@ class DQNConfig:
 
 @dataclass(frozen=True)
 class DRQNConfig:
-    """The recurrent Q-network (SPEC 9) and its whole-episode replay; the rest is the dqn section's."""
+    """The recurrent Q-network (docs/spec.md, section 9) and its whole-episode replay; the rest is the dqn section's."""
 
     section = "drqn"
 
@@ -257,7 +257,7 @@ class GenerateConfig:
     epsilon: float = _help("probability of a uniform random action instead of the policy's", 0.0)
     actions: str = _help(
         "discrete: the nine actions (a* labels); continuous: velocities in [-1, 1]^2, the expert a*_c "
-        "on the 33 x 33 grid (SPEC 7), epsilon drawing uniform velocities; both label a*",
+        "on the 33 x 33 grid (docs/spec.md, section 7), epsilon drawing uniform velocities; both label a*",
         "discrete",
     )
     shard_episodes: int = _help("episodes per MCAP shard", 250)
@@ -284,7 +284,7 @@ class GenerateConfig:
 
 @dataclass(frozen=True)
 class EvaluateConfig:
-    """Evaluation worlds: fixed seeds that no training episode uses (SPEC section 5)."""
+    """Evaluation worlds: fixed seeds that no training episode uses (docs/spec.md, section 5)."""
 
     section = "evaluate"
 
@@ -405,7 +405,7 @@ class OnlineConfig:
 
 @dataclass(frozen=True)
 class TD3Config:
-    """Continuous control (SPEC 7): TD3 / DDPG online, TD3+BC offline, continuous BC, one actor-critic family.
+    """Continuous control (docs/spec.md, section 7): TD3 / DDPG online, TD3+BC offline, continuous BC, one actor-critic family.
 
     DDPG (``--algo ddpg``) is TD3 with ``twin_critics``, ``policy_delay`` and
     ``target_noise`` switched off; TD3+BC (``--algo td3bc``) is TD3 whose actor loss

@@ -3,7 +3,7 @@
 Every policy is scored on the same evaluation worlds (seeds ``evaluate.seed + i``,
 far from every training seed), beside a random policy and the Reynolds expert on
 those same worlds, so that the normalised score ``(R - R_random) / (R_expert -
-R_random)`` compares like with like (SPEC sections 5 and 6).
+R_random)`` compares like with like (docs/spec.md, sections 5 and 6).
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ def evaluate(
     return result, r
 
 
-#: The evaluation grid of SPEC 8: inner radius x outer radius; (3, 10) is the paper's cell.
+#: The evaluation grid of docs/spec.md, section 8: inner radius x outer radius; (3, 10) is the paper's cell.
 GRID_INNER = (2.0, 3.0, 4.0)
 GRID_OUTER = (6.0, 10.0, 14.0)
 PAPER_CELL = (3.0, 10.0)
@@ -82,7 +82,7 @@ def evaluate_radii_grid(
     inner: tuple[float, ...] = GRID_INNER,
     outer: tuple[float, ...] = GRID_OUTER,
 ) -> dict[str, object]:
-    """``policy`` on every cell of the radii grid (SPEC 8): the same evaluation worlds, each cell's radii fixed.
+    """``policy`` on every cell of the radii grid (docs/spec.md, section 8): the same evaluation worlds, each cell's radii fixed.
 
     Each cell is normalised by its own random and a* rewards on those worlds. Returns
     the cells (row-major, inner then outer), the mean and the worst normalised score

@@ -1,4 +1,4 @@
-"""Flocking metrics of a rollout (SPEC section 6), beside the reward.
+"""Flocking metrics of a rollout (docs/spec.md, section 6), beside the reward.
 
 Each metric is a function of a :class:`~flock.rollout.Rollout`, averaged over
 every step of every world; step t is measured on the state after the agent's
@@ -59,7 +59,7 @@ def separation_violations(r: Rollout, cfg: EnvConfig) -> float:
 
 
 def isolated_fraction(r: Rollout) -> float:
-    """Fraction of steps without a neighbour within R_o: where only memory can help (SPEC 8)."""
+    """Fraction of steps without a neighbour within R_o: where only memory can help (docs/spec.md, section 8)."""
     return 1.0 - neighbour_fraction(r)
 
 

@@ -23,7 +23,7 @@ index int64 with shape ``()`` per step, or ``"continuous"``, the agent's velocit
 float32 with shape ``(2,)`` per step (:data:`ACTION_FIELDS`). A record's
 ``action_kind`` is read off the shape of its ``actions``, so it cannot
 disagree with them. ``expert_actions`` is the discrete a* and ``expert_velocity`` the
-continuous a*_c (SPEC 7) in both kinds, so discrete and continuous datasets carry the same labels.
+continuous a*_c (docs/spec.md, section 7) in both kinds, so discrete and continuous datasets carry the same labels.
 """
 
 from __future__ import annotations
@@ -118,8 +118,8 @@ FIELDS: tuple[Field, ...] = (
         "obs",
         (OBS_DIM,),
         "float32",
-        "observation before step t (SPEC 2): p, v, a, c, s (world units, world units/step), n (a count); "
-        "a rollout with env.observe_radii has the world's inner, outer radii appended (13 values, SPEC 8), "
+        "observation before step t (docs/spec.md, section 2): p, v, a, c, s (world units, world units/step), n (a count); "
+        "a rollout with env.observe_radii has the world's inner, outer radii appended (13 values, docs/spec.md, section 8), "
         "datasets store the 11",
         states=True,
         columns=tuple(f"obs_{name}" for name in OBS_NAMES),
@@ -129,7 +129,7 @@ FIELDS: tuple[Field, ...] = (
         "expert_actions",
         (),
         "int64",
-        "Reynolds expert a* of obs[t] (SPEC 4), 0..8, whatever action was taken",
+        "Reynolds expert a* of obs[t] (docs/spec.md, section 4), 0..8, whatever action was taken",
         columns=("expert_action",),
     ),
     Field(
@@ -143,7 +143,7 @@ FIELDS: tuple[Field, ...] = (
         "expert_velocity",
         (2,),
         "float64",
-        "continuous Reynolds expert a*_c of obs[t] (SPEC 7): the velocity of the 33 x 33 grid on "
+        "continuous Reynolds expert a*_c of obs[t] (docs/spec.md, section 7): the velocity of the 33 x 33 grid on "
         "[-1, 1]^2 with the best one-step reward, world units/step, whatever action was taken "
         "(datasets label every state; a discrete policy's rollout and schema versions 1-2 hold NaN)",
         columns=("expert_vx", "expert_vy"),
@@ -152,7 +152,7 @@ FIELDS: tuple[Field, ...] = (
         "radii",
         (2,),
         "float64",
-        "the world's (inner, outer) radii R_i, R_o at step t (SPEC 8: per episode or the config's), "
+        "the world's (inner, outer) radii R_i, R_o at step t (docs/spec.md, section 8: per episode or the config's), "
         "world units",
         columns=("inner_radius", "outer_radius"),
     ),
@@ -163,7 +163,7 @@ FIELDS: tuple[Field, ...] = (
         "terminated",
         (),
         "bool",
-        "the episode ended by termination after step t (never: SPEC 2)",
+        "the episode ended by termination after step t (never: docs/spec.md, section 2)",
         stored=True,
         columns=("terminated",),
     ),
@@ -402,7 +402,7 @@ def without_observed_radii(r: Rollout) -> Rollout:
 
 
 def truncation_flags(t: int) -> tuple[np.ndarray, np.ndarray]:
-    """``terminated``, ``truncated`` of one episode: episodes end by truncation only (SPEC 2)."""
+    """``terminated``, ``truncated`` of one episode: episodes end by truncation only (docs/spec.md, section 2)."""
     truncated = np.zeros(t, bool)
     truncated[-1:] = True
     return np.zeros(t, bool), truncated
@@ -478,7 +478,7 @@ class VelocityOutcomes:
     ``velocities`` (M, K, 2) per row, their recomputed ``rewards`` (M, K) and
     ``next_obs`` (M, K, obs width); the world each row's step started from,
     ``positions`` and ``world_velocities`` (M, N, 2) and ``radii`` (M, 2), from
-    which the outcome of any other velocity can be stepped (SPEC 7).
+    which the outcome of any other velocity can be stepped (docs/spec.md, section 7).
     """
 
     velocities: np.ndarray

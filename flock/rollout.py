@@ -69,7 +69,7 @@ class RandomPolicy(StatelessPolicy):
 
 
 class ExpertPolicy(StatelessPolicy):
-    """The Reynolds expert a* (SPEC section 4), read from the env's label."""
+    """The Reynolds expert a* (docs/spec.md, section 4), read from the env's label."""
 
     name = "expert"
 
@@ -80,7 +80,7 @@ class ExpertPolicy(StatelessPolicy):
 
 
 class RandomContinuousPolicy(StatelessPolicy):
-    """Uniform random velocities on ``[-1, 1]^2`` from its own seeded generator (SPEC 7's random row)."""
+    """Uniform random velocities on ``[-1, 1]^2`` from its own seeded generator (the random row of docs/spec.md, section 7)."""
 
     name = "random"
     action_kind = "continuous"
@@ -93,7 +93,7 @@ class RandomContinuousPolicy(StatelessPolicy):
 
 
 class ContinuousExpertPolicy(StatelessPolicy):
-    """The continuous Reynolds expert a*_c (SPEC 7), read from the env's label."""
+    """The continuous Reynolds expert a*_c (docs/spec.md, section 7), read from the env's label."""
 
     name = "expert"
     action_kind = "continuous"
@@ -121,7 +121,7 @@ def builtin_policy(name: str, action_kind: str = "discrete", seed: int | None = 
 def check_obs_width(policy: Policy, width: int, cfg: EnvConfig) -> None:
     """One clear line (FlockError) when ``policy`` declares an ``obs_dim`` other than the env's ``width``.
 
-    The width is 11, or 13 with ``env.observe_radii`` (SPEC 8): a network trained on one
+    The width is 11, or 13 with ``env.observe_radii`` (docs/spec.md, section 8): a network trained on one
     cannot act on the other, and torch's shape error would not say why.
     """
     want = getattr(policy, "obs_dim", None)

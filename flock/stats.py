@@ -1,6 +1,6 @@
 """Results over seeds: interquartile mean, percentile-bootstrap intervals, probability of improvement.
 
-SPEC section 10 (after Agarwal et al. 2021, "Deep RL at the Edge of the Statistical Precipice"):
+docs/spec.md, section 10 (after Agarwal et al. 2021, "Deep RL at the Edge of the Statistical Precipice"):
 a result is a set of training seeds, summarised by the mean, the interquartile mean (IQM) and a
 95% percentile-bootstrap confidence interval (10,000 resamples); two sets of runs are compared by
 the probability of improvement P(X > Y) with its own bootstrap interval; learning curves are the

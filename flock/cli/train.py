@@ -180,7 +180,7 @@ def register(app: typer.Typer) -> None:
             typer.Option(
                 "--actions",
                 help="discrete or continuous, for random and expert: uniform indices / a*, or uniform "
-                "velocities / a*_c (SPEC 7); scores stay on the discrete scale (random 0, a* 1)",
+                "velocities / a*_c (docs/spec.md, section 7); scores stay on the discrete scale (random 0, a* 1)",
             ),
         ] = None,
         episodes: Annotated[
@@ -201,7 +201,7 @@ def register(app: typer.Typer) -> None:
             bool,
             typer.Option(
                 "--radii-grid",
-                help="score on every cell of inner {2,3,4} x outer {6,10,14} (SPEC 8), each cell normalized "
+                help="score on every cell of inner {2,3,4} x outer {6,10,14} (docs/spec.md, section 8), each cell normalized "
                 "by its own random and a*; --json gets the grid, a heatmap goes beside it (.png)",
             ),
         ] = False,

@@ -27,7 +27,7 @@ keys :data:`SHARD_KEYS`.
 of action (:mod:`flock.records`): a discrete index in ``action`` or a
 continuous velocity in ``action_velocity``, only one of them filled, as the
 metadata key ``action_kind`` says; ``expert_action`` (the discrete a*),
-``expert_velocity`` (the continuous a*_c, SPEC 7) and ``reynolds_velocity`` are
+``expert_velocity`` (the continuous a*_c, docs/spec.md, section 7) and ``reynolds_velocity`` are
 stored for both. Version 2 (``flock.v2``) is the same without ``expert_velocity``;
 version 1 (``flock.v1``, discrete only, no ``action_kind``) also lacks
 ``action_velocity``. Both still read (:data:`READ_VERSIONS`), their
@@ -637,7 +637,7 @@ def _per_world(x: np.ndarray) -> np.ndarray:
 def _episode_messages(first: int, r: Rollout) -> list[bytes]:
     t, e = r.num_steps, r.num_worlds
     terminated, truncated = records.truncation_flags(t)
-    stored = {  # the same in every episode (episodes end by truncation only, SPEC section 2)
+    stored = {  # the same in every episode (episodes end by truncation only, docs/spec.md, section 2)
         "terminated": terminated.astype(np.uint8).tobytes(),
         "truncated": truncated.astype(np.uint8).tobytes(),
         "step": _encode_varints(np.arange(t)),

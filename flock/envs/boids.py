@@ -1,4 +1,4 @@
-"""Gymnasium environments: one agent among Reynolds boids (SPEC sections 1-3).
+"""Gymnasium environments: one agent among Reynolds boids (docs/spec.md, sections 1-3).
 
 :class:`FlockEnv` is one world; :class:`FlockVectorEnv` steps E worlds in one
 compiled call. Both are registered as ``flock/Flock-v0`` when :mod:`flock` is
@@ -9,7 +9,7 @@ imported::
 
 Both take ``continuous=True`` (gymnasium's ``LunarLanderContinuous`` convention):
 the action is then the agent's velocity, ``Box(-1, 1, (2,), float32)``, clipped
-per coordinate (SPEC 7). Both take ``radii=``: the worlds' (inner, outer) radii,
+per coordinate (docs/spec.md, section 7). Both take ``radii=``: the worlds' (inner, outer) radii,
 by default the config's; the worlds of one vector env may differ.
 """
 
@@ -62,11 +62,11 @@ def observation_dim(cfg: EnvConfig) -> int:
 
 
 def observation_space(cfg: EnvConfig, radii: np.ndarray | None = None) -> spaces.Box:
-    """The 11-value Box of SPEC section 2, with finite bounds; 13 values with ``env.observe_radii``.
+    """The 11-value Box of docs/spec.md, section 2, with finite bounds; 13 values with ``env.observe_radii``.
 
     ``radii``: the (inner, outer) radii the observations may come from (any array
     of rows (inner, outer)); the bounds of ``c`` and ``s`` cover the largest, and
-    those of the two observed radii (``env.observe_radii``, SPEC 8) span them all.
+    those of the two observed radii (``env.observe_radii``, docs/spec.md, section 8) span them all.
     Default: the config's (for the two radii, with ``per_episode`` radii, their ranges).
     """
     if radii is None:
@@ -159,7 +159,7 @@ class FlockEnv(gym.Env):
     centre of mass minus ``p`` (``c``), ``p`` minus the centre of mass of the
     neighbours within ``R_i`` (``s``), and their count ``n`` (zeros when empty).
     With ``env.observe_radii``: ``Box(13,)``, the world's ``(inner, outer)`` radii
-    appended (SPEC 8).
+    appended (docs/spec.md, section 8).
 
     **Reward**: ``w_f * eps_f + w_g * eps_g`` (paper equations 1-3): ``eps_f`` is
     minus the mean squared difference of (a, s, c) between the next observation and
@@ -174,7 +174,7 @@ class FlockEnv(gym.Env):
 
     **Radii**: ``radii`` is the world's ``(inner, outer)``: the config's, or the
     ``radii=`` given (the same world as ``EnvConfig(inner_radius=, outer_radius=)``).
-    With ``env.radii: per_episode`` every reset draws them (SPEC 8: uniform in
+    With ``env.radii: per_episode`` every reset draws them (docs/spec.md, section 8: uniform in
     ``env.inner_radius_range`` and ``env.outer_radius_range``, after the world, from
     the same generator); ``reset(options={"radii": (inner, outer)})`` pins them, and
     ``info["radii"]`` reports them. They are part of the observation only with
@@ -279,7 +279,7 @@ class FlockVectorEnv(VectorEnv):
     With ``label_expert=True``, ``info`` also carries, for the returned
     observations, the Reynolds expert's ``expert_action`` (a*) and
     ``reynolds_velocity``, the continuous expert's ``expert_velocity`` (a*_c,
-    SPEC 7: the best of the 33 x 33 grid velocities, (E, 2)) when
+    docs/spec.md, section 7: the best of the 33 x 33 grid velocities, (E, 2)) when
     ``label_continuous`` (default: for continuous actions), and every action's one-step reward ``action_rewards``
     (E, 9) and next observation ``action_obs`` (E, 9, 11; 13 with ``env.observe_radii``); the step then reuses the
     nine candidate worlds computed for the label, so labelling costs one expert
@@ -295,7 +295,7 @@ class FlockVectorEnv(VectorEnv):
     observation and label of that world: the config's for every world, or the
     constructor's ``radii=`` (anything that broadcasts to (E, 2)), or set later with
     :meth:`set_radii`; with ``env.radii: per_episode`` each world draws its own at
-    every reset, autoresets included (SPEC 8); ``reset(options={"radii": ...})`` pins
+    every reset, autoresets included (docs/spec.md, section 8); ``reset(options={"radii": ...})`` pins
     them and ``info["radii"]`` (E, 2) reports those of the returned observations.
     They are part of :meth:`get_state`, and with ``env.observe_radii`` the last two
     values of every observation returned (``info["final_obs"]`` holds the ending

@@ -25,7 +25,7 @@ def double_dqn_target(
 ) -> torch.Tensor:
     """y = r + gamma * (1 - terminated) * Q_target(s', argmax_a Q_online(s', a)).
 
-    Truncation is not termination: a time-limited step bootstraps (SPEC section 5).
+    Truncation is not termination: a time-limited step bootstraps (docs/spec.md, section 5).
     """
     best = online_next.argmax(-1, keepdim=True)
     return rewards + gamma * (1.0 - terminated.float()) * target_next.gather(-1, best).squeeze(-1)

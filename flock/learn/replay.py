@@ -96,7 +96,7 @@ class ReplayBuffer:
 
 
 class EpisodeReplay:
-    """A ring buffer of whole episodes, for learners that unroll a recurrent network from step 0 (SPEC 9).
+    """A ring buffer of whole episodes, for learners that unroll a recurrent network from step 0 (docs/spec.md, section 9).
 
     Vector steps arrive as :meth:`add` calls of one transition per world, the same columns as
     :class:`ReplayBuffer`'s, plus the mask of the worlds whose episode ended there. Each world's

@@ -44,7 +44,7 @@ __all__ = [
 
 
 def observed_rows(cfg: Config, rows: Any) -> Any:
-    """Dataset rows (Transitions) as the agent of ``cfg`` observes them (SPEC 8).
+    """Dataset rows (Transitions) as the agent of ``cfg`` observes them (docs/spec.md, section 8).
 
     With ``env.observe_radii`` each row's ``radii`` (M, 2) are appended to its ``obs``
     and ``next_obs`` (M, 13; an episode keeps its radii, so the next state shares

@@ -1,4 +1,4 @@
-"""Results over seeds (SPEC section 10): one summary per group of seeded runs, and their comparisons.
+"""Results over seeds (docs/spec.md, section 10): one summary per group of seeded runs, and their comparisons.
 
 A results folder holds groups of runs, one run folder per training seed::
 
@@ -30,7 +30,7 @@ from flock.pipeline.common import EVALUATION_FILE
 from flock.pipeline.plots import POLICY_LABELS, _mpl, read_curve
 from flock.stats import CONFIDENCE, N_RESAMPLES, SEED, compare_runs, curve_band, summarize
 
-#: The headline comparisons (X, Y) of SPEC section 10, as the pipeline names its stages; each is made
+#: The headline comparisons (X, Y) of docs/spec.md, section 10, as the pipeline names its stages; each is made
 #: when both groups exist. Later ones (continuous vs discrete, recurrent vs feed-forward) are passed
 #: to :func:`compare` by name.
 HEADLINE_PAIRS: tuple[tuple[str, str], ...] = (
@@ -262,7 +262,7 @@ def compare(
 
 
 def check_evaluations(agg: dict[str, dict[str, Any]]) -> list[str]:
-    """Warnings when the runs were not all scored on the same evaluation worlds (SPEC section 10).
+    """Warnings when the runs were not all scored on the same evaluation worlds (docs/spec.md, section 10).
 
     The same worlds give the same episode count and the same random and expert rewards.
     """

@@ -72,7 +72,7 @@ def write_evaluation(run_folder: Path, cfg: Config, device: str = "cpu") -> dict
     """Score ``run_folder/model.pt`` on the evaluation worlds (``cfg.evaluate``) into ``evaluation.json``.
 
     The JSON is the one ``flock evaluate --json`` writes, so results over seeds are read
-    from the same 1000 evaluation episodes as the single-seed table (SPEC section 10).
+    from the same 1000 evaluation episodes as the single-seed table (docs/spec.md, section 10).
     """
     from flock.evaluate import evaluate
 

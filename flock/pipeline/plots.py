@@ -150,7 +150,7 @@ def plot_frame_strip(
 
 
 def plot_radii_grid(grid: dict[str, Any], path: Path, title: str) -> None:
-    """A heatmap of the normalised score on the radii grid (SPEC 8), each cell annotated, the paper's outlined."""
+    """A heatmap of the normalised score on the radii grid (docs/spec.md, section 8), each cell annotated, the paper's outlined."""
     from matplotlib.patches import Rectangle
 
     plt = _mpl()
@@ -245,7 +245,7 @@ def build_report(
     parts += ["## Learning curves", "", "![learning curves](learning_curves.png)", ""]
     if has_continuous:
         parts += [
-            "## Continuous actions (SPEC 7)",
+            "## Continuous actions (docs/spec.md, section 7)",
             "",
             "Scores on the same discrete scale (random discrete actions 0, a* 1).",
             "",

@@ -123,7 +123,7 @@ def radii_table(summary: dict) -> str:
 
 
 def radii_seed_summary(grids: dict[str, list[dict]]) -> dict[str, object]:
-    """Over each policy's training seeds: IQM and 95% interval of grid mean, worst cell and paper cell (SPEC 10).
+    """Over each policy's training seeds: IQM and 95% interval of grid mean, worst cell and paper cell (docs/spec.md, section 10).
 
     ``grids`` maps a policy to one grid per seed. The memory answer compares DRQN
     fine-tuned with feed-forward fine-tuned: the IQM gains and the probability
@@ -242,7 +242,7 @@ def run_radii_report(root: Path, out: Path) -> Path:
         table = radii_seed_table(summary)
         seeds_line = (
             "Each row is a set of training seeds: the IQM of its final scores with the 95% percentile-bootstrap",
-            "interval (SPEC 10); with three seeds the interval spans the seeds' range.",
+            "interval (docs/spec.md, section 10); with three seeds the interval spans the seeds' range.",
         )
     else:
         summary = radii_summary(grids, per_episode)
@@ -253,7 +253,7 @@ def run_radii_report(root: Path, out: Path) -> Path:
         )
     mem = summary["memory"]
     text = [
-        "# Variable radii and memory (SPEC 8, 9)",
+        "# Variable radii and memory (docs/spec.md, sections 8 and 9)",
         "",
         "Every policy below except the fixed-radius one trained on worlds whose radii are drawn per episode. Scores",
         "are normalised per cell (that cell's random 0, a* 1), each cell on the same evaluation worlds.",

@@ -185,7 +185,7 @@ def run_radii_grid(
     actions: str | None = None,
     out: Path | None = None,
 ) -> dict[str, Any]:
-    """A policy spec on the radii grid (SPEC 8); with ``out``, the grid as JSON and its heatmap beside it."""
+    """A policy spec on the radii grid (docs/spec.md, section 8); with ``out``, the grid as JSON and its heatmap beside it."""
     from flock.evaluate import evaluate_radii_grid
 
     grid = evaluate_radii_grid(_evaluated_policy(policy, cfg, device, actions), cfg, episodes, seed)

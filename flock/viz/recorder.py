@@ -15,7 +15,7 @@ Entities, under an optional stream prefix (``/<stream>/world/...``):
 ``world/agent``          Points2D        the agent, red, 1 point a frame
 ``world/agent``          Ellipses2D      its inner radius R_i (red) and outer radius R_o (green), 2 a frame
                                          (one centre a frame, which Rerun repeats for both); worlds with
-                                         radii of their own (SPEC 8) log both half sizes every frame
+                                         radii of their own (docs/spec.md, section 8) log both half sizes every frame
 ``world/agent``          Arrows2D        its velocity (red), the action taken (blue, ``action``: the
                                          discrete action's velocity, or the continuous velocity chosen)
                                          and a* (orange, ``a*``; a*_c for continuous actions): 3 a frame,
@@ -413,7 +413,7 @@ class Recorder:
         radii_columns = []
         radii = np.asarray(rollout.radii, np.float32)[:, sel].swapaxes(0, 1)  # (E, T, 2)
         if radii.size and not np.array_equal(radii, np.broadcast_to(self._config_radii, radii.shape)):
-            # worlds of their own radii (SPEC 8): each frame draws its world's circles
+            # worlds of their own radii (docs/spec.md, section 8): each frame draws its world's circles
             per_frame = np.concatenate([radii, radii[:, -1:]], 1).reshape(-1, 2)  # frame T: the last step's
             half = np.repeat(per_frame, 2, axis=1).reshape(-1, 2)  # (inner, inner), (outer, outer)
             pairs = np.arange(0, 2 * rows + 1, 2, dtype=np.int32)

@@ -159,7 +159,7 @@ class Dynamics:
     def label_continuous(
         self, pos: np.ndarray, vel: np.ndarray, radii: np.ndarray | None = None
     ) -> sim.ContinuousLabels:
-        """The continuous expert a*_c (SPEC 7), with a* and the Reynolds velocity, of (E, N, 2) worlds.
+        """The continuous expert a*_c (docs/spec.md, section 7), with a* and the Reynolds velocity, of (E, N, 2) worlds.
 
         See :func:`flock.world.sim.label_continuous`; the numba backend scores the 1089
         grid velocities without stepping 1089 worlds, and labels a* in the same pass.

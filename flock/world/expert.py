@@ -1,4 +1,4 @@
-"""The Reynolds experts a* (SPEC 4) and a*_c (SPEC 7) as batched pure functions, and the labels learners take.
+"""The Reynolds experts a* (docs/spec.md, section 4) and a*_c (docs/spec.md, section 7) as batched pure functions, and the labels learners take.
 
 For a batch of worlds ``(E, N, 2)`` :func:`label` gives every action's one-step
 reward, the continuous Reynolds velocity and a* (best reward; ties to the action
@@ -38,7 +38,7 @@ def continuous_expert(
     backend: Backend = "numba",
     radii: np.ndarray | None = None,
 ) -> ContinuousLabels:
-    """a*_c for (E, N, 2) worlds: the grid velocity with the best one-step reward (SPEC 7).
+    """a*_c for (E, N, 2) worlds: the grid velocity with the best one-step reward (docs/spec.md, section 7).
 
     The grid is :data:`flock.world.spaces.GRID_VELOCITIES` (h = 1/16, 1089 points, the
     nine actions among them), so a*_c never scores below a*. Ties within 1e-12 go to

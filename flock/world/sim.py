@@ -2,14 +2,14 @@
 
 Every function is batched over worlds: positions and velocities are float64
 arrays ``(E, N, 2)``, member 0 is the learning agent. The rules, the update
-orders, the observation and the reward are those of ``shared/SPEC.md``
+orders, the observation and the reward are those of ``docs/spec.md``
 sections 1-4. :mod:`flock.world.kernels` holds compiled versions of the same maths
 for the hot paths; the tests check both against each other and against AgentPy.
 
 The one loop here is over members in the ``sequential`` order, where each boid's
 alignment sees the velocities already updated in this step; it is the
 reference, not the hot path. :func:`label_continuous` (the continuous expert
-a*_c of SPEC 7) simply steps every world once per grid velocity.
+a*_c of docs/spec.md, section 7) simply steps every world once per grid velocity.
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ def initial_state(rng: np.random.Generator, cfg: EnvConfig) -> tuple[np.ndarray,
 
 
 def draw_radii(rng: np.random.Generator, cfg: EnvConfig) -> np.ndarray | None:
-    """A new episode's (inner, outer) radii ``(2,)`` under ``env.radii: per_episode`` (SPEC 8), else None.
+    """A new episode's (inner, outer) radii ``(2,)`` under ``env.radii: per_episode`` (docs/spec.md, section 8), else None.
 
     ``inner`` is uniform on ``env.inner_radius_range`` and ``outer`` on
     ``env.outer_radius_range``, two doubles drawn from ``rng`` after the world's
@@ -208,7 +208,7 @@ def step_worlds(
 
 
 def observe(pos: np.ndarray, vel: np.ndarray, cfg: EnvConfig, radii: np.ndarray | None = None) -> np.ndarray:
-    """The agent's observation (E, 11) float64: p, v, a, c, s, n (SPEC section 2), with each world's radii."""
+    """The agent's observation (E, 11) float64: p, v, a, c, s, n (docs/spec.md, section 2), with each world's radii."""
     p = pos[:, 0]
     d = pos - p[:, None]
     d2 = (d * d).sum(-1)
@@ -279,7 +279,7 @@ def transition_velocities(
 
 @dataclass
 class Labels:
-    """The Reynolds expert's view of a batch of states (SPEC section 4)."""
+    """The Reynolds expert's view of a batch of states (docs/spec.md, section 4)."""
 
     expert_action: np.ndarray  # (E,) int64, a*
     reynolds_velocity: np.ndarray  # (E, 2)
@@ -331,7 +331,7 @@ def label(pos: np.ndarray, vel: np.ndarray, cfg: EnvConfig, radii: np.ndarray | 
 
 @dataclass
 class ContinuousLabels:
-    """The continuous Reynolds expert a*_c of a batch of states (SPEC section 7), with a* beside it."""
+    """The continuous Reynolds expert a*_c of a batch of states (docs/spec.md, section 7), with a* beside it."""
 
     velocity: np.ndarray  # (E, 2) float64, a*_c: a row of GRID_VELOCITIES
     index: np.ndarray  # (E,) int64, its grid index 33*ix + iy
@@ -343,7 +343,7 @@ class ContinuousLabels:
 def grid_choice(rewards: np.ndarray, reynolds_vel: np.ndarray) -> np.ndarray:
     """a*_c's grid index (E,) from the one-step rewards (E, 1089) of every grid velocity.
 
-    The SPEC 7 rule, as :func:`expert_choice` for the nine actions: best reward; ties
+    The rule of docs/spec.md, section 7, as :func:`expert_choice` for the nine actions: best reward; ties
     within ``TIE_TOL`` to the velocity nearest the Reynolds velocity, then the lowest index.
     """
     best = rewards.max(-1, keepdims=True)

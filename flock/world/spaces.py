@@ -1,4 +1,4 @@
-"""The agent's action and observation layout (SPEC sections 2 and 7), and actions as velocities.
+"""The agent's action and observation layout (docs/spec.md, sections 2 and 7), and actions as velocities.
 
 Two kinds of action set the agent's velocity for a step:
 
@@ -11,7 +11,7 @@ float32 and float64, so a continuous action equal to a table velocity gives
 exactly the discrete action's result. :func:`agent_velocities` turns a batch of
 either kind into the ``(E, 2)`` float64 velocities the world steps with.
 :data:`GRID_VELOCITIES` is the 33 x 33 grid of continuous velocities that the
-continuous expert a*_c searches (SPEC 7); it holds the nine table velocities.
+continuous expert a*_c searches (docs/spec.md, section 7); it holds the nine table velocities.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ N_ACTIONS = len(ACTIONS)
 #: Bounds of a continuous action, per coordinate.
 ACTION_LOW, ACTION_HIGH = -1.0, 1.0
 
-#: Spacing h of the continuous expert's velocity grid {-1, -1+h, ..., 1}^2 (SPEC 7).
+#: Spacing h of the continuous expert's velocity grid {-1, -1+h, ..., 1}^2 (docs/spec.md, section 7).
 GRID_STEP = 1.0 / 16.0
 #: Grid points per coordinate: 2/h + 1.
 GRID_SIDE = 33
@@ -56,7 +56,7 @@ OBS_FIELDS = {
 OBS_NAMES = ("p_x", "p_y", "v_x", "v_y", "a_x", "a_y", "c_x", "c_y", "s_x", "s_y", "n")
 #: Indices of (a_x, a_y, s_x, s_y, c_x, c_y) in the observation, for eps_f.
 FLOCKING_TERMS = np.array([4, 5, 8, 9, 6, 7])
-#: Values ``env.observe_radii`` appends to the observation (SPEC 8): the world's (inner, outer) radii.
+#: Values ``env.observe_radii`` appends to the observation (docs/spec.md, section 8): the world's (inner, outer) radii.
 RADII_NAMES = ("inner_radius", "outer_radius")
 #: Width of an observation with the radii appended: 13.
 OBS_DIM_WITH_RADII = OBS_DIM + len(RADII_NAMES)
@@ -68,7 +68,7 @@ def append_radii(obs: np.ndarray, radii: np.ndarray) -> np.ndarray:
     ``radii`` has shape ``(*lead, 2)`` where ``lead`` are the first axes of ``obs``;
     any further axes of ``obs`` (say the nine actions' next observations (M, 9, 11)
     of the M rows of ``radii`` (M, 2)) share their row's radii. The result has the
-    dtype of ``obs``. This is the observation of ``env.observe_radii: true`` (SPEC 8),
+    dtype of ``obs``. This is the observation of ``env.observe_radii: true`` (docs/spec.md, section 8),
     for the env and for training data alike. Raises ValueError on mismatched shapes.
     """
     obs = np.asarray(obs)
@@ -97,7 +97,7 @@ def agent_velocities(
 
     ``"discrete"``: integer indices ``(E,)`` in ``[0, 9)``, looked up in :data:`ACTIONS`.
     ``"continuous"``: velocities ``(E, 2)``, clipped to ``[-1, 1]`` per coordinate; a
-    non-finite value is an error, not a silent clip (SPEC 7). With ``num_worlds``
+    non-finite value is an error, not a silent clip (docs/spec.md, section 7). With ``num_worlds``
     the batch must hold exactly that many actions. Raises ValueError on a bad batch.
     """
     arr = np.asarray(actions)

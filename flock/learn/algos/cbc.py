@@ -1,4 +1,4 @@
-"""Continuous behaviour cloning: regression of the continuous expert a*_c (SPEC 7) on the actor network.
+"""Continuous behaviour cloning: regression of the continuous expert a*_c (docs/spec.md, section 7) on the actor network.
 
 Mean squared error between the actor's velocity and the dataset's a*_c labels
 (``expert_velocity``), with early stopping on the validation error: the policy kept

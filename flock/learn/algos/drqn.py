@@ -1,4 +1,4 @@
-"""DRQN (Hausknecht & Stone 2015): Double DQN on the recurrent Q-network of SPEC 9, offline and online.
+"""DRQN (Hausknecht & Stone 2015): Double DQN on the recurrent Q-network of docs/spec.md, section 9, offline and online.
 
 Replay holds whole episodes and every update unrolls each from its first step with a zero state
 (bootstrapped sequential updates): flock's episodes last 50 steps, so no stored state and no
@@ -68,7 +68,7 @@ def episodes_of(rows: Any, steps: int) -> np.ndarray:
 def new_recurrent(
     cfg: Config, init: str | Path | None, mean: np.ndarray, std: np.ndarray
 ) -> RecurrentQNetwork:
-    """The SPEC 9 network with this input normalisation, or the weights (and normalisation) of ``init``."""
+    """The network of docs/spec.md, section 9, with this input normalisation, or the weights (and normalisation) of ``init``."""
     net = build_recurrent(cfg.drqn, cfg.dqn.negative_slope, len(mean))
     net.set_normalization(mean, std)
     if init is not None:

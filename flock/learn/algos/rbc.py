@@ -1,4 +1,4 @@
-"""Recurrent behaviour cloning: the SPEC 9 network learns a* at every step of whole episodes.
+"""Recurrent behaviour cloning: the recurrent network of docs/spec.md, section 9, learns a* at every step of whole episodes.
 
 Each minibatch holds ``bc.batch_size`` transitions as whole episodes (256 // 50 = 5), unrolled from a zero state; the
 loss is the cross-entropy on a* (or the soft targets of ``bc.label_temperature``) over every
