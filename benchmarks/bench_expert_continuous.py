@@ -14,7 +14,7 @@ Measures, in one single-threaded process:
 * the numba compile time of the kernels (a fresh cache, in a fresh process), which
   the timings above exclude (they warm up first).
 
-Target (issue text): label and step 500,000 states in 30 s or less on one core.
+Target: label and step 500,000 states in 30 s or less on one core.
 """
 
 from __future__ import annotations

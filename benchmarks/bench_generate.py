@@ -16,7 +16,7 @@ to pin it to one core):
   a step), run for ``--baseline-steps`` steps and extrapolated to the same number
   of transitions. The baseline writes nothing, which favours it.
 
-Targets (shared/ECOSYSTEM.md, issue 3): 500,000 transitions in under 5 s, loading
+Targets: 500,000 transitions in under 5 s, loading
 them into torch in under 1 s.
 """
 

@@ -6,7 +6,7 @@
 Three measurements, each against its baseline measured in the same run, alternating
 baseline and recorded runs so that both see the same machine load:
 
-* ``cli``, the figure of the issue: ``flock generate --no-record`` against ``flock
+* ``cli``, the headline figure: ``flock generate --no-record`` against ``flock
   generate --rrd`` end to end, each in a fresh process (``--cli-repeats`` of each,
   after one untimed pair that warms numba's cache and the file system). The recorded
   run pays for everything recording costs: starting the recorder process (see
@@ -18,7 +18,7 @@ baseline and recorded runs so that both see the same machine load:
   .rrd (its ``on_rollout`` hook and ``_record`` with ``--record-every 1``): Rerun
   encodes in its own thread while the next shard is simulated; rerun is already
   imported. The recording's open and close are inside the timing.
-* ``rollout``: the proxy of the issue, ``rollout(ExpertPolicy(), seeds=range(E))``
+* ``rollout``: a proxy, ``rollout(ExpertPolicy(), seeds=range(E))``
   alone against the same plus recording all E episodes (one batch: nothing runs
   beside Rerun's encoder, so its whole cost shows).
 

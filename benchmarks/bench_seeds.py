@@ -8,7 +8,7 @@ worlds per seed, one update per environment step, an evaluation every 10,000 ste
 and the final one): once for one seed on the default path (TorchScript, the run
 ``dvc repro`` makes), once for one seed as a one-member ensemble, and once for S
 seeds as one ensemble. The runs alternate, ``--repeats`` times, so machine load
-hits them alike. Target (issue 13): S = 5 seeds take at most 1.5x the wall time of
+hits them alike. Target: S = 5 seeds take at most 1.5x the wall time of
 one seed.
 """
 

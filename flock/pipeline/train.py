@@ -26,7 +26,7 @@ def _setup_torch(device: str) -> None:
     if os.environ.get("OMP_NUM_THREADS") is None:
         torch.set_num_threads(1)  # small networks: one thread is fastest on a shared 2-core machine
     if device != "cpu" and device.startswith("cuda") and not torch.cuda.is_available():
-        raise FlockError(f"--device {device}: CUDA is not available on this machine")
+        raise FlockError(f"--device {device}: CUDA is not available to torch here")
 
 
 def run_train(
