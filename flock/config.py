@@ -73,6 +73,11 @@ class EnvConfig:
 
     size: float = _help("side of the square world [0, size]^2", 50.0)
     population: int = _help("members in the world; member 0 is the learning agent", 10)
+    learners: int = _help(
+        "learning members 0..learners-1, the rest Reynolds boids (1 <= learners <= population; "
+        "docs/many_learners.md)",
+        1,
+    )
     inner_radius: float = _help("separation radius R_i (inclusive)", 3.0)
     outer_radius: float = _help("perception radius R_o for cohesion and alignment (inclusive)", 10.0)
     border_distance: float = _help("distance from a wall at which the border push starts", 10.0)
@@ -125,6 +130,12 @@ class EnvConfig:
             f"must not exceed env.outer_radius ({self.inner_radius} > {self.outer_radius})",
         )
         _check_int(self, "population", 2)
+        _check_int(self, "learners", 1)
+        _require(
+            self.learners <= self.population,
+            "env.learners",
+            f"must not exceed env.population ({self.learners} > {self.population})",
+        )
         _check_int(self, "episode_steps", 1)
         _require(
             self.update in UPDATE_ORDERS,

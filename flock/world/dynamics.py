@@ -16,7 +16,7 @@ from typing import Literal
 import numpy as np
 
 from flock.config import EnvConfig
-from flock.world import sim
+from flock.world import learners, sim
 from flock.world.spaces import ActionKind, agent_velocities
 
 Backend = Literal["numba", "numpy"]
@@ -103,14 +103,24 @@ class Dynamics:
             raise ValueError(f"agent velocities: expected shape ({e}, 2), got {agent_vel.shape}")
         if self.backend == "numpy":
             return sim.transition_velocities(pos, vel, agent_vel, self.cfg, radii)
+        tr = self._transition_kernel(pos, vel, agent_vel.reshape(e, 1, 2), radii)
+        return sim.Transition(
+            tr.positions, tr.velocities, tr.obs[:, 0], tr.reward[:, 0], tr.eps_f[:, 0], tr.eps_g[:, 0]
+        )
+
+    def _transition_kernel(
+        self, pos: np.ndarray, vel: np.ndarray, learner_vel: np.ndarray, radii: np.ndarray
+    ) -> learners.LearnersTransition:
+        e, n = pos.shape[:2]
+        k = learner_vel.shape[1]
         out_pos = np.empty((e, n, 2))
         out_vel = np.empty((e, n, 2))
-        obs = np.empty((e, sim.OBS_DIM))
-        rew = np.empty((e, 3))
+        obs = np.empty((e, k, sim.OBS_DIM))
+        rew = np.empty((e, k, 3))
         self._k.transition_kernel(
             np.ascontiguousarray(pos, np.float64),
             np.ascontiguousarray(vel, np.float64),
-            agent_vel,
+            learner_vel,
             radii,
             self._prm,
             out_pos,
@@ -118,7 +128,31 @@ class Dynamics:
             obs,
             rew,
         )
-        return sim.Transition(out_pos, out_vel, obs, rew[:, 0], rew[:, 1], rew[:, 2])
+        return learners.LearnersTransition(out_pos, out_vel, obs, rew[..., 0], rew[..., 1], rew[..., 2])
+
+    def transition_learners(
+        self, pos: np.ndarray, vel: np.ndarray, learner_vel: np.ndarray, radii: np.ndarray | None = None
+    ) -> learners.LearnersTransition:
+        """Step (E, N, 2) worlds whose k learners move by ``learner_vel`` (E, k, 2), taken as given.
+
+        Every learner's observation and reward (docs/many_learners.md); see
+        :func:`flock.world.learners.transition`. ``k = 1`` is :meth:`transition_velocities`.
+        """
+        e, n = pos.shape[:2]
+        radii = self._radii(e, radii)
+        learner_vel = np.array(learner_vel, dtype=np.float64, order="C")
+        if (
+            learner_vel.ndim != 3
+            or learner_vel.shape[0] != e
+            or learner_vel.shape[2] != 2
+            or not (1 <= learner_vel.shape[1] <= n)
+        ):
+            raise ValueError(
+                f"learner velocities: expected shape ({e}, k, 2) with 1 <= k <= {n}, got {learner_vel.shape}"
+            )
+        if self.backend == "numpy":
+            return learners.transition(pos, vel, learner_vel, self.cfg, radii)
+        return self._transition_kernel(pos, vel, learner_vel, radii)
 
     def label(self, pos: np.ndarray, vel: np.ndarray, radii: np.ndarray | None = None) -> sim.Labels:
         """Every action's next world and reward, and a*; see :func:`flock.world.sim.label`."""
@@ -187,3 +221,60 @@ class Dynamics:
         return sim.ContinuousLabels(
             velocity=velocity, index=index, reward=reward, expert_action=astar, reynolds_velocity=rv
         )
+
+    def label_learners(
+        self, pos: np.ndarray, vel: np.ndarray, n_learners: int, radii: np.ndarray | None = None
+    ) -> learners.LearnersLabels:
+        """a*_i, the Reynolds velocity and the nine actions' rewards of each of the first ``n_learners`` members.
+
+        Nine one-step worlds per learner, every other learner at its Reynolds velocity
+        (docs/many_learners.md); see :func:`flock.world.learners.label`.
+        """
+        e, n = pos.shape[:2]
+        _check_learners(n_learners, n)
+        radii = self._radii(e, radii)
+        if self.backend == "numpy":
+            return learners.label(pos, vel, self.cfg, n_learners, radii)
+        rv = np.empty((e, n_learners, 2))
+        rew = np.empty((e, n_learners, sim.N_ACTIONS, 3))
+        astar = np.empty((e, n_learners), np.int64)
+        self._k.learners_label_kernel(
+            np.ascontiguousarray(pos, np.float64), np.ascontiguousarray(vel, np.float64), radii, self._prm,
+            rv, rew, astar,
+        )  # fmt: skip
+        return learners.LearnersLabels(astar, rv, rew[..., 0], rew[..., 1], rew[..., 2])
+
+    def label_learners_continuous(
+        self, pos: np.ndarray, vel: np.ndarray, n_learners: int, radii: np.ndarray | None = None
+    ) -> learners.LearnersContinuousLabels:
+        """a*_c,i (with a*_i and the Reynolds velocity) of each of the first ``n_learners`` members.
+
+        One learner is :meth:`label_continuous`'s fast pass; more step each learner's
+        1089 grid worlds (see :func:`flock.world.learners.label_continuous`).
+        """
+        e, n = pos.shape[:2]
+        _check_learners(n_learners, n)
+        radii = self._radii(e, radii)
+        if self.backend == "numpy":
+            return learners.label_continuous(pos, vel, self.cfg, n_learners, radii)
+        if n_learners == 1:
+            one = self.label_continuous(pos, vel, radii)
+            return learners.LearnersContinuousLabels(
+                one.velocity[:, None], one.index[:, None], one.reward[:, None], one.expert_action[:, None],
+                one.reynolds_velocity[:, None],
+            )  # fmt: skip
+        velocity = np.empty((e, n_learners, 2))
+        index = np.empty((e, n_learners), np.int64)
+        reward = np.empty((e, n_learners))
+        astar = np.empty((e, n_learners), np.int64)
+        rv = np.empty((e, n_learners, 2))
+        self._k.learners_continuous_label_kernel(
+            np.ascontiguousarray(pos, np.float64), np.ascontiguousarray(vel, np.float64), radii, self._prm,
+            velocity, index, reward, astar, rv,
+        )  # fmt: skip
+        return learners.LearnersContinuousLabels(velocity, index, reward, astar, rv)
+
+
+def _check_learners(n_learners: int, population: int) -> None:
+    if not 1 <= n_learners <= population:
+        raise ValueError(f"learners: must lie in [1, {population}], got {n_learners}")

@@ -156,21 +156,25 @@ def _rule_velocity(i, vel, seen, prm, nbr, cnt, base, out, k):
 
 @njit(cache=True, error_model="numpy")
 def _advance(pos, vel, prm, nbr, cnt, base, us, cand_pos, cand_vel, acc):
-    """The K next worlds in which the agent moves with us[k], computed side by side.
+    """The K next worlds in which learner m moves with us[m, k], computed side by side.
 
-    The candidates share the pre-step state, so one pass over members and their
+    ``us`` is (L, K, 2): the velocities of the L learners (members 0..L-1) in each
+    candidate; the boids L..N-1 then follow the rule (docs/many_learners.md). The
+    candidates share the pre-step state, so one pass over members and their
     neighbours serves all K (the inner loops over k vectorise). ``cand_pos`` and
     ``cand_vel`` are (N, K, 2); ``acc`` is (K, 2) scratch.
     """
     n = pos.shape[0]
-    n_cand = us.shape[0]
+    n_learners = us.shape[0]
+    n_cand = us.shape[1]
     size = prm[_SIZE]
     al = prm[_ALIGNMENT]
     sequential = prm[_SEQUENTIAL] > 0.5
-    for k in range(n_cand):
-        cand_vel[0, k, 0] = us[k, 0]
-        cand_vel[0, k, 1] = us[k, 1]
-    for i in range(1, n):
+    for m in range(n_learners):
+        for k in range(n_cand):
+            cand_vel[m, k, 0] = us[m, k, 0]
+            cand_vel[m, k, 1] = us[m, k, 1]
+    for i in range(n_learners, n):
         vx0 = vel[i, 0]
         vy0 = vel[i, 1]
         c = cnt[i]
@@ -210,11 +214,14 @@ def _advance(pos, vel, prm, nbr, cnt, base, us, cand_pos, cand_vel, acc):
 
 
 @njit(cache=True, error_model="numpy")
-def _observe(cand_pos, cand_vel, k, ri2, ro2, obs):
-    """The agent's 11 observation values (float64) in candidate world k into ``obs``; ri2, ro2 squared radii."""
+def _observe(cand_pos, cand_vel, k, m, ri2, ro2, obs):
+    """Member m's 11 observation values (float64) in candidate world k into ``obs``; ri2, ro2 squared radii.
+
+    Every other member is a neighbour candidate, in index order.
+    """
     n = cand_pos.shape[0]
-    px = cand_pos[0, k, 0]
-    py = cand_pos[0, k, 1]
+    px = cand_pos[m, k, 0]
+    py = cand_pos[m, k, 1]
     no = 0
     ni = 0
     ax = 0.0
@@ -223,7 +230,9 @@ def _observe(cand_pos, cand_vel, k, ri2, ro2, obs):
     cy = 0.0
     sx = 0.0
     sy = 0.0
-    for j in range(1, n):
+    for j in range(n):
+        if j == m:
+            continue
         xj = cand_pos[j, k, 0]
         yj = cand_pos[j, k, 1]
         dx = xj - px
@@ -241,8 +250,8 @@ def _observe(cand_pos, cand_vel, k, ri2, ro2, obs):
                 sy += yj
     obs[0] = px
     obs[1] = py
-    obs[2] = cand_vel[0, k, 0]
-    obs[3] = cand_vel[0, k, 1]
+    obs[2] = cand_vel[m, k, 0]
+    obs[3] = cand_vel[m, k, 1]
     if no > 0:
         obs[4] = ax / no
         obs[5] = ay / no
@@ -282,19 +291,54 @@ def _reward(obs, ref, prm, out, k):
 
 
 @njit(cache=True, error_model="numpy")
-def transition_kernel(pos, vel, agent_vel, radii, prm, out_pos, out_vel, out_obs, out_rew):
-    """Step E worlds, the agent moving by agent_vel (E, 2), world e with radii[e] = (inner, outer).
+def _greedy(rew, vx, vy, rvx, rvy, dist):
+    """Index of the best of ``rew`` (C,); ties within TIE_TOL go to the velocity (vx[c], vy[c]) nearest
+    the Reynolds velocity (rvx, rvy), then to the lowest index (a* and a*_c). ``dist`` is (C,) scratch."""
+    n_c = rew.shape[0]
+    best = -np.inf
+    for c in range(n_c):
+        best = max(best, rew[c])
+    best_dist = np.inf
+    for c in range(n_c):
+        dist[c] = np.inf
+        if rew[c] >= best - TIE_TOL:
+            dx = vx[c] - rvx
+            dy = vy[c] - rvy
+            dist[c] = math.sqrt(dx * dx + dy * dy)
+            best_dist = min(best_dist, dist[c])
+    for c in range(n_c):
+        if dist[c] <= best_dist + TIE_TOL:
+            return c
+    return 0
 
-    out_rew (E, 3) = reward, eps_f, eps_g.
+
+@njit(cache=True, error_model="numpy")
+def _reynolds_all(p, v, prm, nbr, cnt, base, rv):
+    """The Reynolds velocity of every learner m < len(rv) from the pre-step state into rv[m]."""
+    for m in range(rv.shape[0]):
+        _rule_velocity(m, v, v, prm, nbr, cnt, base, rv, m)
+
+
+@njit(cache=True, error_model="numpy")
+def transition_kernel(pos, vel, learner_vel, radii, prm, out_pos, out_vel, out_obs, out_rew):
+    """Step E worlds of k learners, learner m moving by learner_vel[e, m] (E, k, 2); world e has radii[e].
+
+    Candidate 0 is the actual next world; candidate 1 + m the one where learner m alone
+    takes its Reynolds velocity, learner m's reference (docs/many_learners.md). Writes
+    out_obs (E, k, 11) and out_rew (E, k, 3) = reward, eps_f, eps_g. With k = 1 this is
+    the single agent's step: the action world and the Reynolds world.
     """
     e_count, n = pos.shape[0], pos.shape[1]
+    n_l = learner_vel.shape[1]
+    n_cand = n_l + 1
     nbr = np.empty((n, n), np.int64)
     cnt = np.empty(n, np.int64)
     base = np.empty((n, 4))
-    us = np.empty((2, 2))  # candidate 0: the action, candidate 1: the Reynolds velocity
-    cand_pos = np.empty((n, 2, 2))
-    cand_vel = np.empty((n, 2, 2))
-    acc = np.empty((2, 2))
+    rv = np.empty((n_l, 2))
+    us = np.empty((n_l, n_cand, 2))
+    cand_pos = np.empty((n, n_cand, 2))
+    cand_vel = np.empty((n, n_cand, 2))
+    acc = np.empty((n_cand, 2))
     ref_obs = np.empty(OBS_DIM)
     for e in range(e_count):
         p = pos[e]
@@ -302,17 +346,22 @@ def transition_kernel(pos, vel, agent_vel, radii, prm, out_pos, out_vel, out_obs
         ri2 = radii[e, 0] * radii[e, 0]
         ro2 = radii[e, 1] * radii[e, 1]
         _prepare(p, prm, ri2, ro2, nbr, cnt, base)
-        us[0, 0] = agent_vel[e, 0]
-        us[0, 1] = agent_vel[e, 1]
-        _rule_velocity(0, v, v, prm, nbr, cnt, base, us, 1)
+        _reynolds_all(p, v, prm, nbr, cnt, base, rv)
+        for m in range(n_l):
+            for k in range(n_cand):
+                us[m, k, 0] = learner_vel[e, m, 0]
+                us[m, k, 1] = learner_vel[e, m, 1]
+            us[m, 1 + m, 0] = rv[m, 0]
+            us[m, 1 + m, 1] = rv[m, 1]
         _advance(p, v, prm, nbr, cnt, base, us, cand_pos, cand_vel, acc)
         for i in range(n):
             for d in range(2):
                 out_pos[e, i, d] = cand_pos[i, 0, d]
                 out_vel[e, i, d] = cand_vel[i, 0, d]
-        _observe(cand_pos, cand_vel, 0, ri2, ro2, out_obs[e])
-        _observe(cand_pos, cand_vel, 1, ri2, ro2, ref_obs)
-        _reward(out_obs[e], ref_obs, prm, out_rew, e)
+        for m in range(n_l):
+            _observe(cand_pos, cand_vel, 0, m, ri2, ro2, out_obs[e, m])
+            _observe(cand_pos, cand_vel, 1 + m, m, ri2, ro2, ref_obs)
+            _reward(out_obs[e, m], ref_obs, prm, out_rew[e], m)
 
 
 @njit(cache=True, error_model="numpy")
@@ -326,8 +375,8 @@ def label_kernel(pos, vel, radii, prm, cand_pos, cand_vel, cand_obs, cand_rew, r
     cnt = np.empty(n, np.int64)
     base = np.empty((n, 4))
     n_cand = N_ACTIONS + 1  # the nine actions, then the Reynolds velocity
-    us = np.empty((n_cand, 2))
-    us[:N_ACTIONS] = _ACTIONS
+    us = np.empty((1, n_cand, 2))
+    us[0, :N_ACTIONS] = _ACTIONS
     work_pos = np.empty((n, n_cand, 2))
     work_vel = np.empty((n, n_cand, 2))
     acc = np.empty((n_cand, 2))
@@ -340,31 +389,125 @@ def label_kernel(pos, vel, radii, prm, cand_pos, cand_vel, cand_obs, cand_rew, r
         ro2 = radii[e, 1] * radii[e, 1]
         _prepare(p, prm, ri2, ro2, nbr, cnt, base)
         _rule_velocity(0, v, v, prm, nbr, cnt, base, rv, e)
-        us[N_ACTIONS, 0] = rv[e, 0]
-        us[N_ACTIONS, 1] = rv[e, 1]
+        us[0, N_ACTIONS, 0] = rv[e, 0]
+        us[0, N_ACTIONS, 1] = rv[e, 1]
         _advance(p, v, prm, nbr, cnt, base, us, work_pos, work_vel, acc)
-        _observe(work_pos, work_vel, N_ACTIONS, ri2, ro2, ref_obs)
-        best = -np.inf
+        _observe(work_pos, work_vel, N_ACTIONS, 0, ri2, ro2, ref_obs)
         for k in range(N_ACTIONS):
             for i in range(n):
                 for d in range(2):
                     cand_pos[e, k, i, d] = work_pos[i, k, d]
                     cand_vel[e, k, i, d] = work_vel[i, k, d]
-            _observe(work_pos, work_vel, k, ri2, ro2, cand_obs[e, k])
+            _observe(work_pos, work_vel, k, 0, ri2, ro2, cand_obs[e, k])
             _reward(cand_obs[e, k], ref_obs, prm, cand_rew[e], k)
-            best = max(best, cand_rew[e, k, 0])
-        best_dist = np.inf
-        for k in range(N_ACTIONS):
-            dist[k] = np.inf
-            if cand_rew[e, k, 0] >= best - TIE_TOL:
-                dx = _ACTIONS[k, 0] - rv[e, 0]
-                dy = _ACTIONS[k, 1] - rv[e, 1]
-                dist[k] = math.sqrt(dx * dx + dy * dy)
-                best_dist = min(best_dist, dist[k])
-        for k in range(N_ACTIONS):
-            if dist[k] <= best_dist + TIE_TOL:
-                astar[e] = k
-                break
+        astar[e] = _greedy(cand_rew[e, :, 0], _ACTIONS[:, 0], _ACTIONS[:, 1], rv[e, 0], rv[e, 1], dist)
+
+
+@njit(cache=True, error_model="numpy")
+def learners_label_kernel(pos, vel, radii, prm, rv, rew, astar):
+    """a*_m of the k learners of E states, with the nine actions' rewards (E, k, 9, 3) and the Reynolds velocities.
+
+    Candidate 0: every learner at its Reynolds velocity, every label's reference;
+    candidate 1 + 9 m + a: learner m takes action a, every other learner its Reynolds
+    velocity (docs/many_learners.md). k = rv.shape[1]; world e has radii[e].
+    """
+    e_count, n = pos.shape[0], pos.shape[1]
+    n_l = rv.shape[1]
+    n_cand = 1 + N_ACTIONS * n_l
+    nbr = np.empty((n, n), np.int64)
+    cnt = np.empty(n, np.int64)
+    base = np.empty((n, 4))
+    us = np.empty((n_l, n_cand, 2))
+    work_pos = np.empty((n, n_cand, 2))
+    work_vel = np.empty((n, n_cand, 2))
+    acc = np.empty((n_cand, 2))
+    ref_obs = np.empty(OBS_DIM)
+    obs = np.empty(OBS_DIM)
+    dist = np.empty(N_ACTIONS)
+    for e in range(e_count):
+        p = pos[e]
+        v = vel[e]
+        ri2 = radii[e, 0] * radii[e, 0]
+        ro2 = radii[e, 1] * radii[e, 1]
+        _prepare(p, prm, ri2, ro2, nbr, cnt, base)
+        _reynolds_all(p, v, prm, nbr, cnt, base, rv[e])
+        for m in range(n_l):
+            for k in range(n_cand):
+                us[m, k, 0] = rv[e, m, 0]
+                us[m, k, 1] = rv[e, m, 1]
+            for a in range(N_ACTIONS):
+                us[m, 1 + N_ACTIONS * m + a, 0] = _ACTIONS[a, 0]
+                us[m, 1 + N_ACTIONS * m + a, 1] = _ACTIONS[a, 1]
+        _advance(p, v, prm, nbr, cnt, base, us, work_pos, work_vel, acc)
+        for m in range(n_l):
+            _observe(work_pos, work_vel, 0, m, ri2, ro2, ref_obs)
+            for a in range(N_ACTIONS):
+                _observe(work_pos, work_vel, 1 + N_ACTIONS * m + a, m, ri2, ro2, obs)
+                _reward(obs, ref_obs, prm, rew[e, m], a)
+            astar[e, m] = _greedy(
+                rew[e, m, :, 0], _ACTIONS[:, 0], _ACTIONS[:, 1], rv[e, m, 0], rv[e, m, 1], dist
+            )
+
+
+@njit(cache=True, error_model="numpy")
+def learners_continuous_label_kernel(pos, vel, radii, prm, out_vel, out_index, out_reward, astar, rv):
+    """a*_c,m over the 33 x 33 grid and a*_m of each of the k learners of E states (k = rv.shape[1]).
+
+    The plain way: for each learner the 1089 grid worlds (learner m at a grid velocity,
+    every other learner at its Reynolds velocity) are stepped side by side with
+    :func:`_advance` and scored against the all-Reynolds world; a*_m comes from the same
+    rewards at the nine actions' grid cells. :func:`continuous_label_kernel` is the
+    single learner's faster pass. Writes out_vel (E, k, 2), out_index, out_reward,
+    astar (E, k) and rv (E, k, 2).
+    """
+    e_count, n = pos.shape[0], pos.shape[1]
+    n_l = rv.shape[1]
+    g = _GRID_X.shape[0]
+    nbr = np.empty((n, n), np.int64)
+    cnt = np.empty(n, np.int64)
+    base = np.empty((n, 4))
+    us = np.empty((n_l, g, 2))
+    ref_us = np.empty((n_l, 1, 2))
+    work_pos = np.empty((n, g, 2))
+    work_vel = np.empty((n, g, 2))
+    acc = np.empty((g, 2))
+    ref_pos = np.empty((n, 1, 2))
+    ref_vel = np.empty((n, 1, 2))
+    ref_acc = np.empty((1, 2))
+    ref_obs = np.empty(OBS_DIM)
+    obs = np.empty(OBS_DIM)
+    rew = np.empty((g, 3))
+    dist = np.empty(g)
+    act_rew = np.empty(N_ACTIONS)
+    for e in range(e_count):
+        p = pos[e]
+        v = vel[e]
+        ri2 = radii[e, 0] * radii[e, 0]
+        ro2 = radii[e, 1] * radii[e, 1]
+        _prepare(p, prm, ri2, ro2, nbr, cnt, base)
+        _reynolds_all(p, v, prm, nbr, cnt, base, rv[e])
+        for m in range(n_l):
+            ref_us[m, 0, 0] = rv[e, m, 0]
+            ref_us[m, 0, 1] = rv[e, m, 1]
+        _advance(p, v, prm, nbr, cnt, base, ref_us, ref_pos, ref_vel, ref_acc)
+        for m in range(n_l):
+            for q in range(n_l):
+                for k in range(g):
+                    us[q, k, 0] = _GRID_X[k] if q == m else rv[e, q, 0]
+                    us[q, k, 1] = _GRID_Y[k] if q == m else rv[e, q, 1]
+            _advance(p, v, prm, nbr, cnt, base, us, work_pos, work_vel, acc)
+            _observe(ref_pos, ref_vel, 0, m, ri2, ro2, ref_obs)
+            for k in range(g):
+                _observe(work_pos, work_vel, k, m, ri2, ro2, obs)
+                _reward(obs, ref_obs, prm, rew, k)
+            best = _greedy(rew[:, 0], _GRID_X, _GRID_Y, rv[e, m, 0], rv[e, m, 1], dist)
+            out_index[e, m] = best
+            out_vel[e, m, 0] = _GRID_X[best]
+            out_vel[e, m, 1] = _GRID_Y[best]
+            out_reward[e, m] = rew[best, 0]
+            for a in range(N_ACTIONS):
+                act_rew[a] = rew[_ACTION_CELLS[a], 0]
+            astar[e, m] = _greedy(act_rew, _ACTIONS[:, 0], _ACTIONS[:, 1], rv[e, m, 0], rv[e, m, 1], dist)
 
 
 @intrinsic
@@ -455,7 +598,7 @@ def continuous_label_kernel(pos, vel, radii, prm, out_vel, out_index, out_reward
     nbr = np.empty((n, n), np.int64)
     cnt = np.empty(n, np.int64)
     base = np.empty((n, 4))
-    us = np.empty((1, 2))
+    us = np.empty((1, 1, 2))
     ref_pos = np.empty((n, 1, 2))
     ref_vel = np.empty((n, 1, 2))
     acc = np.empty((1, 2))
@@ -490,10 +633,10 @@ def continuous_label_kernel(pos, vel, radii, prm, out_vel, out_index, out_reward
         ro2 = radii[e, 1] * radii[e, 1]
         _prepare(p, prm, ri2, ro2, nbr, cnt, base)
         _rule_velocity(0, v, v, prm, nbr, cnt, base, rv, e)
-        us[0, 0] = rv[e, 0]
-        us[0, 1] = rv[e, 1]
+        us[0, 0, 0] = rv[e, 0]
+        us[0, 0, 1] = rv[e, 1]
         _advance(p, v, prm, nbr, cnt, base, us, ref_pos, ref_vel, acc)
-        _observe(ref_pos, ref_vel, 0, ri2, ro2, ref)
+        _observe(ref_pos, ref_vel, 0, 0, ri2, ro2, ref)
         nd = _dependents(prm, nbr, cnt, dep, dlist)
 
         # Every member moves by at most 1 per axis (a unit velocity, then clipping into the

@@ -193,15 +193,19 @@ def step_worlds(
     ``sequential``: boids update in index order after the agent, each one's alignment
     seeing the velocities already updated in this step. ``synchronous``: every boid
     sees the pre-step velocities (the agent's old one included). Positions then move
-    by the new velocities and are clipped to the world. ``terms`` (from
+    by the new velocities and are clipped to the world. ``agent_vel`` may also be
+    ``(E, k, 2)``: the velocities of k learners, members ``0..k-1``, which then all
+    move before the boids (docs/many_learners.md). ``terms`` (from
     :func:`rule_terms`) already hold the radii; otherwise ``radii`` (E, 2) are each
     world's (inner, outer), default the config's.
     """
     terms = rule_terms(pos, vel, cfg, radii) if terms is None else terms
+    learner_vel = agent_vel[:, None] if agent_vel.ndim == 2 else agent_vel
+    k = learner_vel.shape[1]
     new_vel = vel.copy()
-    new_vel[:, 0] = agent_vel
+    new_vel[:, :k] = learner_vel
     seen = new_vel if cfg.update == "sequential" else vel
-    for i in range(1, pos.shape[1]):
+    for i in range(k, pos.shape[1]):
         new_vel[:, i] = _boid_velocity(vel[:, i], terms, i, seen, cfg)
     new_pos = np.clip(pos + new_vel, 0.0, cfg.size)
     return new_pos, new_vel
@@ -209,19 +213,30 @@ def step_worlds(
 
 def observe(pos: np.ndarray, vel: np.ndarray, cfg: EnvConfig, radii: np.ndarray | None = None) -> np.ndarray:
     """The agent's observation (E, 11) float64: p, v, a, c, s, n (docs/spec.md, section 2), with each world's radii."""
-    p = pos[:, 0]
-    d = pos - p[:, None]
+    return observe_learners(pos, vel, cfg, radii, 1)[:, 0]
+
+
+def observe_learners(
+    pos: np.ndarray, vel: np.ndarray, cfg: EnvConfig, radii: np.ndarray | None = None, learners: int = 1
+) -> np.ndarray:
+    """The observations (E, k, 11) float64 of members ``0..k-1``, each from its own position.
+
+    Every other member, learner or boid, is a neighbour like any other
+    (docs/many_learners.md); ``k = 1`` is :func:`observe`.
+    """
+    p = pos[:, :learners]
+    d = pos[:, None, :, :] - p[:, :, None, :]
     d2 = (d * d).sum(-1)
-    others = np.arange(pos.shape[1]) > 0
+    others = np.arange(pos.shape[1])[None, :] != np.arange(learners)[:, None]
     ri2, ro2 = _squared_radii(cfg, pos.shape[0], radii)
-    outer = (d2 <= ro2[:, None]) & others
-    inner = (d2 <= ri2[:, None]) & others
+    outer = (d2 <= ro2[:, None, None]) & others
+    inner = (d2 <= ri2[:, None, None]) & others
     a, n = _mean_over(outer, vel)
     c_centre, _ = _mean_over(outer, pos)
     s_centre, n_inner = _mean_over(inner, pos)
-    c = np.where(n[:, None] > 0, c_centre - p, 0.0)
-    s = np.where(n_inner[:, None] > 0, p - s_centre, 0.0)
-    return np.concatenate([p, vel[:, 0], a, c, s, n[:, None].astype(np.float64)], axis=1)
+    c = np.where(n[..., None] > 0, c_centre - p, 0.0)
+    s = np.where(n_inner[..., None] > 0, p - s_centre, 0.0)
+    return np.concatenate([p, vel[:, :learners], a, c, s, n[..., None].astype(np.float64)], axis=-1)
 
 
 def reward_terms(
