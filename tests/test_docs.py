@@ -1,0 +1,222 @@
+"""The docs: words about how flock was made stay out, citations point at real rules, the quick
+profile keeps up with the pipeline, and the README stays short."""
+
+from __future__ import annotations
+
+import re
+import shlex
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: Phrases about the development process, not about what flock does for a user.
+PROCESS_WORDS = {
+    "a numbered stretch of work": re.compile(r"\bsession\s+\d+", re.IGNORECASE),
+    "an issue number": re.compile(r"\bissue\s+#?\d+", re.IGNORECASE),
+    '"the issue"': re.compile(r"\bthe\s+issue\b", re.IGNORECASE),
+    "a SPEC number (cite docs/spec.md, section N)": re.compile(r"\bSPEC\s+(sections?\s+)?\d+", re.IGNORECASE),
+    '"on this machine" (name the machine)': re.compile(r"\bon\s+this\s+machine\b", re.IGNORECASE),
+    "a commit hash as evidence": re.compile(r"\bfresh\s+clone\s+of\s+`?[0-9a-f]{7,40}\b", re.IGNORECASE),
+}
+#: What the check reads: the README, the docs, the package and the benchmarks.
+CHECKED = ("README.md", "docs", "flock", "benchmarks")
+TEXT_SUFFIXES = {".md", ".py", ".yml", ".yaml", ".txt"}
+
+
+def process_words(paths: list[Path]) -> list[str]:
+    """Every hit of :data:`PROCESS_WORDS` in the text files under ``paths``, as ``path:line: what``."""
+    hits = []
+    for top in paths:
+        files = sorted(top.rglob("*")) if top.is_dir() else [top]
+        for path in files:
+            if not path.is_file() or path.suffix not in TEXT_SUFFIXES or "__pycache__" in path.parts:
+                continue
+            for number, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+                for what, pattern in PROCESS_WORDS.items():
+                    for m in pattern.finditer(line):
+                        rel = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+                        hits.append(f"{rel}:{number}: {what}: {m.group(0)!r}")
+    return hits
+
+
+def test_no_process_words_in_the_readme_docs_code_and_benchmarks() -> None:
+    hits = process_words([ROOT / p for p in CHECKED])
+    assert not hits, "words about how flock was developed:\n" + "\n".join(hits)
+
+
+@pytest.mark.parametrize(
+    "planted",
+    [
+        "the figures of session 9",
+        "as issue 12 asks",
+        "Targets of the issue, below",
+        "the continuous expert (SPEC 7)",
+        "see SPEC section 10",
+        "measured on this machine",
+        "a fresh clone of `4e06197`",
+    ],
+)
+def test_the_check_finds_a_planted_process_word(tmp_path: Path, planted: str) -> None:
+    clean = tmp_path / "clean.py"
+    clean.write_text('"""The continuous expert (docs/spec.md, section 7), on a 2-core AMD EPYC."""\n')
+    assert process_words([tmp_path]) == []
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "page.md").write_text(f"# A page\n\nSome text, {planted}, more text.\n")
+    hits = process_words([tmp_path])
+    assert len(hits) == 1 and "page.md:3:" in hits[0], hits
+
+
+def spec_sections() -> set[int]:
+    text = (ROOT / "docs" / "spec.md").read_text()
+    return {int(n) for n in re.findall(r"^## (\d+)\. ", text, re.MULTILINE)}
+
+
+def test_docs_spec_has_the_numbered_sections_the_code_cites() -> None:
+    sections = spec_sections()
+    assert sections == set(range(1, 13))
+    cited: dict[int, list[str]] = {}
+    cite = re.compile(r"docs/spec\.md,\s+sections?\s+(\d+)(?:\s*(?:-|and)\s*(\d+))?")
+    for top in ("flock", "benchmarks", "docs"):
+        for path in (ROOT / top).rglob("*.py"):
+            for m in cite.finditer(path.read_text()):
+                first, last = int(m.group(1)), int(m.group(2) or m.group(1))
+                for n in range(first, last + 1):
+                    cited.setdefault(n, []).append(str(path.relative_to(ROOT)))
+    assert cited, "no citation of docs/spec.md found: the pattern is wrong"
+    missing = {n: paths for n, paths in cited.items() if n not in sections}
+    assert not missing, f"citations of sections docs/spec.md does not have: {missing}"
+
+
+def test_readme_is_short_and_keeps_the_commands_ci_reads() -> None:
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 200
+    ci = (ROOT / ".ci" / "run").read_text()
+    for marker in ("<!-- main-command -->", "<!-- test-command -->"):
+        assert marker in text
+    test_command = fenced_block(text, "<!-- test-command -->")
+    assert "docs" in re.search(r'-e "\.\[([^\]]*)\]"', test_command).group(1).split(",")
+    assert "mkdocs build --strict" in ci
+    assert "dvc repro" in fenced_block(text, "<!-- main-command -->")
+
+
+def fenced_block(text: str, marker: str) -> str:
+    """The first fenced code block after ``marker`` (as .ci/run reads the README's commands)."""
+    after = text.split(marker, 1)[1]
+    m = re.search(r"```[a-z]*\n(.*?)\n```", after, re.DOTALL)
+    assert m, f"no code block after {marker}"
+    return m.group(1)
+
+
+# --- the quick profile ------------------------------------------------------------------------------
+
+#: A setting is a budget when its name says it counts work: steps, episodes, epochs, or how often
+#: something runs. These are not, and stay out of the profile:
+NOT_BUDGETS = {
+    "env.episode_steps": "the episode length is part of the task (docs/spec.md, section 2), not a budget",
+    "generate.shard_episodes": "how episodes are split into files, not how many there are",
+}
+BUDGET_NAME = re.compile(r"(steps|episodes|epochs|_every|warmup|learning_starts)$")
+
+
+def quick_overrides() -> dict[str, str]:
+    """The ``-S key=value`` overrides of the quick look, read from the command the docs show."""
+    command = fenced_block((ROOT / "docs" / "quickstart.md").read_text(), "<!-- quick-command -->")
+    words = shlex.split(command.replace("\\\n", " "))
+    assert words[:4] == ["dvc", "exp", "run", "dvc.yaml"], words[:4]
+    pairs = [words[i + 1] for i, w in enumerate(words) if w in ("-S", "--set-param")]
+    assert len(pairs) == sum(w.startswith("-") for w in words[4:]), "only -S options expected"
+    return dict(p.split("=", 1) for p in pairs)
+
+
+def stage_params(params: dict) -> dict[str, set[str]]:
+    """Stage name -> the dotted params.yaml keys it depends on (a whole section expands to its keys)."""
+    stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
+    out = {}
+    for name, stage in stages.items():
+        keys: set[str] = set()
+        for entry in stage.get("params", []):
+            for key in entry if isinstance(entry, dict) else [entry]:
+                if "." in key:
+                    keys.add(key)
+                else:
+                    keys |= {f"{key}.{k}" for k in params[key]}
+        out[name] = keys
+    return out
+
+
+def budget_keys(keys: set[str]) -> set[str]:
+    return {k for k in keys if BUDGET_NAME.search(k.split(".")[-1]) and k not in NOT_BUDGETS}
+
+
+def uncovered(per_stage: dict[str, set[str]], quick: dict[str, str]) -> dict[str, list[str]]:
+    """Stage -> its budget settings that ``quick`` leaves at full size."""
+    return {
+        s: sorted(budget_keys(k) - set(quick)) for s, k in per_stage.items() if budget_keys(k) - set(quick)
+    }
+
+
+def test_the_quick_profile_covers_every_budget_of_every_stage() -> None:
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    per_stage = stage_params(params)
+    assert {"generate", "bc", "online_scratch", "td3", "evaluate"} <= set(per_stage)
+    missed = uncovered(per_stage, quick_overrides())
+    assert not missed, f"budget settings the quick profile leaves at full size: {missed}"
+    for stage, keys in per_stage.items():
+        if stage != "report":
+            assert budget_keys(keys), f"{stage}: no budget setting found; is BUDGET_NAME still right?"
+
+
+def test_the_quick_profile_only_shrinks_settings_that_exist() -> None:
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    for key, value in quick_overrides().items():
+        section, name = key.split(".")
+        assert name in params.get(section, {}), f"{key}: not in params.yaml"
+        assert 0 < float(value) < float(params[section][name]), f"{key}={value} does not shrink it"
+
+
+def test_the_budget_check_sees_a_stage_the_profile_misses() -> None:
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    quick = quick_overrides()
+    del quick["online.steps"]  # the paper's 500,000-step run back at full size
+    assert uncovered(stage_params(params), quick) == {"online_scratch": ["online.steps"]}
+    assert "env.episode_steps" not in budget_keys({"env.episode_steps", "generate.episodes"})
+
+
+# --- generated pages ------------------------------------------------------------------------------
+
+
+def _hooks():
+    sys.path.insert(0, str(ROOT / "docs"))
+    try:
+        import hooks
+    finally:
+        sys.path.pop(0)
+    return hooks
+
+
+def test_the_cli_reference_is_written_from_the_typer_app() -> None:
+    import typer.main
+
+    from flock.cli import app
+
+    text = _hooks().cli_reference()
+    command = typer.main.get_command(app)
+    for name, sub in command.commands.items():
+        assert f"`flock {name}`" in text
+        for child in getattr(sub, "commands", {}):
+            assert f"`flock {name} {child}`" in text
+    assert "--stage" in text and "--seeds" in text
+
+
+def test_the_schema_page_lists_every_stored_field() -> None:
+    from flock.data.dataset import field_docs
+
+    text = _hooks().dataset_schema()
+    for message, fields in field_docs().items():
+        assert f"### `{message}`" in text
+        for name in fields:
+            assert f"| `{name}` |" in text
