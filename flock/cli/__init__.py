@@ -20,12 +20,13 @@ __all__ = ["USER_ERRORS", "ParamsOpt", "SetOpt", "app", "guarded", "main", "reso
 app = typer.Typer(
     name="flock",
     cls=FlockGroup,
-    help="Teach an agent to flock: Reynolds-expert datasets, behaviour cloning, offline and online Double DQN.",
+    help="Teach an agent to flock: Reynolds-expert datasets; behaviour cloning, offline RL and online RL with discrete "
+    "or continuous actions, with or without memory; evaluation, reports and results over seeds.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     add_completion=False,
 )
-env_app = typer.Typer(help="The flocking environment.", no_args_is_help=True)
+env_app = typer.Typer(help="The flocking environment: the configuration in effect.", no_args_is_help=True)
 app.add_typer(env_app, name="env")
 
 

@@ -84,7 +84,7 @@ def register(app: typer.Typer) -> None:
         params: ParamsOpt = None,
         set_: SetOpt = None,
     ) -> None:
-        """Roll out a behaviour policy and write expert-labelled episodes as MCAP shards."""
+        """Roll out a behaviour policy (discrete or continuous actions) and write its episodes as MCAP shards, every state labelled with a* and a*_c."""
         cfg = _override(
             resolve_config(params, set_),
             episodes=episodes,
@@ -130,7 +130,7 @@ def register(app: typer.Typer) -> None:
         )
 
     data_app = typer.Typer(
-        help="Datasets written by flock generate: summary, export, check.", no_args_is_help=True
+        help="Datasets written by flock generate: summary, check, export, view.", no_args_is_help=True
     )
     app.add_typer(data_app, name="data")
 

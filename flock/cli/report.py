@@ -40,7 +40,7 @@ def register(app: typer.Typer) -> None:
         params: ParamsOpt = None,
         set_: SetOpt = None,
     ) -> None:
-        """Write the results table, the learning curves (paper Figure 3) and a frame strip (Figure 4)."""
+        """Write the pipeline's report: results tables (report.md, report.json), learning curves in normalized score (paper Figure 3) and a frame strip (Figure 4); --radii for the radii study."""
         if radii:
             typer.echo(f"report: {run_radii_report(root, out)}")
             return

@@ -34,7 +34,7 @@ def register(app: typer.Typer) -> None:
             Stage,
             typer.Option(
                 "--stage",
-                help="bc: clone a* (cbc: a*_c); offline: Double DQN on the data (all nine actions, or +CQL; td3bc: TD3+BC); online: Double DQN in the env (td3, ddpg: continuous velocities)",
+                help="bc: clone a* from a dataset (cbc: a*_c; rbc: recurrent); offline: RL on a dataset (Double DQN backing up all nine actions, or +CQL; drqn; td3bc: TD3+BC); online: RL in the env, from scratch or fine-tuning --init (Double DQN; dqn, drqn; td3, ddpg: continuous velocities)",
             ),
         ],
         out: Annotated[
@@ -78,7 +78,7 @@ def register(app: typer.Typer) -> None:
             str | None,
             typer.Option(
                 "--algo",
-                help="algorithm (default per stage: bc -> bc, offline/online -> ddqn); see flock.learn.algos: bc, ddqn, dqn; continuous actions: cbc (bc), td3bc (offline), td3 and ddpg (online)",
+                help="algorithm (default per stage: bc -> bc, offline/online -> ddqn): bc, ddqn, dqn; recurrent: rbc (bc), drqn (offline, online); continuous actions: cbc (bc), td3bc (offline), td3 and ddpg (online)",
             ),
         ] = None,
         progress: Annotated[
@@ -102,7 +102,7 @@ def register(app: typer.Typer) -> None:
         params: ParamsOpt = None,
         set_: SetOpt = None,
     ) -> None:
-        """Train a policy: behaviour cloning, offline or online Double DQN (one seed, or several at once)."""
+        """Train a policy, one seed or several at once: behaviour cloning, offline RL on a dataset, or online RL (from scratch or fine-tuning a checkpoint); discrete, continuous or recurrent (--algo)."""
         seed_list = parse_seeds(seeds) if seeds is not None else None
         overrides = list(set_ or [])
         if steps is not None:
