@@ -26,7 +26,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from flock.config import EnvConfig
+from flock.config import ConfigError, EnvConfig
 from flock.world import sim
 from flock.world.dynamics import Backend, Dynamics
 from flock.world.spaces import (
@@ -134,6 +134,16 @@ def _world_from_options(
     return pos, _check_world("velocities", options["velocities"], shape)
 
 
+def _one_learner(cfg: EnvConfig, env: str) -> None:
+    """Refuse ``env.learners > 1`` in a single-learner env, in one line that says where several can go."""
+    if cfg.learners != 1:
+        raise ConfigError(
+            f"env.learners: {env} and what is built on it (training, datasets, flock evaluate without "
+            f"--learners) take one learner, got {cfg.learners}; worlds of several learners are "
+            "flock.envs.LearnersVectorEnv, FlockParallelEnv and flock evaluate --learners (docs/many_learners.md)"
+        )
+
+
 def _config(config: EnvConfig | None, max_episode_steps: int | None, overrides: dict[str, Any]) -> EnvConfig:
     """The env's config: ``config`` (default Table 1) with keyword overrides; TimeLimit's steps are episode_steps."""
     cfg = config or EnvConfig()
@@ -199,6 +209,7 @@ class FlockEnv(gym.Env):
         if isinstance(radii, str):  # env.radii, the mode ("fixed", "per_episode"), as a config keyword
             overrides, radii = {**overrides, "radii": radii}, None
         cfg = _config(config, max_episode_steps, overrides)
+        _one_learner(cfg, type(self).__name__)
         self.config = cfg
         self.dynamics = Dynamics(cfg, backend)
         self.action_kind: ActionKind = _action_kind(continuous)
@@ -303,6 +314,7 @@ class FlockVectorEnv(VectorEnv):
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
+    _several_learners = False  # True in LearnersVectorEnv, which steps worlds of k learners
 
     def __init__(
         self,
@@ -323,6 +335,8 @@ class FlockVectorEnv(VectorEnv):
         if isinstance(radii, str):  # env.radii, the mode ("fixed", "per_episode"), as a config keyword
             overrides, radii = {**overrides, "radii": radii}, None
         cfg = _config(config, max_episode_steps, overrides)
+        if not self._several_learners:
+            _one_learner(cfg, type(self).__name__)
         mode = AutoresetMode(autoreset_mode)
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
             raise ValueError(f"autoreset_mode: NEXT_STEP or SAME_STEP, got {mode}")
@@ -391,7 +405,7 @@ class FlockVectorEnv(VectorEnv):
         self.steps[worlds] = 0
 
     def _observe(self) -> tuple[np.ndarray, dict]:
-        obs = sim.observe(self.positions, self.velocities, self.config, self._radii)
+        obs = self._raw_obs(slice(None))
         return _observed(self.config, obs, self._radii), {**self._label_info(), "radii": self._radii.copy()}
 
     def _label_info(self) -> dict:
@@ -477,6 +491,21 @@ class FlockVectorEnv(VectorEnv):
             tr = self.dynamics.transition_velocities(self.positions, self.velocities, agent_vel, self._radii)
             self.positions, self.velocities, obs = tr.positions, tr.velocities, tr.obs
             reward, eps_f, eps_g = tr.reward, tr.eps_f, tr.eps_g
+        return self._end_step(obs, reward, eps_f, eps_g)
+
+    def _raw_obs(self, worlds: slice | np.ndarray) -> np.ndarray:
+        """The float64 observations of ``worlds`` (their rows of positions, velocities and radii)."""
+        return sim.observe(self.positions[worlds], self.velocities[worlds], self.config, self._radii[worlds])
+
+    def _end_step(
+        self, obs: np.ndarray, reward: np.ndarray, eps_f: np.ndarray, eps_g: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """Count the step, truncate, autoreset and label: what every step does after moving the worlds.
+
+        ``obs``, ``reward`` and the reward terms have the worlds as their first axis; any
+        further axes (the learners of :class:`~flock.envs.learners.LearnersVectorEnv`) share
+        their world's reset.
+        """
         self.steps += 1
         truncated = self.steps >= self.config.episode_steps
         terminated = np.zeros(self.num_envs, dtype=bool)
@@ -489,18 +518,17 @@ class FlockVectorEnv(VectorEnv):
             worlds = np.flatnonzero(restart)
             if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
                 # These worlds ended last step: this step only resets them.
-                reward = np.where(restart, 0.0, reward)
-                eps_f = np.where(restart, 0.0, eps_f)
-                eps_g = np.where(restart, 0.0, eps_g)
+                held = restart.reshape(-1, *(1,) * (np.ndim(reward) - 1))
+                reward = np.where(held, 0.0, reward)
+                eps_f = np.where(held, 0.0, eps_f)
+                eps_g = np.where(held, 0.0, eps_g)
                 truncated = truncated & ~restart
             else:
                 info["final_obs"] = _observed(self.config, obs, self._radii)  # the ending episodes' radii
                 info["_final_obs"] = restart.copy()
             self._draw(worlds)
             obs = obs.copy()
-            obs[worlds] = sim.observe(
-                self.positions[worlds], self.velocities[worlds], self.config, self._radii[worlds]
-            )
+            obs[worlds] = self._raw_obs(worlds)
         if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
             self._needs_reset = truncated.copy()
         info.update(self._label_info())

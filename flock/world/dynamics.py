@@ -238,11 +238,12 @@ class Dynamics:
         rv = np.empty((e, n_learners, 2))
         rew = np.empty((e, n_learners, sim.N_ACTIONS, 3))
         astar = np.empty((e, n_learners), np.int64)
+        obs = np.empty((e, n_learners, sim.N_ACTIONS, sim.OBS_DIM))
         self._k.learners_label_kernel(
             np.ascontiguousarray(pos, np.float64), np.ascontiguousarray(vel, np.float64), radii, self._prm,
-            rv, rew, astar,
+            rv, rew, obs, astar,
         )  # fmt: skip
-        return learners.LearnersLabels(astar, rv, rew[..., 0], rew[..., 1], rew[..., 2])
+        return learners.LearnersLabels(astar, rv, rew[..., 0], rew[..., 1], rew[..., 2], obs)
 
     def label_learners_continuous(
         self, pos: np.ndarray, vel: np.ndarray, n_learners: int, radii: np.ndarray | None = None

@@ -404,8 +404,9 @@ def label_kernel(pos, vel, radii, prm, cand_pos, cand_vel, cand_obs, cand_rew, r
 
 
 @njit(cache=True, error_model="numpy")
-def learners_label_kernel(pos, vel, radii, prm, rv, rew, astar):
-    """a*_m of the k learners of E states, with the nine actions' rewards (E, k, 9, 3) and the Reynolds velocities.
+def learners_label_kernel(pos, vel, radii, prm, rv, rew, cand_obs, astar):
+    """a*_m of the k learners of E states, with the nine actions' rewards (E, k, 9, 3), learner m's next
+    observations (E, k, 9, 11) and the Reynolds velocities.
 
     Candidate 0: every learner at its Reynolds velocity, every label's reference;
     candidate 1 + 9 m + a: learner m takes action a, every other learner its Reynolds
@@ -422,7 +423,6 @@ def learners_label_kernel(pos, vel, radii, prm, rv, rew, astar):
     work_vel = np.empty((n, n_cand, 2))
     acc = np.empty((n_cand, 2))
     ref_obs = np.empty(OBS_DIM)
-    obs = np.empty(OBS_DIM)
     dist = np.empty(N_ACTIONS)
     for e in range(e_count):
         p = pos[e]
@@ -442,8 +442,8 @@ def learners_label_kernel(pos, vel, radii, prm, rv, rew, astar):
         for m in range(n_l):
             _observe(work_pos, work_vel, 0, m, ri2, ro2, ref_obs)
             for a in range(N_ACTIONS):
-                _observe(work_pos, work_vel, 1 + N_ACTIONS * m + a, m, ri2, ro2, obs)
-                _reward(obs, ref_obs, prm, rew[e, m], a)
+                _observe(work_pos, work_vel, 1 + N_ACTIONS * m + a, m, ri2, ro2, cand_obs[e, m, a])
+                _reward(cand_obs[e, m, a], ref_obs, prm, rew[e, m], a)
             astar[e, m] = _greedy(
                 rew[e, m, :, 0], _ACTIONS[:, 0], _ACTIONS[:, 1], rv[e, m, 0], rv[e, m, 1], dist
             )

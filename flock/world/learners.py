@@ -61,6 +61,7 @@ class LearnersLabels:
     rewards: np.ndarray  # (E, k, 9)
     eps_f: np.ndarray  # (E, k, 9)
     eps_g: np.ndarray  # (E, k, 9)
+    obs: np.ndarray  # (E, k, 9, 11) float64: learner i's next observation under each action
 
 
 @dataclass
@@ -96,12 +97,13 @@ def _own_rewards(
     owner: np.ndarray,
     ref_obs: np.ndarray,
     cfg: EnvConfig,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Reward terms of candidate next worlds, each scored for one learner against that learner's reference.
 
     ``cand_vel`` (E, C, k, 2): the learners' velocities in C candidate worlds of each world;
     ``owner`` (C,): the learner each candidate is scored for; ``ref_obs`` (E, C, 11): its
-    reference observation. Returns (reward, eps_f, eps_g), each (E, C).
+    reference observation. Returns (reward, eps_f, eps_g), each (E, C), and the owners'
+    next observations (E, C, 11).
     """
     e, c, k = cand_vel.shape[:3]
     rep_terms = {name: _repeat(t, c) for name, t in terms.items()}
@@ -110,7 +112,7 @@ def _own_rewards(
     )
     obs = observe_learners(new_pos, new_vel, cfg, _repeat(radii, c), k).reshape(e, c, k, -1)
     own = obs[:, np.arange(c), owner]
-    return reward_terms(own, ref_obs, cfg)
+    return (*reward_terms(own, ref_obs, cfg), own)
 
 
 def transition(
@@ -173,12 +175,12 @@ def label(
     radii = world_radii(cfg, e, radii)
     terms, rv, ref_obs = _all_reynolds(pos, vel, cfg, k, radii)
     cand, owner = _candidates(rv, ACTIONS)
-    rewards, eps_f, eps_g = (
-        x.reshape(e, k, N_ACTIONS)
+    rewards, eps_f, eps_g, obs = (
+        x.reshape(e, k, N_ACTIONS, *x.shape[2:])
         for x in _own_rewards(pos, vel, radii, terms, cand, owner, ref_obs[:, owner], cfg)
     )
     astar = expert_choice(rewards.reshape(e * k, N_ACTIONS), rv.reshape(e * k, 2)).reshape(e, k)
-    return LearnersLabels(astar.astype(np.int64), rv, rewards, eps_f, eps_g)
+    return LearnersLabels(astar.astype(np.int64), rv, rewards, eps_f, eps_g, obs)
 
 
 def label_continuous(
