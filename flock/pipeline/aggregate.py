@@ -27,7 +27,7 @@ import numpy as np
 from flock.errors import FlockError
 from flock.files import save_figure, write_atomic
 from flock.pipeline.common import EVALUATION_FILE
-from flock.pipeline.plots import POLICY_LABELS, _mpl, read_curve
+from flock.pipeline.plots import POLICY_LABELS, _mpl, read_curve, score_axis
 from flock.stats import CONFIDENCE, N_RESAMPLES, SEED, compare_runs, curve_band, summarize
 
 #: The headline comparisons (X, Y) of docs/spec.md, section 10, as the pipeline names its stages; each is made
@@ -300,6 +300,7 @@ def plot_curve_bands(agg: dict[str, dict[str, Any]], path: Path, confidence: flo
     panels = list(stages.items()) or [("step", [])]
     fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.6), dpi=110, squeeze=False)
     for ax, (stage, groups) in zip(axes[0], panels):
+        shown = [np.asarray(agg[g]["curve"]["iqm"], dtype=float) for g in groups]
         for g in groups:
             c = agg[g]["curve"]
             step = np.asarray(c["step"], dtype=float)
@@ -312,6 +313,8 @@ def plot_curve_bands(agg: dict[str, dict[str, Any]], path: Path, confidence: flo
             if np.isfinite(low).any():
                 ax.fill_between(step, low, high, color=colours[g], alpha=0.22, lw=0)
         ax.axhline(1.0, color="tab:green", ls="--", lw=1, label="Reynolds expert a* (1.0)")
+        # the axis the tables' differences need; a run from scratch starts far below it
+        ax.set_ylim(*score_axis(np.concatenate(shown) if shown else np.array([])))
         ax.set_xlabel(STAGE_AXES.get(stage, "step"))
         ax.set_title(f"{stage}: IQM over seeds, {confidence:.0%} bootstrap band", fontsize=10)
         ax.grid(alpha=0.3)
