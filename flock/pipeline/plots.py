@@ -59,14 +59,41 @@ def read_curve(path: Path) -> dict[str, np.ndarray]:
     return {k: np.array([float(r[k]) if r[k] != "" else np.nan for r in rows]) for k in rows[0]}
 
 
+def curve_scores(curve: dict[str, np.ndarray], levels: tuple[float, float]) -> np.ndarray | None:
+    """A curve's normalized score per evaluation: its ``eval_score`` column, else from ``eval_reward``."""
+    if "eval_score" in curve:
+        return curve["eval_score"]
+    if "eval_reward" in curve:
+        return (curve["eval_reward"] - levels[0]) / (levels[1] - levels[0])
+    return None
+
+
+def score_axis(values: np.ndarray, floor: float = -0.1, top: float = 1.02) -> tuple[float, float]:
+    """Limits of a normalized-score axis that show the differences between good policies.
+
+    The axis starts a little below the lower quartile of the values (never above 0.9), so that
+    0.96 against 0.99 is visible and the first evaluations of a run from scratch, far below, do
+    not squeeze every curve into the top of the plot; it always shows the expert's 1.0.
+    """
+    finite = values[np.isfinite(values)]
+    if finite.size == 0:
+        return floor, top
+    low = min(0.9, np.floor((np.quantile(finite, 0.25) - 0.05) * 20) / 20)
+    low = max(low, floor, np.floor((finite.min() - 0.01) * 100) / 100)
+    return float(low), float(max(top, finite.max() + 0.01))
+
+
 def plot_learning_curves(
     curves: dict[str, Path], levels: tuple[float, float], path: Path, continuous: bool = False
 ) -> None:
     """Figure 3 (online from scratch) with fine-tuning, then the BC and offline curves, side by side.
 
-    ``levels`` are the random and expert rewards on the training evaluations' worlds.
-    ``continuous``: the continuous stages instead, DDPG from scratch beside the paper's
-    Double DQN run at the same budget (the paper's hypothesis).
+    Every panel plots the normalized score of the evaluations during training (random 0, the
+    expert a* 1, dashed), on an axis chosen by :func:`score_axis`; evaluations below the axis are
+    drawn as marks on its lower edge and counted in the panel's note. ``levels`` are the random
+    and expert rewards on those evaluations' worlds, for curves without an ``eval_score`` column.
+    ``continuous``: the continuous stages instead, DDPG from scratch beside the paper's Double DQN
+    run at the same budget (the paper's hypothesis).
     """
     plt = _mpl()
     panels = (
@@ -94,21 +121,43 @@ def plot_learning_curves(
             (["td3bc"], "gradient update", "TD3+BC offline"),
         )
     fig, axes = plt.subplots(
-        1, len(panels), figsize=(16, 4.2), dpi=110, gridspec_kw={"width_ratios": [2, 1, 1]}
+        1, len(panels), figsize=(16, 4.6), dpi=110, gridspec_kw={"width_ratios": [2, 1, 1]}
     )
     for ax, (names, xlabel, title) in zip(axes, panels):
-        for name in names:
+        drawn = []
+        for i, name in enumerate(names):
             if name in curves:
                 c = read_curve(curves[name])
-                if "eval_reward" in c:
-                    ax.plot(c["step"], c["eval_reward"], marker="o", ms=3, label=POLICY_LABELS[name])
-        ax.axhline(levels[1], color="tab:green", ls="--", label="expert a*")
-        ax.axhline(levels[0], color="tab:red", ls="--", label="random")
+                y = curve_scores(c, levels) if c else None
+                if y is not None:
+                    drawn.append((f"C{i}", POLICY_LABELS[name], c["step"], y))
+        values = np.concatenate([y for *_, y in drawn]) if drawn else np.array([])
+        low, high = score_axis(values)
+        below = 0
+        for colour, label, x, y in drawn:
+            ax.plot(x, y, color=colour, marker="o", ms=3, lw=1.4, label=label)
+            under = np.isfinite(y) & (y < low)
+            below += int(under.sum())
+            if under.any():
+                ax.plot(x[under], np.full(under.sum(), low), "v", color=colour, ms=5, clip_on=False)
+        ax.axhline(1.0, color="tab:green", ls="--", lw=1, label="Reynolds expert a* (1.0)")
+        if low <= 0.0:
+            ax.axhline(0.0, color="tab:red", ls="--", lw=1, label="random (0)")
+        ax.set_ylim(low, high)
         ax.set_xlabel(xlabel)
         ax.set_title(title, fontsize=10)
         ax.grid(alpha=0.3)
         ax.legend(loc="lower right", fontsize=8)
-    axes[0].set_ylabel("mean episodic reward (evaluation during training)")
+        if below:
+            ax.text(
+                0.01, 0.01, f"{below} evaluation{'s' * (below > 1)} below {low:.2f}: marked on the edge",
+                transform=ax.transAxes, fontsize=7, va="bottom", ha="left", color="0.35",
+            )  # fmt: skip
+    axes[0].set_ylabel("normalized score (evaluations during training)")
+    fig.suptitle(
+        "One training seed per curve; normalized score: random actions 0, the Reynolds expert a* 1",
+        fontsize=10,
+    )
     fig.tight_layout()
     save_figure(fig, path)
 
@@ -192,6 +241,43 @@ def results_table(results: dict[str, dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
+def stability_table(stability: dict[str, dict[str, float]]) -> str:
+    """Markdown of each stage's best training evaluation (with its step) and the mean of its last five."""
+    lines = ["| stage | best score (step) | mean of last five evaluations |", "|---|---:|---:|"]
+    for name, m in stability.items():
+        lines.append(
+            f"| {POLICY_LABELS.get(name, name)} | {m['best_score']:.3f} ({int(m['best_step'])}) | {m['last5_score']:.3f} |"
+        )
+    return "\n".join(lines)
+
+
+def report_tables(data: dict[str, Any]) -> str:
+    """The report's tables from ``report.json``'s content: what ``report.md`` and the results pages show."""
+    parts = [results_table(data["results"]), ""]
+    if data.get("stability"):
+        parts += [
+            "Stability of the training runs (evaluations during training):",
+            "",
+            stability_table(data["stability"]),
+            "",
+        ]
+    return "\n".join(parts)
+
+
+def _stability(stage_metrics: dict[str, Path] | None) -> dict[str, dict[str, float]]:
+    out = {}
+    for name, path in (stage_metrics or {}).items():
+        if Path(path).is_file():
+            m = json.loads(Path(path).read_text())
+            if "best" in m and "last5" in m:
+                out[name] = {
+                    "best_score": m["best"]["normalized_score"],
+                    "best_step": int(m["best"]["step"]),
+                    "last5_score": m["last5"]["normalized_score"],
+                }
+    return out
+
+
 def build_report(
     cfg: Config,
     evaluations: dict[str, Path],
@@ -202,7 +288,11 @@ def build_report(
     recordings: dict[str, Path] | None = None,
     stage_metrics: dict[str, Path] | None = None,
 ) -> Path:
-    """Write ``out/report.md`` with its figures; returns the report's path."""
+    """Write ``out/report.md`` and ``out/report.json`` with the figures; returns the report's path.
+
+    ``report.json`` holds every number of the report's tables (the evaluations and the training
+    runs' stability), so pages written from it show the same values (:func:`report_tables`).
+    """
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, dict[str, float]] = {}
     for name, path in evaluations.items():
@@ -220,28 +310,26 @@ def build_report(
     has_continuous = any(k in present for k in CONTINUOUS_STAGES)
     if has_continuous:
         plot_learning_curves(present, levels, out / "continuous_curves.png", continuous=True)
+    episodes = int(any_result["episodes"])
+    data = {
+        "evaluation": {
+            "episodes": episodes,
+            "episode_steps": cfg.env.episode_steps,
+            "first_seed": cfg.evaluate.seed,
+            "last_seed": cfg.evaluate.seed + episodes - 1,
+        },
+        "results": {name: results[name] for name in POLICY_LABELS if name in results},
+        "stability": _stability(stage_metrics),
+    }
     parts = [
         "# flock report",
         "",
-        f"Evaluation: {any_result['episodes']} episodes of {cfg.env.episode_steps} steps on fixed worlds "
-        f"(seeds {cfg.evaluate.seed}..{cfg.evaluate.seed + any_result['episodes'] - 1}), greedy policies. "
+        f"Evaluation: {episodes} episodes of {cfg.env.episode_steps} steps on fixed worlds "
+        f"(seeds {data['evaluation']['first_seed']}..{data['evaluation']['last_seed']}), greedy policies. "
         "Normalized score = (R - R_random) / (R_expert - R_random) on the same worlds.",
         "",
-        results_table(results),
-        "",
+        report_tables(data),
     ]
-    if stage_metrics:
-        parts += ["Stability of the training runs (evaluations during training):", ""]
-        parts += ["| stage | best score (step) | mean of last five evaluations |", "|---|---:|---:|"]
-        for name, path in stage_metrics.items():
-            if Path(path).is_file():
-                m = json.loads(Path(path).read_text())
-                if "best" in m and "last5" in m:
-                    parts.append(
-                        f"| {POLICY_LABELS.get(name, name)} | {m['best']['normalized_score']:.3f} ({int(m['best']['step'])})"
-                        f" | {m['last5']['normalized_score']:.3f} |"
-                    )
-        parts.append("")
     parts += ["## Learning curves", "", "![learning curves](learning_curves.png)", ""]
     if has_continuous:
         parts += [
@@ -261,6 +349,7 @@ def build_report(
             rel = os.path.relpath(Path(path), out)
             parts.append(f"- {POLICY_LABELS.get(name, name)}: [{Path(path).name}]({rel})")
         parts.append("")
+    write_atomic(out / "report.json", json.dumps(data, indent=2) + "\n")
     report = out / "report.md"
     write_atomic(report, "\n".join(parts))
     return report
