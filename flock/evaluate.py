@@ -8,14 +8,15 @@ R_random)`` compares like with like (docs/spec.md, sections 5 and 6).
 
 from __future__ import annotations
 
+import dataclasses
 from functools import lru_cache
 
 import numpy as np
 
 from flock.config import Config, EnvConfig
-from flock.metrics import METRIC_KEYS, flocking_metrics, normalized_score
-from flock.records import Rollout
-from flock.rollout import ExpertPolicy, Policy, RandomPolicy, rollout
+from flock.metrics import FLOCK_METRIC_KEYS, METRIC_KEYS, flock_metrics, flocking_metrics, normalized_score
+from flock.records import LearnersRollout, Rollout
+from flock.rollout import ExpertPolicy, Policy, RandomPolicy, ReynoldsPolicy, rollout, rollout_learners
 
 #: Keys of :func:`evaluate`'s result, in table order.
 RESULT_KEYS = ("mean_reward", "std_reward", "normalized_score", *METRIC_KEYS[1:])
@@ -88,8 +89,6 @@ def evaluate_radii_grid(
     the cells (row-major, inner then outer), the mean and the worst normalised score
     over them, and the paper's cell.
     """
-    import dataclasses
-
     cells = []
     for ri in inner:
         for ro in outer:
@@ -111,3 +110,73 @@ def evaluate_radii_grid(
         "episodes": cells[0]["episodes"],
         "action_kind": cells[0]["action_kind"],
     }
+
+
+#: Keys of :func:`evaluate_learners`'s result, in table order: the score, each learner's metrics, the flock's.
+LEARNERS_RESULT_KEYS = (*(k for k in RESULT_KEYS if k != "polarization"), *FLOCK_METRIC_KEYS)
+
+
+@lru_cache(maxsize=16)
+def _learners_reference_returns(env: EnvConfig, seeds: tuple[int, ...], learners: int) -> tuple[float, float]:
+    random_r = rollout_learners(RandomPolicy(seeds[0]), list(seeds), env, learners=learners).returns.mean()
+    expert_r = rollout_learners(ExpertPolicy(), list(seeds), env, learners=learners).returns.mean()
+    return float(random_r), float(expert_r)
+
+
+def learners_reference_returns(cfg: Config, seeds: list[int], learners: int) -> tuple[float, float]:
+    """Mean episodic reward per learner of k random learners and of k a*-learners on these worlds (cached)."""
+    return _learners_reference_returns(cfg.env, tuple(seeds), learners)
+
+
+def _flock_of(r: Rollout | LearnersRollout) -> dict[str, float]:
+    """The flock measures of a rollout's states after each step (docs/many_learners.md)."""
+    return flock_metrics(r.positions[1:], r.velocities[1:], r.radii)
+
+
+def evaluate_learners(
+    policy: Policy, cfg: Config, learners: int, episodes: int | None = None, seed: int | None = None
+) -> tuple[dict[str, float], LearnersRollout]:
+    """``policy`` acting for each of ``learners`` learners of the evaluation worlds; returns (metrics, rollout).
+
+    The score is the mean over learners of the episodic reward, normalised by k random
+    learners (0) and k a*-learners (1) on the same worlds; one learner gives
+    :func:`evaluate`'s score. Beside it: the single-learner metrics averaged over the
+    learners (each against its own label a*_i) and the flock measures over every member.
+    """
+    seeds = evaluation_seeds(cfg, episodes, seed)
+    env = dataclasses.replace(cfg.env, learners=learners)
+    r = rollout_learners(policy, seeds, env)
+    m = flocking_metrics(r.per_learner(), env)
+    random_r, expert_r = _learners_reference_returns(env, tuple(seeds), learners)
+    result = {
+        "mean_reward": m["mean_reward"],
+        "std_reward": float(np.std(r.returns.mean(-1))),
+        "normalized_score": normalized_score(m["mean_reward"], random_r, expert_r),
+        **{
+            k: v for k, v in m.items() if k not in ("mean_reward", "polarization")
+        },  # flock_polarization below
+        **_flock_of(r),
+        "random_reward": random_r,
+        "expert_reward": expert_r,
+        "episodes": len(seeds),
+        "learners": learners,
+        "action_kind": getattr(policy, "action_kind", "discrete"),
+    }
+    return result, r
+
+
+def evaluate_boids(
+    cfg: Config, episodes: int | None = None, seed: int | None = None
+) -> tuple[dict[str, float], Rollout]:
+    """The all-Reynolds flock (every member a boid) on the evaluation worlds: the flock measures only.
+
+    Member 0 moving with its Reynolds velocity (first, from the pre-step state) is
+    exactly a boid in either update order, so the single-learner world with
+    :class:`~flock.rollout.ReynoldsPolicy` is the flock of boids.
+    """
+    seeds = evaluation_seeds(cfg, episodes, seed)
+    r = rollout_learners(
+        ReynoldsPolicy(), seeds, dataclasses.replace(cfg.env, learners=1), label_continuous=False
+    )
+    result = {**_flock_of(r), "episodes": len(seeds), "learners": 0, "action_kind": "boids"}
+    return result, r

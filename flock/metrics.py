@@ -8,6 +8,8 @@ t-th action (``obs[1:]``, ``positions[1:]``).
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from flock.config import EnvConfig
 from flock.records import Rollout, nearest_discrete
@@ -98,3 +100,58 @@ def normalized_score(reward: float, random_reward: float, expert_reward: float) 
     if span == 0:
         raise ValueError("normalized_score: expert and random rewards are equal")
     return (reward - random_reward) / span
+
+
+#: Keys of :func:`flock_metrics`: measures of the whole flock, every member alike (docs/many_learners.md).
+FLOCK_METRIC_KEYS = (
+    "flock_polarization",
+    "largest_cluster_fraction",
+    "nearest_neighbour_distance",
+    "flock_isolated_fraction",
+    "flock_separation_violations",
+)
+
+
+def largest_clusters(within: np.ndarray) -> np.ndarray:
+    """Size of the largest connected component of each graph ``within`` (M, N, N) bool (symmetric).
+
+    The M graphs are one block-diagonal sparse graph, so one scipy call labels them all.
+    """
+    m, n = within.shape[:2]
+    g, i, j = np.nonzero(within)
+    graph = coo_matrix((np.ones(len(g), np.int8), (g * n + i, g * n + j)), shape=(m * n, m * n))
+    _, labels = connected_components(graph, directed=False)
+    labels = labels.reshape(m, n)
+    labels -= labels.min(-1, keepdims=True)  # components are numbered block by block
+    counts = np.zeros((m, n), np.int64)
+    np.add.at(counts, (np.repeat(np.arange(m), n), labels.ravel()), 1)
+    return counts.max(-1)
+
+
+def flock_metrics(positions: np.ndarray, velocities: np.ndarray, radii: np.ndarray) -> dict[str, float]:
+    """The flock measures of docs/many_learners.md over every member, averaged over every state given.
+
+    ``positions``, ``velocities`` (S, E, N, 2) and each world's (inner, outer) ``radii``
+    (S, E, 2), for S states of E worlds (a rollout's states after each step):
+
+    - ``flock_polarization``: ``|mean of the members' unit velocities|`` (1 = all aligned);
+    - ``largest_cluster_fraction``: the largest connected component of the graph "within
+      R_o of each other", as a fraction of the population;
+    - ``nearest_neighbour_distance``: each member's distance to its nearest other member;
+    - ``flock_isolated_fraction``: members with no other member within R_o;
+    - ``flock_separation_violations``: members with another member closer than R_i / 3.
+    """
+    s, e, n = positions.shape[:3]
+    pos = positions.reshape(s * e, n, 2)
+    d = np.sqrt(((pos[:, :, None] - pos[:, None]) ** 2).sum(-1))
+    d[:, np.arange(n), np.arange(n)] = np.inf
+    r = radii.reshape(s * e, 1, 1, 2)
+    within = d <= r[..., 1]
+    nearest = d.min(-1)
+    return {
+        "flock_polarization": float(np.linalg.norm(sim.normalize(velocities).mean(-2), axis=-1).mean()),
+        "largest_cluster_fraction": float(largest_clusters(within).mean() / n),
+        "nearest_neighbour_distance": float(nearest.mean()),
+        "flock_isolated_fraction": float((~within.any(-1)).mean()),
+        "flock_separation_violations": float((nearest < r[..., 0, 0] / 3).mean()),
+    }

@@ -276,6 +276,83 @@ class Rollout:
 
 
 @dataclass
+class LearnersRollout:
+    """One episode in each of E worlds of k learners (docs/many_learners.md); index t is the state before step t.
+
+    The fields of :class:`Rollout` with a learner axis after the worlds' where they
+    are per learner; the world state and radii are per world. Learner i is member i.
+    """
+
+    seeds: np.ndarray  # (E,) int64
+    obs: np.ndarray  # (T+1, E, k, 11) float32 (13 with env.observe_radii)
+    actions: np.ndarray  # (T, E, k) int64 or (T, E, k, 2) float32
+    expert_actions: np.ndarray  # (T, E, k) int64, a*_i of obs[t]
+    reynolds_velocity: np.ndarray  # (T, E, k, 2) float64
+    expert_velocity: np.ndarray  # (T, E, k, 2) float64, a*_c,i (NaN where not labelled)
+    radii: np.ndarray  # (T, E, 2) float64
+    rewards: np.ndarray  # (T, E, k) float64
+    eps_f: np.ndarray  # (T, E, k)
+    eps_g: np.ndarray  # (T, E, k)
+    positions: np.ndarray  # (T+1, E, N, 2) float64
+    velocities: np.ndarray  # (T+1, E, N, 2) float64
+
+    @property
+    def num_steps(self) -> int:
+        return self.actions.shape[0]
+
+    @property
+    def num_worlds(self) -> int:
+        return self.actions.shape[1]
+
+    @property
+    def learners(self) -> int:
+        return self.actions.shape[2]
+
+    @property
+    def action_kind(self) -> ActionKind:
+        """``"discrete"`` for (T, E, k) actions, ``"continuous"`` for (T, E, k, 2)."""
+        return action_kind_of(self.actions, 3)
+
+    @property
+    def returns(self) -> np.ndarray:
+        """Episodic reward of every learner (E, k)."""
+        return self.rewards.sum(0)
+
+    def per_learner(self) -> Rollout:
+        """The same episodes as a :class:`Rollout` of E * k worlds, world ``e * k + i`` seen by learner i.
+
+        In world ``e * k + i`` learner i is member 0 (members 0 and i swap places in the
+        world state), so every single-agent metric applies to each learner as it is.
+        """
+        t1, e, k = self.obs.shape[:3]
+        n = self.positions.shape[2]
+        order = np.tile(np.arange(n), (k, 1))
+        order[np.arange(k), 0] = np.arange(k)
+        order[np.arange(k), np.arange(k)] = 0
+
+        def flat(x: np.ndarray) -> np.ndarray:
+            return x.reshape(x.shape[0], e * k, *x.shape[3:])
+
+        def world(x: np.ndarray) -> np.ndarray:
+            return x[:, :, order].reshape(x.shape[0], e * k, n, 2)
+
+        return Rollout(
+            seeds=np.repeat(self.seeds, k),
+            obs=flat(self.obs),
+            actions=flat(self.actions),
+            expert_actions=flat(self.expert_actions),
+            reynolds_velocity=flat(self.reynolds_velocity),
+            expert_velocity=flat(self.expert_velocity),
+            radii=np.repeat(self.radii, k, axis=1),
+            rewards=flat(self.rewards),
+            eps_f=flat(self.eps_f),
+            eps_g=flat(self.eps_g),
+            positions=world(self.positions),
+            velocities=world(self.velocities),
+        )
+
+
+@dataclass
 class Episode:
     """One stored episode, T steps, N members (fresh, writable arrays): :data:`FIELDS` with leading (T,) or (T+1,).
 

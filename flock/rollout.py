@@ -16,7 +16,7 @@ import numpy as np
 
 from flock.config import EnvConfig
 from flock.errors import FlockError
-from flock.records import Rollout
+from flock.records import LearnersRollout, Rollout
 from flock.world import sim
 from flock.world.dynamics import Backend
 from flock.world.spaces import OBS_DIM, OBS_DIM_WITH_RADII
@@ -104,6 +104,21 @@ class ContinuousExpertPolicy(StatelessPolicy):
         return np.asarray(info["expert_velocity"], dtype=np.float64)
 
 
+class ReynoldsPolicy(StatelessPolicy):
+    """Every learner moves with its own Reynolds velocity: one learner doing so makes the all-Reynolds flock.
+
+    The learner moves first with the boid rule applied to the pre-step state, as member 0
+    of the all-boid world does in either update order (docs/many_learners.md).
+    """
+
+    name = "boids"
+    action_kind = "continuous"
+    action_dtype = np.float64  # applied as computed, not rounded to float32
+
+    def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        return np.asarray(info["reynolds_velocity"], dtype=np.float64)
+
+
 def builtin_policy(name: str, action_kind: str = "discrete", seed: int | None = None) -> Policy:
     """``expert`` (a* or a*_c) or ``random`` (uniform indices or velocities) for an action kind."""
     table = {
@@ -113,7 +128,9 @@ def builtin_policy(name: str, action_kind: str = "discrete", seed: int | None = 
         ("random", "continuous"): RandomContinuousPolicy,
     }
     if (name, action_kind) not in table:
-        raise ValueError(f"policy {name!r} with {action_kind!r} actions: choose expert or random, discrete or continuous")
+        raise ValueError(
+            f"policy {name!r} with {action_kind!r} actions: choose expert or random, discrete or continuous"
+        )
     cls = table[(name, action_kind)]
     return cls(seed) if name == "random" else cls()
 
@@ -136,6 +153,19 @@ def check_obs_width(policy: Policy, width: int, cfg: EnvConfig) -> None:
     raise FlockError(
         f"policy {getattr(policy, 'name', policy)!r} takes {want} observation values, the env gives {width}: {fix}"
     )
+
+
+def _checked_actions(policy: Policy, actions: np.ndarray, continuous: bool, t: int) -> np.ndarray:
+    """A policy's actions as the env takes them: velocities clipped to the box (float64), or int64 indices.
+
+    A non-finite velocity is refused here, naming the policy (the env would refuse it too).
+    """
+    actions = np.asarray(actions)
+    if not continuous:
+        return actions.astype(np.int64)
+    if not np.isfinite(actions).all():
+        raise ValueError(f"policy {getattr(policy, 'name', policy)!r}: non-finite velocity at step {t}")
+    return np.clip(actions.astype(np.float64), -1.0, 1.0)
 
 
 def rollout(
@@ -212,15 +242,7 @@ def rollout(
         out.reynolds_velocity[t] = info["reynolds_velocity"]
         out.expert_velocity[t] = info.get("expert_velocity", np.nan)
         out.radii[t] = env.radii
-        actions = np.asarray(policy.act(obs, info))
-        if continuous:
-            if not np.isfinite(actions).all():  # the env refuses them too; say which policy gave them
-                raise ValueError(
-                    f"policy {getattr(policy, 'name', policy)!r}: non-finite velocity at step {t}"
-                )
-            actions = np.clip(actions, space.low, space.high).astype(space.dtype)
-        else:
-            actions = actions.astype(np.int64)
+        actions = _checked_actions(policy, policy.act(obs, info), continuous, t).astype(space.dtype)
         if epsilon > 0:
             explore = rng.random(e) < epsilon
             if continuous:
@@ -228,6 +250,99 @@ def rollout(
                 actions = np.where(explore[:, None], uniform, actions)
             else:
                 actions = np.where(explore, rng.integers(0, sim.N_ACTIONS, size=e), actions)
+        out.actions[t] = actions
+        obs, reward, _, _, info = env.step(actions)
+        out.rewards[t] = reward
+        out.eps_f[t] = info["eps_f"]
+        out.eps_g[t] = info["eps_g"]
+    out.obs[t_max] = obs
+    out.positions[t_max] = env.positions
+    out.velocities[t_max] = env.velocities
+    return out
+
+
+#: ``info`` entries of a vector env of k learners with one row per learner, passed on flattened.
+_PER_LEARNER_INFO = ("expert_action", "reynolds_velocity", "expert_velocity", "action_rewards", "action_obs")
+
+
+def rollout_learners(
+    policy: Policy,
+    seeds: int | Sequence[int],
+    config: EnvConfig | None = None,
+    *,
+    learners: int | None = None,
+    backend: Backend = "numba",
+    label_continuous: bool | None = None,
+) -> LearnersRollout:
+    """Run ``policy`` for every learner of each world for one episode; world e starts from ``seeds[e]``.
+
+    The worlds are :class:`~flock.envs.learners.LearnersVectorEnv`'s with ``learners`` (default
+    ``env.learners``) learners. The policy acts for every learner through the one-learner
+    protocol: observations ``(E * k, d)``, world e's learner i in row ``e * k + i``, and
+    the ``info`` labels flattened the same way (a*_i for ``expert``); ``reset`` gets
+    each world's mask repeated for its learners, so a recurrent policy keeps one state
+    per learner. Continuous velocities are clipped, stored and applied in float32, as
+    :func:`rollout` does, unless the policy has ``action_dtype = np.float64`` (then applied
+    in float64: :class:`ReynoldsPolicy`, whose one learner is then exactly a boid). A policy
+    with an ``obs_dim`` of another width is refused (:func:`check_obs_width`).
+    """
+    from flock.envs.learners import LearnersVectorEnv
+
+    seed_list = list(range(seeds)) if isinstance(seeds, (int, np.integer)) else [int(s) for s in seeds]
+    if not seed_list:
+        raise ValueError("seeds: need at least one world")
+    kind = getattr(policy, "action_kind", "discrete")
+    if kind not in ("discrete", "continuous"):
+        raise ValueError(
+            f"policy {getattr(policy, 'name', policy)!r}: action_kind {kind!r} is not discrete or continuous"
+        )
+    continuous = kind == "continuous"
+    cfg = config or EnvConfig()
+    env = LearnersVectorEnv(
+        len(seed_list), cfg, backend=backend, label_expert=True, continuous=continuous,
+        label_continuous=label_continuous, learners=learners,
+    )  # fmt: skip
+    k = env.learners
+    width = env.single_observation_space.shape[-1]
+    check_obs_width(policy, width, cfg)
+    t_max, e, n = cfg.episode_steps, len(seed_list), cfg.population
+    act_shape = (2,) if continuous else ()
+    out = LearnersRollout(
+        seeds=np.array(seed_list, dtype=np.int64),
+        obs=np.empty((t_max + 1, e, k, width), np.float32),
+        actions=np.empty((t_max, e, k, *act_shape), np.float32 if continuous else np.int64),
+        expert_actions=np.empty((t_max, e, k), np.int64),
+        reynolds_velocity=np.empty((t_max, e, k, 2)),
+        expert_velocity=np.empty((t_max, e, k, 2)),
+        radii=np.empty((t_max, e, 2)),
+        rewards=np.empty((t_max, e, k)),
+        eps_f=np.empty((t_max, e, k)),
+        eps_g=np.empty((t_max, e, k)),
+        positions=np.empty((t_max + 1, e, n, 2)),
+        velocities=np.empty((t_max + 1, e, n, 2)),
+    )
+    obs, info = env.reset(seed=seed_list)
+    policy.reset(np.ones(e * k, dtype=bool))
+    for t in range(t_max):
+        out.obs[t] = obs
+        out.positions[t] = env.positions
+        out.velocities[t] = env.velocities
+        out.expert_actions[t] = info["expert_action"]
+        out.reynolds_velocity[t] = info["reynolds_velocity"]
+        out.expert_velocity[t] = info.get("expert_velocity", np.nan)
+        out.radii[t] = env.radii
+        flat_info = {
+            key: info[key].reshape(e * k, *info[key].shape[2:]) for key in _PER_LEARNER_INFO if key in info
+        }
+        flat_info["radii"] = np.repeat(info["radii"], k, axis=0)
+        actions = _checked_actions(policy, policy.act(obs.reshape(e * k, width), flat_info), continuous, t)
+        if actions.shape != (e * k, *act_shape):
+            raise ValueError(
+                f"policy {getattr(policy, 'name', policy)!r}: {actions.shape} actions for {e * k} learners"
+            )
+        actions = actions.reshape(e, k, *act_shape)
+        if continuous:
+            actions = actions.astype(getattr(policy, "action_dtype", np.float32))
         out.actions[t] = actions
         obs, reward, _, _, info = env.step(actions)
         out.rewards[t] = reward

@@ -44,7 +44,7 @@ def test_kernels_equal_the_numpy_reference(cfg: EnvConfig, k: int, radii: str, a
         _close(getattr(a, name), getattr(b, name))
     assert a.obs.shape == (e, k, sim.OBS_DIM) and a.reward.shape == (e, k)
     la, lb = fast.label_learners(pos, vel, k, r), ref.label_learners(pos, vel, k, r)
-    for name in ("reynolds_velocity", "rewards", "eps_f", "eps_g"):
+    for name in ("reynolds_velocity", "rewards", "eps_f", "eps_g", "obs"):
         _close(getattr(la, name), getattr(lb, name))
     np.testing.assert_array_equal(la.expert_action, lb.expert_action)
     assert la.expert_action.shape == (e, k)
@@ -76,7 +76,7 @@ def test_one_learner_is_the_single_agent_world_bit_for_bit(cfg: EnvConfig, backe
     for name in ("obs", "reward", "eps_f", "eps_g"):
         np.testing.assert_array_equal(getattr(one, name), getattr(many, name)[:, 0])
     lab, labs = dyn.label(pos, vel, r), dyn.label_learners(pos, vel, 1, r)
-    for name in ("expert_action", "reynolds_velocity", "rewards", "eps_f", "eps_g"):
+    for name in ("expert_action", "reynolds_velocity", "rewards", "eps_f", "eps_g", "obs"):
         np.testing.assert_array_equal(getattr(lab, name), getattr(labs, name)[:, 0])
     few = slice(0, 4)
     rf = None if r is None else r[few]

@@ -173,8 +173,20 @@ def register(app: typer.Typer) -> None:
     @guarded
     def evaluate_cmd(
         policy: Annotated[
-            str, typer.Option("--policy", help="random, expert, or a checkpoint path")
+            str,
+            typer.Option(
+                "--policy",
+                help="random, expert, or a checkpoint path; boids: every member a boid (the flock metrics only)",
+            ),
         ] = "expert",
+        learners: Annotated[
+            int | None,
+            typer.Option(
+                "--learners",
+                help="the policy acts for members 0..k-1, the rest are boids (default env.learners): the score "
+                "over learners (k random 0, k a* 1) and the flock metrics (docs/many_learners.md)",
+            ),
+        ] = None,
         actions: Annotated[
             str | None,
             typer.Option(
@@ -215,6 +227,41 @@ def register(app: typer.Typer) -> None:
         from flock.evaluate import RESULT_KEYS
 
         cfg = resolve_config(params, set_)
+        k = cfg.env.learners if learners is None else learners
+        if learners is not None or k != 1 or policy == "boids":
+            if policy == "boids" and learners is not None:
+                raise FlockError("--policy boids: every member is a boid; leave out --learners")
+            if radii_grid:
+                what = "--policy boids" if policy == "boids" else f"several learners yet (--learners {k})"
+                raise FlockError(f"--radii-grid cannot take {what}: score the grid with one learner")
+            from flock.evaluate import FLOCK_METRIC_KEYS, LEARNERS_RESULT_KEYS
+            from flock.pipeline.train import run_evaluate_learners
+
+            result, roll = run_evaluate_learners(
+                policy, cfg, k, episodes=episodes, seed=seed, device=device, actions=actions
+            )
+            if json_out is not None:
+                json_out.parent.mkdir(parents=True, exist_ok=True)
+                result = write_result(json_out, policy, result)
+            if rrd is not None:
+                from flock.viz.recorder import record_learners_rollout
+
+                rrd.parent.mkdir(parents=True, exist_ok=True)
+                who = "boids" if policy == "boids" else f"{k} learners"
+                record_learners_rollout(
+                    roll, rrd, cfg, name=f"evaluate-{Path(policy).stem}-{who.replace(' ', '-')}",
+                    label=f"evaluate {_portable(policy)}, {who}",
+                )  # fmt: skip
+            boids = policy == "boids"
+            keys = FLOCK_METRIC_KEYS if boids else (*LEARNERS_RESULT_KEYS, "random_reward", "expert_reward")
+            title = "the all-Reynolds flock" if boids else f"evaluation of {policy} as {k} learners"
+            table = Table(title=f"{title} on {result['episodes']} worlds")
+            table.add_column("metric")
+            table.add_column("value", justify="right")
+            for key in keys:
+                table.add_row(key, f"{result[key]:.4g}")
+            Console().print(table)
+            return
         if radii_grid:
             if rrd is not None:
                 raise FlockError("--radii-grid: record the paper's cell without --radii-grid (--rrd)")

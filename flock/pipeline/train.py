@@ -165,6 +165,37 @@ def run_evaluate(
     return evaluate(_evaluated_policy(policy, cfg, device, actions), cfg, episodes=episodes, seed=seed)
 
 
+def run_evaluate_learners(
+    policy: str,
+    cfg: Config,
+    learners: int,
+    *,
+    episodes: int | None,
+    seed: int | None,
+    device: str = "cpu",
+    actions: str | None = None,
+) -> tuple[dict, Any]:
+    """A policy spec acting for each of ``learners`` learners of the evaluation worlds (docs/many_learners.md).
+
+    ``boids`` is the all-Reynolds flock, every member a boid: the flock metrics only.
+    Returns the result and the rollout.
+    """
+    import dataclasses
+
+    from flock.config import ConfigError
+    from flock.evaluate import evaluate_boids, evaluate_learners
+
+    if policy == "boids":
+        if actions is not None:
+            raise FlockError("--policy boids: every member is a boid; --actions does not apply")
+        return evaluate_boids(cfg, episodes, seed)
+    try:
+        dataclasses.replace(cfg.env, learners=learners)
+    except ConfigError as err:
+        raise FlockError(f"--learners {learners}: {err}") from None
+    return evaluate_learners(_evaluated_policy(policy, cfg, device, actions), cfg, learners, episodes, seed)
+
+
 def _evaluated_policy(policy: str, cfg: Config, device: str, actions: str | None) -> Any:
     """The policy a spec names, its ``--actions`` checked, with torch set up for it."""
     from flock.pipeline.common import make_policy

@@ -82,7 +82,7 @@ from flock.records import action_kind_of, action_velocities, nearest_discrete
 from flock.world import sim
 
 if TYPE_CHECKING:
-    from flock.records import Rollout
+    from flock.records import LearnersRollout, Rollout
 
 APPLICATION_ID = "flock"
 STEP, EPISODE, EPISODE_STEP, TRAIN_STEP = "step", "episode", "episode_step", "train_step"
@@ -96,6 +96,7 @@ DEFAULT_TRAIL = 10
 DEFAULT_ARROW_SCALE = 3.0
 BOID_RADIUS = 0.5
 AGENT_RADIUS = 0.6
+LEARNER_RADIUS = 0.75  # over the agent's and the boids' points: every learner shows in its colour
 
 BLACK = (0, 0, 0)
 RED = (220, 20, 20)
@@ -284,6 +285,7 @@ class Recorder:
         self._streams: list[str] = []  # roots with a world, in order of first use
         self._curves: list[str] = []  # entity paths of training curves
         self._curve_timelines: list[str] = []
+        self._learner_streams: list[str] = []  # roots with a rollout of several learners
         self.next_step = 0
         self.next_episode = 0
         self.episodes = 0
@@ -461,6 +463,93 @@ class Recorder:
         self.next_episode = max(self.next_episode, int(ep_ids.max()) + 1)
         self.episodes += n_ep
         return range(start, end)
+
+    def add_learners_rollout(
+        self, rollout: LearnersRollout, *, label: str = "learners", stream: str | None = None
+    ) -> range:
+        """Record a rollout of k learners (docs/many_learners.md): the whole flock, each learner in its own colour.
+
+        Learner 0 is drawn as :meth:`add_rollout` draws the agent (its radii, arrows, trail
+        and series); every learner is a point of its own colour with its velocity arrow
+        under ``world/learners``, its two radii under ``world/learners/radii`` (hidden
+        until shown in the viewer), and its reward a series of that colour under
+        ``metrics/learners/learner_<i>``. Returns the range of ``step`` values used.
+        """
+        from flock.records import Rollout
+
+        k = rollout.learners
+        first = Rollout(
+            seeds=rollout.seeds,
+            obs=rollout.obs[:, :, 0],
+            actions=rollout.actions[:, :, 0],
+            expert_actions=rollout.expert_actions[:, :, 0],
+            reynolds_velocity=rollout.reynolds_velocity[:, :, 0],
+            expert_velocity=rollout.expert_velocity[:, :, 0],
+            radii=rollout.radii,
+            rewards=rollout.rewards[:, :, 0],
+            eps_f=rollout.eps_f[:, :, 0],
+            eps_g=rollout.eps_g[:, :, 0],
+            positions=rollout.positions,
+            velocities=rollout.velocities,
+        )
+        n_ep, frames = rollout.num_worlds, rollout.num_steps + 1
+        ep_ids = self.next_episode + np.arange(n_ep, dtype=np.int64)
+        steps = self.add_rollout(first, label=label, stream=stream, episode_ids=ep_ids)
+        root = self._root(stream)
+        colors = learner_colors(k)
+        if root not in self._learner_streams:
+            self._learner_streams.append(root)
+        w, m = f"{root}/world/learners", f"{root}/metrics/learners"
+        self._static(
+            w,
+            rr.Points2D.from_fields(
+                colors=colors,
+                radii=LEARNER_RADIUS,
+                labels=[f"learner_{i}" for i in range(k)],
+                show_labels=False,
+            ),
+            rr.Arrows2D.from_fields(colors=colors, radii=0.12),
+        )
+        self._static(
+            f"{w}/radii", rr.Ellipses2D.from_fields(colors=np.repeat(colors, 2, axis=0), line_radii=0.06)
+        )
+        for i in range(k):
+            self._static(f"{m}/learner_{i}", rr.SeriesLines(names=f"learner_{i}", colors=[colors[i]]))
+
+        t_in_ep = np.tile(np.arange(frames, dtype=np.int64), n_ep)
+        ep_of_row = np.repeat(ep_ids, frames)
+        frame_idx = self._times(np.asarray(steps, np.int64), ep_of_row, t_in_ep, {})
+        pos = np.ascontiguousarray(rollout.positions[:, :, :k].swapaxes(0, 1), np.float32).reshape(-1, 2)
+        vel = np.ascontiguousarray(rollout.velocities[:, :, :k].swapaxes(0, 1), np.float32).reshape(-1, 2)
+        per = np.arange(n_ep * frames + 1, dtype=np.int32) * k
+        self._rec.send_columns(
+            w,
+            frame_idx,
+            [
+                _column(rr.Points2D.descriptor_positions(), _vec2(pos), per),
+                _column(rr.Arrows2D.descriptor_origins(), _vec2(pos), per),
+                _column(rr.Arrows2D.descriptor_vectors(), _vec2(vel * self.arrow_scale), per),
+            ],
+        )
+        radii = np.asarray(rollout.radii, np.float32).swapaxes(
+            0, 1
+        )  # (E, T, 2); frame T keeps the last step's
+        per_frame = np.concatenate([radii, radii[:, -1:]], 1).reshape(-1, 1, 2)
+        half = np.repeat(np.repeat(per_frame, k, axis=1), 2, axis=2).reshape(-1, 2)  # (R_i, R_i), (R_o, R_o)
+        self._rec.send_columns(
+            f"{w}/radii",
+            frame_idx,
+            [
+                _column(rr.Ellipses2D.descriptor_centers(), _vec2(np.repeat(pos, 2, axis=0)), per * 2),
+                _column(rr.Ellipses2D.descriptor_half_sizes(), _vec2(half), per * 2),
+            ],
+        )
+        after = t_in_ep > 0
+        after_idx = self._times(np.asarray(steps, np.int64)[after], ep_of_row[after], t_in_ep[after], {})
+        rewards = np.asarray(rollout.rewards, np.float64).swapaxes(0, 1)  # (E, T, k)
+        for i in range(k):
+            self._rec.send_columns(f"{m}/learner_{i}", after_idx, [_scalars(rewards[:, :, i], 1)])
+        return steps
 
     def _trail(self, agent: np.ndarray) -> LineStrip2DBatch:
         """One strip a frame: the agent's last ``trail`` positions (all since the episode began if None)."""
@@ -679,7 +768,12 @@ class Recorder:
                 f"{root}/world/boids": [
                     rr.Points2D.from_fields().visualizer(),
                     rr.Arrows2D.from_fields().visualizer(mappings=[from_positions]),
-                ]
+                ],
+                **(
+                    {f"{root}/world/learners/radii": rrb.EntityBehavior(visible=False)}
+                    if root in self._learner_streams
+                    else {}
+                ),
             },
         )
         plots: list[Any] = []
@@ -711,6 +805,8 @@ class Recorder:
                 axis_y=rrb.ScalarAxis(range=(-1.0, 1.0)),
             )
         )
+        if root in self._learner_streams:
+            plots.append(rrb.TimeSeriesView(origin=f"{m}/learners", name="reward of each learner"))
         series = rrb.Vertical(*plots, rrb.TextLogView(origin=f"{root}/episodes", name="episodes"))
         return rrb.Horizontal(world, series, column_shares=[3, 2], name=root.strip("/") or "episodes")
 
@@ -752,6 +848,29 @@ class Recorder:
         return "/" + stream
 
 
+def learner_colors(k: int) -> np.ndarray:
+    """One colour a learner (k, 3) uint8, from matplotlib's qualitative maps, learner 0 red as the agent."""
+    from matplotlib import colormaps
+
+    table = colormaps["tab10" if k <= 10 else "tab20"].colors
+    order = [(3 + i) % len(table) for i in range(k)]  # tab10's red first
+    return (np.asarray([table[j] for j in order]) * 255).round().astype(np.uint8)
+
+
+def record_learners_rollout(
+    rollout: LearnersRollout,
+    path: str | os.PathLike[str],
+    cfg: Config | EnvConfig | None = None,
+    *,
+    name: str | None = None,
+    label: str = "learners",
+) -> Path:
+    """Write one rollout of k learners to ``path`` (a one-shot :class:`Recorder`); returns the path."""
+    with Recorder(path, cfg, name=name or Path(path).stem) as rec:
+        rec.add_learners_rollout(rollout, label=label)
+    return Path(path)
+
+
 def record_rollout(
     rollout: Rollout,
     path: str | os.PathLike[str],
@@ -776,6 +895,8 @@ __all__ = [
     "TRAIN_STEP",
     "Recorder",
     "alignment_of",
+    "learner_colors",
+    "record_learners_rollout",
     "record_rollout",
     "recording_id_for",
 ]
