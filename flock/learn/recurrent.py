@@ -1,4 +1,4 @@
-"""The recurrent Q-network of SPEC 9 (DRQN, Hausknecht & Stone 2015) and its greedy policy with memory.
+"""The recurrent Q-network of docs/spec.md, section 9 (DRQN, Hausknecht & Stone 2015) and its greedy policy with memory.
 
 ``Linear 64 -> LeakyReLU -> LSTM 64 (or GRU) -> Linear 32 -> LeakyReLU -> Linear 16 -> LeakyReLU
 -> Linear 9``, without BatchNorm: batch statistics would mix the time steps of a sequence. Inputs
@@ -65,33 +65,57 @@ class RecurrentQNetwork(nn.Module):
             x = F.leaky_relu(layer(x), self.negative_slope)
         return self.out(x)
 
-    def _rnn(self, x: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def _rnn(self, x: torch.Tensor, state: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+        if state is None:  # the recurrent layer's own zero state
+            out, final = self.rnn(x)
+            return out, torch.cat(final) if self.cell == "lstm" else final
         if self.cell == "lstm":
             out, (h, c) = self.rnn(x, (state[0:1].contiguous(), state[1:2].contiguous()))
             return out, torch.cat([h, c])
         out, h = self.rnn(x, state.contiguous())
         return out, h
 
+    def unroll(
+        self, obs: torch.Tensor, state: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The recurrent layer's outputs (B, T, H) over ``obs`` (B, T, D) from ``state`` (zero when None), and the final state."""
+        return self._rnn(self.embed(obs), state)
+
     def forward(
         self, obs: torch.Tensor, state: torch.Tensor | None = None
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Unroll over ``obs`` (B, T, D) from ``state`` (zero when None): Q (B, T, 9) and the final state."""
-        if state is None:
-            state = self.initial_state(obs.shape[0], obs.device)
-        out, state = self._rnn(self.embed(obs), state)
+        out, state = self.unroll(obs, state)
         return self.values(out), state
 
-    def states(self, obs: torch.Tensor) -> torch.Tensor:
+    def states(self, obs: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
         """The state after each step of ``obs`` (B, T, D) unrolled from zero: (L, B, T, H).
 
-        A GRU's outputs are its states; an LSTM's cell state is only returned at the end, so
-        the LSTM is stepped once per time step.
+        ``out``: the recurrent outputs of that unroll (:meth:`unroll`), when already at hand. A
+        GRU's outputs are its states. An LSTM returns its cell state ``c`` only at the end, so
+        ``c_t`` is rebuilt from the outputs: every step's gates come from one matrix product of
+        the inputs and the previous outputs, and ``c_t = f_t c_{t-1} + i_t g_t`` is a linear
+        recurrence, solved by a parallel scan (:func:`linear_scan`). :meth:`states_reference`
+        steps the LSTM once per time step instead.
         """
         x = self.embed(obs)
-        state = self.initial_state(obs.shape[0], obs.device)
+        if out is None:
+            out, _ = self.rnn(x)
         if self.cell == "gru":
-            out, _ = self._rnn(x, state)
             return out.unsqueeze(0)
+        r, hid = self.rnn, self.memory_size
+        prev = F.pad(out[:, :-1], (0, 0, 1, 0))  # h_{t-1}, zero before the first step
+        gates = torch.addmm(r.bias_ih_l0 + r.bias_hh_l0, x.flatten(0, 1), r.weight_ih_l0.t())
+        gates = gates.addmm_(prev.flatten(0, 1), r.weight_hh_l0.t()).view(*out.shape[:2], 4 * hid)
+        i_f = torch.sigmoid(gates[..., : 2 * hid])
+        g = torch.tanh(gates[..., 2 * hid : 3 * hid])
+        c = linear_scan(i_f[..., hid:], i_f[..., :hid] * g)
+        return torch.stack([out, c])
+
+    def states_reference(self, obs: torch.Tensor) -> torch.Tensor:
+        """:meth:`states` by stepping the recurrent layer once per time step: the readable reference."""
+        x = self.embed(obs)
+        state = self.initial_state(obs.shape[0], obs.device)
         steps = []
         for t in range(obs.shape[1]):
             _, state = self._rnn(x[:, t : t + 1], state)
@@ -103,6 +127,39 @@ class RecurrentQNetwork(nn.Module):
         out, _ = self._rnn(self.embed(obs).unsqueeze(1), states)
         return self.values(out[:, 0])
 
+    def next_values(self, next_obs: torch.Tensor, states: torch.Tensor) -> torch.Tensor:
+        """Q of one more step from each state for each of its next observations: (B, T, A, 9).
+
+        ``next_obs`` (B, T, A, D) are ``A`` next observations of every state ``states[:, b, t]``
+        (L, B, T, H). Equal to :meth:`step_from` on the states repeated ``A`` times, but the
+        state's share of the gates (``W_hh h + b_hh``) is computed once per state and broadcast
+        over its ``A`` observations, and the cell is written out so that no state is copied.
+        Sigmoids stand for the tanh of the ``A``-fold wide gates (``tanh x = 2 sigmoid(2x) - 1``):
+        torch's vectorised sigmoid is several times faster than its tanh on a CPU.
+        """
+        r, hid = self.rnn, self.memory_size
+        b, t, a, _ = next_obs.shape
+        x = self.embed(next_obs).view(b * t * a, -1)
+        h = states[0].unsqueeze(2)  # (B, T, 1, H)
+        # every operation after the input product works in place on its output (B, T, A, G H):
+        # a fresh tensor of that size costs more to allocate and fault in than to compute
+        if self.cell == "gru":
+            gh = F.linear(h, r.weight_hh_l0, r.bias_hh_l0)  # (B, T, 1, 3H)
+            gi = torch.addmm(r.bias_ih_l0, x, r.weight_ih_l0.t()).view(b, t, a, 3 * hid)
+            rz = gi[..., : 2 * hid].add_(gh[..., : 2 * hid]).sigmoid_()
+            n = _tanh_(gi[..., 2 * hid :].addcmul_(rz[..., :hid], gh[..., 2 * hid :]))
+            new = torch.sub(h, n).mul_(rz[..., hid:]).add_(n)  # (1 - z) n + z h
+        else:
+            # the g gate's rows doubled, so one sigmoid gives all four gates (g = 2 sigmoid - 1)
+            scale = torch.ones(4 * hid, dtype=x.dtype, device=x.device)
+            scale[2 * hid : 3 * hid] = 2.0
+            gh = F.linear(h, r.weight_hh_l0 * scale[:, None], (r.bias_ih_l0 + r.bias_hh_l0) * scale)
+            gates = torch.mm(x, (r.weight_ih_l0 * scale[:, None]).t()).view(b, t, a, 4 * hid)
+            i, f, g, o = gates.add_(gh).sigmoid_().split(hid, -1)
+            c = f.mul_(states[1].unsqueeze(2)).addcmul_(i, g.mul_(2.0).sub_(1.0))
+            new = o.mul_(_tanh_(c))
+        return self.values(new)
+
     @torch.no_grad()
     def set_normalization(self, mean: np.ndarray, std: np.ndarray) -> None:
         """Standardise inputs with this mean and std (D,); near-constant columns get std 1."""
@@ -112,7 +169,7 @@ class RecurrentQNetwork(nn.Module):
 
 
 def build_recurrent(cfg: DRQNConfig, negative_slope: float, obs_dim: int = OBS_DIM) -> RecurrentQNetwork:
-    """The SPEC 9 network for a config."""
+    """The network of docs/spec.md, section 9, for a config."""
     return RecurrentQNetwork(obs_dim, cfg.input_size, cfg.memory_size, cfg.head, cfg.cell, negative_slope)
 
 
@@ -214,3 +271,24 @@ class RecurrentPolicies:
         """The greedy policy of a saved recurrent network (``flock evaluate --policy``)."""
         net = recurrent_from_checkpoint(ckpt, path)
         return RecurrentQPolicy(net, name=f"{ckpt['stage']}:{Path(path).name}", device=device)
+
+
+def linear_scan(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """``x_t = a_t x_{t-1} + b_t`` from ``x_{-1} = 0`` along dim 1 of ``a``, ``b`` (B, T, ...).
+
+    A Hillis-Steele scan: ``ceil(log2 T)`` rounds of whole-tensor operations in place of ``T``
+    dependent steps (each round composes every step with the one ``d`` steps before it).
+    """
+    d, steps = 1, a.shape[1]
+    while d < steps:
+        b = torch.cat([b[:, :d], torch.addcmul(b[:, d:], a[:, d:], b[:, :-d])], 1)
+        if 2 * d < steps:
+            a = torch.cat([a[:, :d], a[:, d:] * a[:, :-d]], 1)
+        d *= 2
+    return b
+
+
+def _tanh_(x: torch.Tensor) -> torch.Tensor:
+    """``tanh x`` in place, as ``2 sigmoid(2x) - 1``: torch's float32 tanh on a CPU is several
+    times slower than its sigmoid."""
+    return x.mul_(2.0).sigmoid_().mul_(2.0).sub_(1.0)

@@ -174,21 +174,13 @@ class DRQN(RecurrentPolicies, Algorithm):
         """Episodes (1, B, T + 1, D) and each step's nine rewards (1, B, T, 9) and next observations (1, B, T, 9, D)."""
         obs, actions, rewards, next_obs = (x[0] for x in batch)
         seq = obs[:, :-1]
-        b, t = seq.shape[:2]
-        q, _ = self.net(seq)
+        memory, _ = self.net.unroll(seq)
+        q = self.net.values(memory)
         with torch.no_grad():
-            flat_next = next_obs.reshape(b * t * N_ACTIONS, -1)
-
-            def next_values(net: RecurrentQNetwork) -> torch.Tensor:
-                states = net.states(seq)  # (L, B, T, H): the state that saw obs[0..t]
-                rep = (
-                    states.unsqueeze(3)
-                    .expand(-1, -1, -1, N_ACTIONS, -1)
-                    .reshape(states.shape[0], b * t * N_ACTIONS, -1)
-                )
-                return net.step_from(flat_next, rep).reshape(b, t, N_ACTIONS, N_ACTIONS)
-
-            y = all_actions_target(next_values(self.net), next_values(self.target), rewards, self.gamma)
+            # the states that saw obs[0..t] (L, B, T, H); the online net's from its own unroll
+            online = self.net.next_values(next_obs, self.net.states(seq, memory.detach()))
+            target = self.target.next_values(next_obs, self.target.states(seq))
+            y = all_actions_target(online, target, rewards, self.gamma)
         loss = all_actions_loss(q.reshape(1, -1, N_ACTIONS), y.reshape(1, -1, N_ACTIONS))
         if self.cql_alpha > 0:
             loss = loss + self.cql_alpha * cql_penalty(q.reshape(1, -1, N_ACTIONS), actions.reshape(1, -1))
