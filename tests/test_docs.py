@@ -3,11 +3,13 @@ profile keeps up with the pipeline, and the README stays short."""
 
 from __future__ import annotations
 
+import json
 import re
 import shlex
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -220,3 +222,117 @@ def test_the_schema_page_lists_every_stored_field() -> None:
         assert f"### `{message}`" in text
         for name in fields:
             assert f"| `{name}` |" in text
+
+
+# --- results pages written from the pipeline's outputs ------------------------------------------------
+
+QUICK_REPORT = ROOT / "tests" / "fixtures" / "quick-report"
+
+
+def _gen():
+    sys.path.insert(0, str(ROOT / "docs"))
+    try:
+        import gen_results
+    finally:
+        sys.path.pop(0)
+    return gen_results
+
+
+def _pages(tmp_path: Path) -> Path:
+    """A copy of the pages the generator rewrites, to write into."""
+    (tmp_path / "docs").mkdir(parents=True)
+    for page in ("README.md", "docs/results.md"):
+        (tmp_path / page).write_text((ROOT / page).read_text())
+    return tmp_path
+
+
+def test_the_main_job_block_is_the_report_value_for_value(tmp_path: Path) -> None:
+    from flock.pipeline.plots import POLICY_LABELS, report_tables
+
+    gen = _gen()
+    root = _pages(tmp_path)
+    data = json.loads((QUICK_REPORT / "report.json").read_text())
+    assert gen.run(QUICK_REPORT, None, check=False, root=root) == ["docs/results.md"]
+    page = (root / "docs" / "results.md").read_text()
+    assert report_tables(data).strip() in page  # the function that writes report.md's tables
+    for name, result in data["results"].items():
+        assert f"| {POLICY_LABELS[name]} | {result['mean_reward']:.1f} |" in page
+        assert f"| {result['normalized_score']:.3f} |" in page
+    assert gen.run(QUICK_REPORT, None, check=True, root=root) == []
+    tampered = page.replace(f"| {data['results']['bc']['normalized_score']:.3f} |", "| 0.123 |", 1)
+    (root / "docs" / "results.md").write_text(tampered)
+    assert gen.run(QUICK_REPORT, None, check=True, root=root) == ["docs/results.md"]
+    assert (root / "README.md").read_text() == (ROOT / "README.md").read_text()
+
+
+def test_the_seed_block_comes_from_aggregate_json(tmp_path: Path) -> None:
+    from flock.pipeline.aggregate import run_aggregate
+
+    scores = {"bc": [0.95, 0.99, 0.97, 0.96, 0.98], "offline": [0.97, 0.98, 1.01, 0.99, 1.00]}
+    for group, values in scores.items():
+        for k, v in enumerate(values):
+            run = tmp_path / "seeds" / group / f"seed_{k}"
+            run.mkdir(parents=True)
+            result = {"normalized_score": v, "mean_reward": -60.0, "episodes": 1000}
+            result.update(random_reward=-885.3, expert_reward=-54.5)
+            (run / "evaluation.json").write_text(json.dumps(result))
+            (run / "metrics.json").write_text(json.dumps({"stage": group, "final": {}}))
+    run_aggregate(tmp_path / "seeds", tmp_path / "seeds" / "report")
+    gen = _gen()
+    root = _pages(tmp_path / "pages")
+    assert sorted(gen.run(None, tmp_path / "seeds" / "report", check=False, root=root)) == [
+        "README.md",
+        "docs/results.md",
+    ]
+    for page in ("README.md", "docs/results.md"):
+        text = (root / page).read_text()
+        assert "| behaviour cloning | 5 | 0.970 | [" in text
+        assert "| 0.970 | 0.950, 0.990, 0.970, 0.960, 0.980 |" in text
+        assert "| offline > behaviour cloning | 0.82 |" in text
+        assert "online Double DQN from scratch (the paper's run)" not in text.split("end generated: seeds")[0]
+
+
+def test_a_page_without_its_block_is_one_clear_error(tmp_path: Path) -> None:
+    gen = _gen()
+    root = _pages(tmp_path)
+    (root / "docs" / "results.md").write_text("# Results\n\nno block here\n")
+    with pytest.raises(gen.GenerateError, match="no block 'main job'"):
+        gen.run(QUICK_REPORT, None, check=False, root=root)
+
+
+# --- plots a reader can read ---------------------------------------------------------------------
+
+
+def test_learning_curves_plot_the_normalized_score_on_an_axis_that_shows_the_gaps(tmp_path, monkeypatch):
+    from flock.pipeline import plots
+
+    curves = {}
+    for name, values in {
+        "online_scratch": [-0.6, 0.2, 0.7, 0.93, 0.91, 0.95],
+        "online": [0.985, 0.99, 0.992, 0.99, 0.991, 0.99],
+        "bc": [0.95, 0.96, 0.964, 0.97],
+        "offline": [0.97, 0.98, 0.985],
+    }.items():
+        rows = ["step,eval_reward,eval_score"] + [f"{i},0,{v}" for i, v in enumerate(values)]
+        (tmp_path / f"{name}.csv").write_text("\n".join(rows) + "\n")
+        curves[name] = tmp_path / f"{name}.csv"
+    figures = []
+    monkeypatch.setattr(plots, "save_figure", lambda fig, path: figures.append(fig))
+    plots.plot_learning_curves(curves, (-885.0, -54.0), tmp_path / "curves.png")
+    (fig,) = figures
+    first, bc_axis = fig.axes[0], fig.axes[1]
+    assert "normalized score" in first.get_ylabel()
+    low, high = first.get_ylim()
+    assert 0.0 < low <= 0.9 and high >= 1.0  # 0.93 against 0.99 is visible; -0.6 is off the axis
+    assert any(list(line.get_ydata()) == [1.0, 1.0] for line in first.get_lines())  # the expert's 1.0
+    assert "below" in first.get_title()
+    assert bc_axis.get_ylim()[0] >= 0.85  # BC between 0.95 and 0.97: an axis of a few hundredths
+
+
+def test_score_axis_keeps_three_quarters_of_low_scores_and_the_expert_in_view() -> None:
+    from flock.pipeline.plots import score_axis
+
+    values = np.array([0.1, 0.3, 0.5, 0.6])
+    low, high = score_axis(values)
+    assert low <= np.quantile(values, 0.25) and high >= 1.02
+    assert score_axis(np.array([np.nan])) == (-0.1, 1.02)

@@ -37,6 +37,8 @@ POLICY_LABELS = {
     "td3": "TD3 fine-tuning (from TD3+BC)",
     "ddpg_scratch": "DDPG from scratch (continuous)",
 }
+#: Colours of a panel's curves, in order (the reference lines are grey).
+CURVE_COLOURS = ("tab:blue", "tab:orange", "tab:purple", "tab:brown")
 #: The stages of continuous actions, whose curves get a figure of their own.
 CONTINUOUS_STAGES = ("cbc", "td3bc", "td3", "ddpg_scratch")
 
@@ -130,7 +132,7 @@ def plot_learning_curves(
                 c = read_curve(curves[name])
                 y = curve_scores(c, levels) if c else None
                 if y is not None:
-                    drawn.append((f"C{i}", POLICY_LABELS[name], c["step"], y))
+                    drawn.append((CURVE_COLOURS[i], POLICY_LABELS[name], c["step"], y))
         values = np.concatenate([y for *_, y in drawn]) if drawn else np.array([])
         low, high = score_axis(values)
         below = 0
@@ -140,19 +142,19 @@ def plot_learning_curves(
             below += int(under.sum())
             if under.any():
                 ax.plot(x[under], np.full(under.sum(), low), "v", color=colour, ms=5, clip_on=False)
-        ax.axhline(1.0, color="tab:green", ls="--", lw=1, label="Reynolds expert a* (1.0)")
+        ax.axhline(1.0, color="0.15", ls="--", lw=1.2, label="Reynolds expert a* (1.0)")
         if low <= 0.0:
-            ax.axhline(0.0, color="tab:red", ls="--", lw=1, label="random (0)")
+            ax.axhline(0.0, color="0.55", ls=":", lw=1.2, label="random (0)")
         ax.set_ylim(low, high)
         ax.set_xlabel(xlabel)
         ax.set_title(title, fontsize=10)
         ax.grid(alpha=0.3)
-        ax.legend(loc="lower right", fontsize=8)
+        ax.legend(loc="best", fontsize=8, framealpha=0.85)
         if below:
-            ax.text(
-                0.01, 0.01, f"{below} evaluation{'s' * (below > 1)} below {low:.2f}: marked on the edge",
-                transform=ax.transAxes, fontsize=7, va="bottom", ha="left", color="0.35",
-            )  # fmt: skip
+            ax.set_title(
+                f"{title}\n({below} evaluation{'s' * (below > 1)} below {low:.2f}, marked on the lower edge)",
+                fontsize=9,
+            )
     axes[0].set_ylabel("normalized score (evaluations during training)")
     fig.suptitle(
         "One training seed per curve; normalized score: random actions 0, the Reynolds expert a* 1",
