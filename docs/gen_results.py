@@ -89,7 +89,8 @@ def main_block(report: Path) -> str:
     ev = data["evaluation"]
     head = (
         f"Evaluation: {ev['episodes']} episodes of {ev['episode_steps']} steps on fixed worlds "
-        f"(seeds {ev['first_seed']}..{ev['last_seed']}); one training seed per row."
+        f"(seeds {ev['first_seed']}..{ev['last_seed']}); one training seed per row"
+        + (f"; made on {data['machine']}." if data.get("machine") else ".")
     )
     return head + "\n\n" + report_tables(data).rstrip("\n")
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import platform
 from pathlib import Path
 from typing import Any
 
@@ -243,6 +244,24 @@ def results_table(results: dict[str, dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
+def machine_description() -> str:
+    """The CPU the report was made on, its core count and widest vector unit: figures differ across CPUs."""
+    model, flags = platform.processor() or platform.machine(), ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "model name" and model in ("", platform.machine(), platform.processor()):
+                model = value.strip()
+            elif key.strip() == "flags" and not flags:
+                flags = value
+    except OSError:
+        pass
+    simd = next(
+        (name for flag, name in (("avx512f", "AVX-512"), ("avx2", "AVX2")) if flag in flags.split()), ""
+    )
+    return f"{model}, {os.cpu_count()} cores" + (f" ({simd})" if simd else "")
+
+
 def stability_table(stability: dict[str, dict[str, float]]) -> str:
     """Markdown of each stage's best training evaluation (with its step) and the mean of its last five."""
     lines = ["| stage | best score (step) | mean of last five evaluations |", "|---|---:|---:|"]
@@ -320,6 +339,7 @@ def build_report(
             "first_seed": cfg.evaluate.seed,
             "last_seed": cfg.evaluate.seed + episodes - 1,
         },
+        "machine": machine_description(),
         "results": {name: results[name] for name in POLICY_LABELS if name in results},
         "stability": _stability(stage_metrics),
     }
