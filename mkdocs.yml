@@ -7,6 +7,8 @@ exclude_docs: |
   gen_results.py
 hooks:
   - docs/hooks.py
+extra_css:
+  - stylesheets/extra.css
 theme:
   name: material
   features:

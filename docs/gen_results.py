@@ -101,7 +101,7 @@ def seeds_block(folder: Path) -> str:
     groups = agg["groups"]
     lines = [
         "| policy | seeds | IQM | 95% CI | mean | each seed (0, 1, ...) |",
-        "|---|---:|---:|---|---:|---|",
+        "|---|---:|---:|---:|---:|---|",
         "| random | | 0.000 | | | |",
         "| Reynolds expert a* | | 1.000 | | | |",
     ]
@@ -113,7 +113,7 @@ def seeds_block(folder: Path) -> str:
             f"| {SEED_LABELS.get(g, entry['label'])} | {entry['n_seeds']} | {_num(s['iqm'])} "
             f"| {_interval(s['ci_low'], s['ci_high'])} | {_num(s['mean'])} | {seeds} |"
         )
-    lines += ["", "| comparison | P(X > Y) | 95% CI | verdict |", "|---|---:|---|---|"]
+    lines += ["", "| comparison | P(X > Y) | 95% CI | verdict |", "|---|---:|---:|---|"]
     for c in agg["comparisons"]:
         name = PAIR_LABELS.get((c["x"], c["y"]), f"{c['x']} > {c['y']}")
         verdict = c["verdict"]
