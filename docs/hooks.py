@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +31,32 @@ def cli_reference() -> str:
     ctx = click.Context(command, info_name="flock")
     text = typer.cli.get_docs_for_click(obj=command, ctx=ctx, name="flock", title="flock")
     # The page has its own title; the generated one would be a second h1.
-    return text.split("\n", 1)[1].lstrip("\n").replace("\n## ", "\n### ")
+    text = text.split("\n", 1)[1].lstrip("\n").replace("\n## ", "\n### ")
+    # typer cuts each command's summary short; the whole first line of its help reads better.
+    summaries = {name: (sub.help or "").strip().split("\n")[0] for name, sub in command.commands.items()}
+    for name, summary in summaries.items():
+        text = re.sub(rf"^\* `{name}`: .*$", lambda _, n=name, h=summary: f"* `{n}`: {h}", text, flags=re.M)
+    return escape_outside_code(text)
+
+
+def _entities(text: str) -> str:
+    """Markdown-safe plain text: no HTML tags, no emphasis from the asterisks of a* and a*_c."""
+    head = text[: len(text) - len(text.lstrip("* "))] if text.startswith("* ") else ""
+    body = text[len(head) :]
+    return head + body.replace("<", "&lt;").replace(">", "&gt;").replace("*", "\\*")
+
+
+def escape_outside_code(text: str) -> str:
+    """Plain text outside code spans and fences made safe: ``OUT/<group>`` is not HTML, ``a*`` no emphasis."""
+    out, fenced = [], False
+    for line in text.split("\n"):
+        if line.startswith("```"):
+            fenced = not fenced
+        elif not fenced:
+            parts = line.split("`")
+            line = "`".join(p if i % 2 else _entities(p) for i, p in enumerate(parts))
+        out.append(line)
+    return "\n".join(out)
 
 
 def dataset_schema() -> str:
@@ -48,7 +74,7 @@ def dataset_schema() -> str:
         for f in message.field:
             repeated = f.label == descriptor_pb2.FieldDescriptorProto.LABEL_REPEATED
             kind = ("repeated " if repeated else "") + types[f.type]
-            doc = docs[message.name][f.name].replace("|", "\\|")
+            doc = escape_outside_code(docs[message.name][f.name]).replace("|", "\\|")
             parts.append(f"| {f.number} | `{f.name}` | {kind} | {doc} |")
         parts.append("")
     return "\n".join(parts)
