@@ -206,7 +206,7 @@ stages:
           y: eval_reward
 
   generate_continuous:
-    desc: continuous-action episodes of the expert a*_c (SPEC 7; generate.epsilon uniform velocities), labelled with a*_c and a*
+    desc: continuous-action episodes of the expert a*_c (docs/spec.md, section 7; generate.epsilon uniform velocities), labelled with a*_c and a*
     cmd: flock generate --actions continuous --out data/dataset_continuous --rrd data/dataset_continuous.rrd --no-progress
     deps:
       - flock/__init__.py

@@ -1,4 +1,4 @@
-# flock's parameters: the paper's Tables 1 and 2 (see shared/SPEC.md).
+# flock's parameters: the paper's Tables 1 and 2 (see docs/spec.md).
 # Every flock command and DVC stage reads this file; override with --set section.key=value.
 env:
   size: 50.0
@@ -15,12 +15,12 @@ env:
   w_f: 1.0
   w_g: 1.0
   grouping_offset: 10.0
-  # SPEC 8: fixed (the paper's radii above) or per_episode (each episode draws R_i and R_o
+  # docs/spec.md, section 8: fixed (the paper's radii above) or per_episode (each episode draws R_i and R_o
   # uniformly from these ranges, after its world, from the same generator)
   radii: fixed
   inner_radius_range: [2.0, 4.0]
   outer_radius_range: [6.0, 14.0]
-  # SPEC 8: append (inner, outer) to the observation (13 values), the reference for memory
+  # docs/spec.md, section 8: append (inner, outer) to the observation (13 values), the reference for memory
   observe_radii: false
 dqn:
   hidden: [64, 32, 16]
@@ -37,7 +37,7 @@ dqn:
   eval_every: 10000
   eval_episodes: 20
 drqn:
-  # SPEC 9: Linear 64 -> LeakyReLU -> LSTM 64 -> 32 -> 16 -> 9, no BatchNorm; whole episodes
+  # docs/spec.md, section 9: Linear 64 -> LeakyReLU -> LSTM 64 -> 32 -> 16 -> 9, no BatchNorm; whole episodes
   # replayed from a zero state (17 episodes every 25 steps = Table 2's 34 transitions per step)
   cell: lstm
   input_size: 64
@@ -97,7 +97,7 @@ online:
   checkpoint_every: 50000
   seed: 0
 td3:
-  # continuous actions (SPEC 7): DDPG = TD3 with twin_critics, policy_delay and target_noise off;
+  # continuous actions (docs/spec.md, section 7): DDPG = TD3 with twin_critics, policy_delay and target_noise off;
   # TD3+BC = TD3 plus a BC term towards a*_c; continuous BC uses the bc section
   actor_hidden: [64, 32, 16]
   critic_hidden: [64, 64]

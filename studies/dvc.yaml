@@ -1,4 +1,4 @@
-# flock's seed study (SPEC section 10): every stage of the main pipeline over several training seeds,
+# flock's seed study (docs/spec.md, section 10): every stage of the main pipeline over several training seeds,
 # each seed scored on the same 1000 evaluation worlds, then the IQM with its 95% bootstrap interval.
 #   dvc repro studies/dvc.yaml      (after, or including, the main pipeline's dataset)
 # Seeds train together, one ensemble per stage (flock train --seeds); BC trains them one after another.
@@ -193,13 +193,13 @@ stages:
     outs:
       - data/seeds/report
 
-  # -- variable radii and memory (SPEC 8 and 9, the paper's third and second proposals) -----------------
+  # -- variable radii and memory (docs/spec.md, sections 8 and 9, the paper's third and second proposals) -----------------
   # Everything trains on worlds whose radii are drawn per episode (env.radii=per_episode) and is scored on
-  # the SPEC 8 grid. The question: does memory (DRQN) recover what the radii change, as the feed-forward
+  # the grid of docs/spec.md, section 8. The question: does memory (DRQN) recover what the radii change, as the feed-forward
   # policy that observes them does? Run it all with   dvc repro studies/dvc.yaml:radii_report
 
   radii_dataset:
-    desc: expert episodes whose radii are drawn per episode (SPEC 8), labelled with a*
+    desc: expert episodes whose radii are drawn per episode (docs/spec.md, section 8), labelled with a*
     wdir: ..
     cmd: >-
       flock generate --out data/radii/dataset --set env.radii=per_episode --no-progress
@@ -267,7 +267,7 @@ stages:
       - data/radii/online
 
   radii_drqn_bc:
-    desc: recurrent (DRQN, SPEC 9) behaviour cloning on the variable-radii dataset
+    desc: recurrent (DRQN, docs/spec.md, section 9) behaviour cloning on the variable-radii dataset
     wdir: ..
     cmd: >-
       flock train --stage bc --algo rbc --data data/radii/dataset --out data/radii/drqn_bc --set env.radii=per_episode --no-progress --no-record
@@ -284,7 +284,7 @@ stages:
       - data/radii/drqn_bc
 
   radii_drqn_offline:
-    desc: recurrent (DRQN, SPEC 9) offline Double DQN (all nine actions per stored state) from its BC
+    desc: recurrent (DRQN, docs/spec.md, section 9) offline Double DQN (all nine actions per stored state) from its BC
     wdir: ..
     cmd: >-
       flock train --stage offline --algo drqn --data data/radii/dataset --init data/radii/drqn_bc/model.pt
@@ -303,7 +303,7 @@ stages:
       - data/radii/drqn_offline
 
   radii_drqn_online:
-    desc: recurrent (DRQN, SPEC 9) online fine-tuning from its offline checkpoint, replay seeded with the dataset
+    desc: recurrent (DRQN, docs/spec.md, section 9) online fine-tuning from its offline checkpoint, replay seeded with the dataset
     wdir: ..
     cmd: >-
       flock train --stage online --algo drqn --init data/radii/drqn_offline/model.pt --data data/radii/dataset
@@ -432,7 +432,7 @@ stages:
       - data/radii/observe_online
 
   radii_grid:
-    desc: every policy on the SPEC 8 radii grid (each cell normalised by its own random and a*) and on per-episode radii
+    desc: every policy on the radii grid of docs/spec.md, section 8 (each cell normalised by its own random and a*) and on per-episode radii
     wdir: ..
     cmd:
       - flock evaluate --policy data/radii/bc/model.pt --radii-grid --json data/radii/grid/bc.json
@@ -490,7 +490,7 @@ stages:
     outs:
       - data/radii/report
 
-  # -- the radii study over training seeds (SPEC 10): the two fine-tuned chains that answer the memory
+  # -- the radii study over training seeds (docs/spec.md, section 10): the two fine-tuned chains that answer the memory
   # question, three seeds each (seed k trains BC, offline and fine-tuning with seed k). Run it with
   #   dvc repro studies/dvc.yaml:radii_seeds_report
 
@@ -605,7 +605,7 @@ stages:
       - data/radii_seeds/drqn_online
 
   radii_seeds_grid:
-    desc: each seed of both fine-tuned chains on the SPEC 8 radii grid
+    desc: each seed of both fine-tuned chains on the radii grid of docs/spec.md, section 8
     wdir: ..
     cmd:
       - flock evaluate --policy data/radii_seeds/online/seed_0/model.pt --radii-grid --json data/radii_seeds/grid/online/seed_0.json
