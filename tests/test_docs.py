@@ -24,8 +24,9 @@ PROCESS_WORDS = {
     '"on this machine" (name the machine)': re.compile(r"\bon\s+this\s+machine\b", re.IGNORECASE),
     "a commit hash as evidence": re.compile(r"\bfresh\s+clone\s+of\s+`?[0-9a-f]{7,40}\b", re.IGNORECASE),
 }
-#: What the check reads: the README, the docs, the package and the benchmarks.
-CHECKED = ("README.md", "docs", "flock", "benchmarks")
+#: What the check reads: the README, the docs, the package and the benchmarks, and the pipelines'
+#: settings and stage descriptions (which `dvc` shows).
+CHECKED = ("README.md", "docs", "flock", "benchmarks", "params.yaml", "dvc.yaml", "studies")
 TEXT_SUFFIXES = {".md", ".py", ".yml", ".yaml", ".txt"}
 
 
