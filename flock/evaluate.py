@@ -134,7 +134,12 @@ def _flock_of(r: Rollout | LearnersRollout) -> dict[str, float]:
 
 
 def evaluate_learners(
-    policy: Policy, cfg: Config, learners: int, episodes: int | None = None, seed: int | None = None
+    policy: Policy,
+    cfg: Config,
+    learners: int,
+    episodes: int | None = None,
+    seed: int | None = None,
+    label_continuous: bool | None = None,
 ) -> tuple[dict[str, float], LearnersRollout]:
     """``policy`` acting for each of ``learners`` learners of the evaluation worlds; returns (metrics, rollout).
 
@@ -142,10 +147,12 @@ def evaluate_learners(
     learners (0) and k a*-learners (1) on the same worlds; one learner gives
     :func:`evaluate`'s score. Beside it: the single-learner metrics averaged over the
     learners (each against its own label a*_i) and the flock measures over every member.
+    ``label_continuous``: label a*_c,i at every step (default: for continuous policies, as
+    :func:`~flock.rollout.rollout_learners`); only a policy that reads it needs it.
     """
     seeds = evaluation_seeds(cfg, episodes, seed)
     env = dataclasses.replace(cfg.env, learners=learners)
-    r = rollout_learners(policy, seeds, env)
+    r = rollout_learners(policy, seeds, env, label_continuous=label_continuous)
     m = flocking_metrics(r.per_learner(), env)
     random_r, expert_r = _learners_reference_returns(env, tuple(seeds), learners)
     result = {

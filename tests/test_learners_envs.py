@@ -204,3 +204,6 @@ def test_the_parallel_env_takes_a_given_world_and_radii() -> None:
     np.testing.assert_array_equal(np.stack([obs[a] for a in par.possible_agents]), want)
     with pytest.raises(ValueError, match="missing"):
         par.step({"learner_0": 0})
+    obs, _ = par.reset(seed=0, options={"radii": (6.0, 20.0)})  # wider than the config's: the space widens
+    assert all(par.observation_space(a).contains(obs[a]) for a in par.agents)
+    assert par.observation_space("learner_0").high[6] >= 20.0

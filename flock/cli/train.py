@@ -247,9 +247,9 @@ def register(app: typer.Typer) -> None:
                 from flock.viz.recorder import record_learners_rollout
 
                 rrd.parent.mkdir(parents=True, exist_ok=True)
-                who = "boids" if policy == "boids" else f"{k} learners"
+                who = "every member a boid" if policy == "boids" else f"{k} learners"
                 record_learners_rollout(
-                    roll, rrd, cfg, name=f"evaluate-{Path(policy).stem}-{who.replace(' ', '-')}",
+                    roll, rrd, cfg, name=f"evaluate-{Path(policy).stem}-learners-{0 if policy == 'boids' else k}",
                     label=f"evaluate {_portable(policy)}, {who}",
                 )  # fmt: skip
             boids = policy == "boids"

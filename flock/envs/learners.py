@@ -104,7 +104,6 @@ class LearnersVectorEnv(FlockVectorEnv):
         )
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self._learner_labels = None
 
     def _raw_obs(self, worlds: slice | np.ndarray) -> np.ndarray:
         return sim.observe_learners(

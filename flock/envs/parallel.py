@@ -94,6 +94,14 @@ class FlockParallelEnv(ParallelEnv):
                 if name in opts:
                     opts[name] = np.asarray(opts[name], dtype=np.float64)[None]
         obs, info = self._venv.reset(seed=seed, options=opts)
+        wide = self._venv.single_observation_space
+        if not (
+            np.array_equal(wide.low[0], self._obs_space.low)
+            and np.array_equal(wide.high[0], self._obs_space.high)
+        ):
+            self._obs_space = spaces.Box(
+                wide.low[0], wide.high[0], dtype=wide.dtype
+            )  # radii given wider bounds
         self.agents = list(self.possible_agents)
         return self._split(obs), self._infos(info)
 
