@@ -3,8 +3,9 @@
 ``RecurrentQNetwork.states`` rebuilds an LSTM's cell states from one unroll and a scan;
 ``states_reference`` steps the layer once per time step. ``next_values`` shares each state's
 projection over its nine next observations; ``step_from`` on the repeated states is its reference.
-The offline all-actions DRQN update built on them is held to the previous update (its loss and
-gradients), and perturbing one gate of the fast path shows the comparisons can fail.
+``GRUSequence``'s written-out backward pass is held to autograd through ``nn.GRU``. The offline
+all-actions DRQN update built on them is held to the previous update (its loss and gradients),
+and perturbing one gate of the fast path shows the comparisons can fail.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import torch
 from flock.config import load_config
 from flock.learn.algos.drqn import DRQN
 from flock.learn.losses import all_actions_loss, all_actions_target
-from flock.learn.recurrent import RecurrentQNetwork, linear_scan
+from flock.learn.recurrent import GRUSequence, RecurrentQNetwork, linear_scan
 from flock.world.sim import N_ACTIONS, OBS_DIM
 
 torch.set_num_threads(1)
@@ -163,3 +164,72 @@ def test_the_all_actions_update_has_the_previous_paths_loss_and_gradients(cell):
     for p, b in zip(algo.target.parameters(), before):  # the targets take none: the target net is untouched
         assert p.grad is None
         torch.testing.assert_close(p.detach(), b, rtol=0, atol=0)
+
+
+def gru_grads(fn, rnn: torch.nn.GRU, x: torch.Tensor, dout: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    weights = [rnn.weight_ih_l0, rnn.weight_hh_l0, rnn.bias_ih_l0, rnn.bias_hh_l0]
+    return torch.autograd.grad(fn(x), [x, *weights], dout)
+
+
+def test_the_gru_sequence_backward_passes_gradcheck():
+    torch.manual_seed(6)
+    rnn = torch.nn.GRU(4, 3, batch_first=True).double()
+    x = torch.randn(2, 6, 4, dtype=torch.float64, requires_grad=True)
+    weights = (rnn.weight_ih_l0, rnn.weight_hh_l0, rnn.bias_ih_l0, rnn.bias_hh_l0)
+    assert torch.autograd.gradcheck(lambda x, *w: GRUSequence.apply(x, rnn, *w), (x, *weights))
+
+
+def test_the_gru_sequence_equals_autograd_through_the_layer_and_a_wrong_backward_is_caught():
+    torch.manual_seed(7)
+    rnn = torch.nn.GRU(64, 64, batch_first=True)
+    with torch.no_grad():
+        for p in rnn.parameters():
+            p.mul_(3.0)  # saturated gates as well as linear ones
+    x = torch.randn(5, 50, 64, requires_grad=True)
+    dout = torch.randn(5, 50, 64)
+    w = (rnn.weight_ih_l0, rnn.weight_hh_l0, rnn.bias_ih_l0, rnn.bias_hh_l0)
+    torch.testing.assert_close(GRUSequence.apply(x, rnn, *w), rnn(x)[0], rtol=0, atol=0)
+    ref = gru_grads(lambda x: rnn(x)[0], rnn, x, dout)
+    fast = gru_grads(lambda x: GRUSequence.apply(x, rnn, *w), rnn, x, dout)
+    for name, a, b in zip(("x", "w_ih", "w_hh", "b_ih", "b_hh"), fast, ref):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5 * float(b.abs().max()), msg=name)
+
+    class OneGateOff(GRUSequence):
+        @staticmethod
+        def backward(ctx, dout):  # the update gate's rows of dW_hh 0.1% off
+            grads = list(GRUSequence.backward(ctx, dout))
+            grads[3] = grads[3].clone()
+            grads[3][64:128] *= 1.001
+            return tuple(grads)
+
+    wrong = gru_grads(lambda x: OneGateOff.apply(x, rnn, *w), rnn, x, dout)
+    with pytest.raises(AssertionError):
+        torch.testing.assert_close(wrong[2], ref[2], rtol=1e-5, atol=1e-5 * float(ref[2].abs().max()))
+
+
+def test_unroll_takes_the_written_out_gru_backward_only_with_gradients_from_zero():
+    net = network("gru", seed=8)
+    obs = torch.randn(2, 9, OBS_DIM)
+    out, final = net.unroll(obs)
+    assert "GRUSequenceBackward" in graph_nodes(out) and "SigmoidBackward0" not in graph_nodes(out)
+    ref, ref_final = net._rnn(net.embed(obs), None)
+    torch.testing.assert_close(out, ref, rtol=0, atol=0)
+    torch.testing.assert_close(final, ref_final, rtol=0, atol=0)
+    with torch.no_grad():
+        assert net.unroll(obs)[0].grad_fn is None
+    q, _ = net(obs)  # the forward pass is autograd through the layer, the reference
+    nodes = graph_nodes(q)
+    assert "GRUSequenceBackward" not in nodes and "SigmoidBackward0" in nodes  # the layer's steps
+
+
+def graph_nodes(y: torch.Tensor) -> set[str]:
+    """The names of the autograd nodes behind ``y``."""
+    seen, todo, names = set(), [y.grad_fn], set()
+    while todo:
+        node = todo.pop()
+        if node is None or node in seen:
+            continue
+        seen.add(node)
+        names.add(type(node).__name__)
+        todo.extend(fn for fn, _ in node.next_functions)
+    return names

@@ -78,14 +78,23 @@ class RecurrentQNetwork(nn.Module):
     def unroll(
         self, obs: torch.Tensor, state: torch.Tensor | None = None
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """The recurrent layer's outputs (B, T, H) over ``obs`` (B, T, D) from ``state`` (zero when None), and the final state."""
-        return self._rnn(self.embed(obs), state)
+        """The recurrent layer's outputs (B, T, H) over ``obs`` (B, T, D) from ``state`` (zero when None), and the final state.
+
+        A GRU unrolled from zero with gradients goes through :class:`GRUSequence`, whose backward
+        pass is written out; :meth:`forward` is autograd through the layer, the reference.
+        """
+        x = self.embed(obs)
+        if self.cell == "gru" and state is None and torch.is_grad_enabled():
+            r = self.rnn
+            out = GRUSequence.apply(x, r, r.weight_ih_l0, r.weight_hh_l0, r.bias_ih_l0, r.bias_hh_l0)
+            return out, out[:, -1].unsqueeze(0)
+        return self._rnn(x, state)
 
     def forward(
         self, obs: torch.Tensor, state: torch.Tensor | None = None
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Unroll over ``obs`` (B, T, D) from ``state`` (zero when None): Q (B, T, 9) and the final state."""
-        out, state = self.unroll(obs, state)
+        out, state = self._rnn(self.embed(obs), state)
         return self.values(out), state
 
     def states(self, obs: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
@@ -292,3 +301,54 @@ def _tanh_(x: torch.Tensor) -> torch.Tensor:
     """``tanh x`` in place, as ``2 sigmoid(2x) - 1``: torch's float32 tanh on a CPU is several
     times slower than its sigmoid."""
     return x.mul_(2.0).sigmoid_().mul_(2.0).sub_(1.0)
+
+
+class GRUSequence(torch.autograd.Function):
+    """The outputs (B, T, H) of a one-layer GRU unrolled from zero over ``x`` (B, T, I), with its
+    backward pass written out.
+
+    Autograd through ``nn.GRU`` on a CPU records every time step's dozen operations and replays
+    them backwards one by one. Here the forward pass is the layer's own, without a graph; the
+    backward pass recomputes every step's gates at once from the saved outputs (one product each
+    for the input and the previous output), so that only the gradient's recurrence
+    ``dh_{t-1} = dout_{t-1} + z_t dh_t + (dh_t * C_t) W_hh`` runs step by step, and the weights'
+    gradients are one product each over all steps. ``apply(x, layer)``; the reference is
+    autograd through the layer (``tests/test_recurrent_step.py`` holds them equal).
+    """
+
+    @staticmethod
+    def forward(ctx: Any, x: torch.Tensor, rnn: nn.GRU, *weights: torch.Tensor) -> torch.Tensor:
+        out, _ = rnn(x)
+        ctx.save_for_backward(x, out, *weights)
+        return out
+
+    @staticmethod
+    def backward(ctx: Any, dout: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        x, out, w_ih, w_hh, b_ih, b_hh = ctx.saved_tensors
+        b, t, hid = out.shape
+        prev = F.pad(out[:, :-1], (0, 0, 1, 0))  # h_{t-1}, zero before the first step
+        gi = F.linear(x, w_ih, b_ih)
+        gh = F.linear(prev, w_hh, b_hh)
+        rz = torch.sigmoid(gi[..., : 2 * hid] + gh[..., : 2 * hid])
+        r, z = rz[..., :hid], rz[..., hid:]
+        n = torch.tanh(gi[..., 2 * hid :] + r * gh[..., 2 * hid :])
+        # d/dh_t of each gate's pre-activation, per unit: (B, T, 3, H); the n row is the hidden
+        # side's (times r), the input side's is dn
+        dn = (1 - z) * (1 - n * n)
+        coef = torch.stack([dn * gh[..., 2 * hid :] * r * (1 - r), (prev - n) * z * (1 - z), dn * r], 2)
+        dh_all = torch.empty_like(out)
+        carry = torch.zeros_like(out[:, 0])
+        for s in range(t - 1, -1, -1):
+            dh = dh_all[:, s]
+            torch.add(dout[:, s], carry, out=dh)
+            if s:
+                dgh = (dh.unsqueeze(1) * coef[:, s]).view(b, 3 * hid)
+                carry = torch.addmm(dh * z[:, s], dgh, w_hh)
+        dgh = (dh_all.unsqueeze(2) * coef).view(b, t, 3 * hid)
+        dgi = torch.cat([dgh[..., : 2 * hid], dh_all * dn], -1)
+        dgi2, dgh2 = dgi.flatten(0, 1), dgh.flatten(0, 1)
+        dx = (dgi2 @ w_ih).view_as(x) if ctx.needs_input_grad[0] else None
+        return (
+            dx, None,
+            dgi2.t() @ x.flatten(0, 1), dgh2.t() @ prev.flatten(0, 1), dgi2.sum(0), dgh2.sum(0),
+        )  # fmt: skip
