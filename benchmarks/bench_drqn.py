@@ -28,10 +28,17 @@ round, and the best of ``--repeats`` rounds is kept: on a shared machine the fas
 the least disturbed, and turns spread a change of load over every update alike. The first line
 printed names the CPU; the timings are one thread.
 
-On a 2-core AMD EPYC (AVX-512), torch 2.13 CPU, one thread, with other jobs on both cores, the
-offline all-actions update with ``params.yaml``'s settings (5 episodes of 50 steps, LSTM 64) ran
-at 19.2 updates per second by the previous path and 53.8 by the current one (2.8x;
-best of 5 one-second stretches); the GRU's at 20.4 and 30.3 (1.5x).
+On a 2-core AMD EPYC (AVX-512), torch 2.13 CPU, one thread, with other jobs on both cores (load
+4.4-4.9), the offline all-actions update with ``params.yaml``'s settings (5 episodes of 50 steps,
+LSTM 64) ran at 18.0 updates per second by the previous path and 42.0 by the current one
+(**2.33x**, best of 5 two-second stretches); the GRU's at 21.1 and 45.9 (**2.18x**). At a lower
+load (2-3) the LSTM's ratio was 2.8-3.0x: the current update is arithmetic (matrix products,
+sigmoids), and it slowed more with the load than the previous one, which is dispatch. Where its time
+goes (thread CPU time, LSTM, 12.6 ms an update against 33.0 ms): the nine next observations'
+step, 3.5 ms for each of the two nets (the input product of 2,250 rows, 64 by 256, alone is
+1.0-1.5 ms; the sigmoid and the cell's element-wise operations over the 2,250 rows most of the
+rest); the online net's unroll and backward pass, 2.5 ms; the per-step states, 0.8 ms for the
+online net and 2.0 ms for the target net, which unrolls again.
 """
 
 from __future__ import annotations
