@@ -291,10 +291,12 @@ def linear_scan(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     dependent steps (each round composes every step with the one ``d`` steps before it).
     """
     d, steps = 1, a.shape[1]
+    pad = [0, 0] * (a.dim() - 2)
     while d < steps:
-        b = torch.cat([b[:, :d], torch.addcmul(b[:, d:], a[:, d:], b[:, :-d])], 1)
+        # x_{t-d}, zero before the first step; the products of a, one before it
+        b = torch.addcmul(b, a, F.pad(b[:, :-d], [*pad, d, 0]))
         if 2 * d < steps:
-            a = torch.cat([a[:, :d], a[:, d:] * a[:, :-d]], 1)
+            a = a * F.pad(a[:, :-d], [*pad, d, 0], value=1.0)
         d *= 2
     return b
 
