@@ -29,16 +29,16 @@ the least disturbed, and turns spread a change of load over every update alike. 
 printed names the CPU; the timings are one thread.
 
 On a 2-core AMD EPYC (AVX-512), torch 2.13 CPU, one thread, with other jobs on both cores (load
-4.4-4.9), the offline all-actions update with ``params.yaml``'s settings (5 episodes of 50 steps,
-LSTM 64) ran at 18.0 updates per second by the previous path and 42.0 by the current one
-(**2.33x**, best of 5 two-second stretches); the GRU's at 21.1 and 45.9 (**2.18x**). At a lower
-load (2-3) the LSTM's ratio was 2.8-3.0x: the current update is arithmetic (matrix products,
-sigmoids), and it slowed more with the load than the previous one, which is dispatch. Where its time
-goes (thread CPU time, LSTM, 12.6 ms an update against 33.0 ms): the nine next observations'
-step, 3.5 ms for each of the two nets (the input product of 2,250 rows, 64 by 256, alone is
-1.0-1.5 ms; the sigmoid and the cell's element-wise operations over the 2,250 rows most of the
-rest); the online net's unroll and backward pass, 2.5 ms; the per-step states, 0.8 ms for the
-online net and 2.0 ms for the target net, which unrolls again.
+4.8-5.9), the offline all-actions update with ``params.yaml``'s settings (5 episodes of 50 steps,
+LSTM 64) ran at 15.1 updates per second by the previous path and 38.3 by the current one
+(**2.53x**, best of 5 two-second stretches); the GRU's at 15.7 and 33.7 (**2.14x**). In thread
+CPU time, which the other jobs disturb less, an LSTM update took 13.1 ms against 33.4 ms (2.55x)
+and a GRU update 11.2 ms against 36.2 ms (3.2x); at a load of 2-3 the LSTM's wall-clock ratio was
+2.8-3.0x. Where the LSTM update's time goes (thread CPU time): the step of the nine next
+observations, about 3.5 ms for each of the two nets (of which the input product, 2,250 rows by
+64 by 256, is 1.0-1.5 ms, and the sigmoid and the cell's element-wise operations over the 2,250
+rows most of the rest); the online net's unroll and backward pass, 2.5 ms; the per-step states,
+0.8 ms for the online net and 2.0 ms for the target net, which unrolls again.
 """
 
 from __future__ import annotations
