@@ -4,7 +4,8 @@
   app itself (so the CLI reference cannot drift from ``flock --help``);
 * ``<!-- generated: dataset-schema -->`` becomes the dataset schema, field by field, from the
   schema flock writes into every MCAP file;
-* ``many_learners.md`` joins the navigation when it exists.
+* ``many_learners.md`` joins the navigation when it exists;
+* the API pages drop the Sphinx roles (``:func:``) in front of the names docstrings cite.
 
 ``mkdocs.yml`` names this file under ``hooks:``.
 """
@@ -89,6 +90,14 @@ def on_config(config: Any, **_: Any) -> Any:
         at = next((i for i, item in enumerate(nav) if "radii.md" in str(item)), len(nav) - 1)
         nav.insert(at + 1, {"Many learners": "many_learners.md"})
     return config
+
+
+SPHINX_ROLE = re.compile(r":(?:meth|func|class|mod|attr|data|exc|obj):(<code[^>]*>)~?")
+
+
+def on_page_content(html: str, **_: Any) -> str:
+    """Docstrings cite code Sphinx-style (``:func:`name```); on the API pages the name alone reads better."""
+    return SPHINX_ROLE.sub(r"\1", html)
 
 
 def on_page_markdown(markdown: str, **_: Any) -> str:
