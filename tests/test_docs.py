@@ -337,3 +337,37 @@ def test_score_axis_keeps_three_quarters_of_low_scores_and_the_expert_in_view() 
     low, high = score_axis(values)
     assert low <= np.quantile(values, 0.25) and high >= 1.02
     assert score_axis(np.array([np.nan])) == (-0.1, 1.02)
+
+
+def test_generated_text_keeps_placeholders_and_asterisks_as_text() -> None:
+    hooks = _hooks()
+    text = (
+        "* `--out <path>`: run folders OUT/<group>/seed_<k>/ of a* and a*_c\n```console\n$ flock <cmd>\n```"
+    )
+    out = hooks.escape_outside_code(text)
+    assert out.startswith(
+        "* `--out <path>`: run folders OUT/&lt;group&gt;/seed_&lt;k&gt;/ of a\\* and a\\*_c"
+    )
+    assert out.endswith("```console\n$ flock <cmd>\n```")
+
+
+def test_the_many_learners_page_joins_the_navigation_once_it_exists(tmp_path: Path) -> None:
+    hooks = _hooks()
+    nav = [{"Home": "index.md"}, {"Memory and radii": "radii.md"}, {"Seeds and sweeps": "seeds_sweeps.md"}]
+    config = {"docs_dir": str(tmp_path), "nav": [dict(item) for item in nav]}
+    assert hooks.on_config(config)["nav"] == nav
+    (tmp_path / "many_learners.md").write_text("# Many learners\n")
+    assert [list(item.values())[0] for item in hooks.on_config(config)["nav"]] == [
+        "index.md",
+        "radii.md",
+        "many_learners.md",
+        "seeds_sweeps.md",
+    ]
+    assert len(hooks.on_config(config)["nav"]) == 4  # not added twice
+
+
+def test_api_pages_drop_sphinx_roles() -> None:
+    html = 'see :func:<code>flock.rollout.rollout</code> and :class:<code class="x">~flock.errors.FlockError</code>'
+    assert _hooks().on_page_content(html) == (
+        'see <code>flock.rollout.rollout</code> and <code class="x">flock.errors.FlockError</code>'
+    )
