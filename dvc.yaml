@@ -52,6 +52,7 @@ stages:
       - dqn
       - bc
       - evaluate
+      - train
     outs:
       - data/bc/model.pt
       - data/bc/checkpoint.pt
@@ -94,6 +95,7 @@ stages:
       - dqn
       - offline
       - evaluate
+      - train
     outs:
       - data/offline/model.pt
       - data/offline/checkpoint.pt
@@ -145,6 +147,7 @@ stages:
       - online.finetune_cql_alpha
       - online.finetune_batch_size
       - online.finetune_freeze_bn
+      - train
     outs:
       - data/online/model.pt
       - data/online/checkpoint.pt
@@ -189,6 +192,7 @@ stages:
       - online.learning_starts
       - online.checkpoint_every
       - online.seed
+      - train
     outs:
       - data/online_scratch/model.pt
       - data/online_scratch/checkpoint.pt
@@ -262,6 +266,7 @@ stages:
       - bc
       - td3
       - evaluate
+      - train
     outs:
       - data/cbc/model.pt
       - data/cbc/checkpoint.pt
@@ -305,6 +310,7 @@ stages:
       - offline
       - td3
       - evaluate
+      - train
     outs:
       - data/td3bc/model.pt
       - data/td3bc/checkpoint.pt
@@ -352,6 +358,7 @@ stages:
       - online.checkpoint_every
       - online.seed
       - online.finetune_steps
+      - train
     outs:
       - data/td3/model.pt
       - data/td3/checkpoint.pt

@@ -130,3 +130,10 @@ td3:
   finetune_explore_noise: 0.05
   finetune_bc_weight: 0.0
   symmetric_sampling: true
+train:
+  # every training stage: compile its update step (torch.compile) when the run makes at least
+  # compile_min_updates updates (auto), always (on) or never (off, the eager reference); compiled
+  # graphs are kept in compile_cache between runs (empty: ~/.cache/flock/compile)
+  compile: auto
+  compile_min_updates: 50000
+  compile_cache: ""

@@ -522,6 +522,45 @@ class TD3Config:
         )
 
 
+#: ``train.compile``: whether a training stage compiles its update step (docs/performance.md).
+COMPILE_MODES = ("auto", "on", "off")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """How every training stage runs its update step: compiled or eager (docs/performance.md)."""
+
+    section = "train"
+
+    compile: str = _help(
+        "compile the update step with torch.compile: auto (runs of at least compile_min_updates "
+        "updates, on the CPU or CUDA), on, or off (eager, the readable reference)",
+        "auto",
+    )
+    compile_min_updates: int = _help(
+        "with compile: auto, the fewest updates a run needs to be compiled: a cold compile costs "
+        "10 to 60 s per update step, a compiled update saves about 0.5 ms",
+        50_000,
+    )
+    compile_cache: str = _help(
+        "folder of the compiled-graph cache, kept between runs; empty: $TORCHINDUCTOR_CACHE_DIR, "
+        "else ~/.cache/flock/compile",
+        "",
+    )
+
+    def __post_init__(self) -> None:
+        # YAML 1.1 reads on/off as booleans.
+        if isinstance(self.compile, bool):
+            object.__setattr__(self, "compile", "on" if self.compile else "off")
+        _require(
+            self.compile in COMPILE_MODES,
+            "train.compile",
+            f"must be one of {', '.join(COMPILE_MODES)}, got {self.compile!r}",
+        )
+        _check_int(self, "compile_min_updates", 0)
+        _require(isinstance(self.compile_cache, str), "train.compile_cache", "must be a folder path")
+
+
 @dataclass(frozen=True)
 class Config:
     """Everything flock reads: one section per dataclass, as in ``params.yaml``."""
@@ -535,6 +574,7 @@ class Config:
     online: OnlineConfig = field(default_factory=OnlineConfig)
     td3: TD3Config = field(default_factory=TD3Config)
     drqn: DRQNConfig = field(default_factory=DRQNConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Plain nested dict (tuples as lists), fit for YAML, JSON and checkpoints."""

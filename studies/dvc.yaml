@@ -18,6 +18,7 @@ stages:
       - dqn
       - bc
       - evaluate
+      - train
     outs:
       - data/seeds/bc
 
@@ -36,6 +37,7 @@ stages:
       - dqn
       - offline
       - evaluate
+      - train
     outs:
       - data/seeds/offline
 
@@ -54,6 +56,7 @@ stages:
       - dqn
       - evaluate
       - online
+      - train
     outs:
       - data/seeds/online
 
@@ -68,6 +71,7 @@ stages:
       - dqn
       - evaluate
       - online
+      - train
     outs:
       - data/seeds/online_scratch
 
@@ -86,6 +90,7 @@ stages:
       - td3
       - bc
       - evaluate
+      - train
     outs:
       - data/seeds/cbc
 
@@ -105,6 +110,7 @@ stages:
       - td3
       - offline
       - evaluate
+      - train
     outs:
       - data/seeds/td3bc
 
@@ -124,6 +130,7 @@ stages:
       - td3
       - evaluate
       - online
+      - train
     outs:
       - data/seeds/td3
 
@@ -148,6 +155,7 @@ stages:
       - online.learning_starts
       - online.checkpoint_every
       - online.seed
+      - train
     outs:
       - data/studies/online_scratch_dqn
 
@@ -174,6 +182,7 @@ stages:
       - online.learning_starts
       - online.checkpoint_every
       - online.seed
+      - train
     outs:
       - data/studies/ddpg_scratch
 
@@ -225,6 +234,7 @@ stages:
       - drqn
       - bc
       - evaluate
+      - train
     outs:
       - data/radii/bc
 
@@ -244,6 +254,7 @@ stages:
       - drqn
       - offline
       - evaluate
+      - train
     outs:
       - data/radii/offline
 
@@ -263,6 +274,7 @@ stages:
       - drqn
       - online
       - evaluate
+      - train
     outs:
       - data/radii/online
 
@@ -280,6 +292,7 @@ stages:
       - drqn
       - bc
       - evaluate
+      - train
     outs:
       - data/radii/drqn_bc
 
@@ -299,6 +312,7 @@ stages:
       - drqn
       - offline
       - evaluate
+      - train
     outs:
       - data/radii/drqn_offline
 
@@ -318,6 +332,7 @@ stages:
       - drqn
       - online
       - evaluate
+      - train
     outs:
       - data/radii/drqn_online
 
@@ -335,6 +350,7 @@ stages:
       - drqn
       - bc
       - evaluate
+      - train
     outs:
       - data/radii/gru_bc
 
@@ -354,6 +370,7 @@ stages:
       - drqn
       - offline
       - evaluate
+      - train
     outs:
       - data/radii/gru_offline
 
@@ -373,6 +390,7 @@ stages:
       - drqn
       - online
       - evaluate
+      - train
     outs:
       - data/radii/gru_online
 
@@ -390,6 +408,7 @@ stages:
       - drqn
       - bc
       - evaluate
+      - train
     outs:
       - data/radii/observe_bc
 
@@ -409,6 +428,7 @@ stages:
       - drqn
       - offline
       - evaluate
+      - train
     outs:
       - data/radii/observe_offline
 
@@ -428,6 +448,7 @@ stages:
       - drqn
       - online
       - evaluate
+      - train
     outs:
       - data/radii/observe_online
 
@@ -508,6 +529,7 @@ stages:
       - drqn
       - bc
       - evaluate
+      - train
     outs:
       - data/radii_seeds/bc
 
@@ -527,6 +549,7 @@ stages:
       - drqn
       - offline
       - evaluate
+      - train
     outs:
       - data/radii_seeds/offline
 
@@ -546,6 +569,7 @@ stages:
       - drqn
       - online
       - evaluate
+      - train
     outs:
       - data/radii_seeds/online
 
@@ -563,6 +587,7 @@ stages:
       - drqn
       - bc
       - evaluate
+      - train
     outs:
       - data/radii_seeds/drqn_bc
 
@@ -582,6 +607,7 @@ stages:
       - drqn
       - offline
       - evaluate
+      - train
     outs:
       - data/radii_seeds/drqn_offline
 
@@ -601,6 +627,7 @@ stages:
       - drqn
       - online
       - evaluate
+      - train
     outs:
       - data/radii_seeds/drqn_online
 

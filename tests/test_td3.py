@@ -213,7 +213,8 @@ def test_ddpg_is_td3_with_the_three_switches_off():
     assert "actor_loss" in ddpg.update(_batch())  # no delay
     nxt = _batch()[3]
     with torch.no_grad():  # no smoothing: the target action is the target actor's
-        torch.testing.assert_close(ddpg.target_actions(nxt), ddpg.actor_target(nxt), rtol=0, atol=0)
+        assert ddpg.target_noise_draw(nxt) is None
+        torch.testing.assert_close(ddpg.target_actions(nxt, None), ddpg.actor_target(nxt), rtol=0, atol=0)
     # and the same switches through the config make td3 compute the same
     same = _algo(TD3, "td3.twin_critics=false", "td3.policy_delay=1", "td3.target_noise=0")
     ddpg = _algo(DDPG)

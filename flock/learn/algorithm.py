@@ -42,6 +42,15 @@ class Algorithm:
     #: The names of the losses :meth:`update` returns, in curve order.
     loss_names: ClassVar[tuple[str, ...]] = ("loss",)
 
+    #: The methods that are whole update steps (tensors in, tensors out, module state changed in
+    #: place): with ``train.compile`` the driver compiles each (:mod:`flock.learn.compile`).
+    compiled_steps: ClassVar[tuple[str, ...]] = ()
+    #: Whether ``train.compile: auto`` compiles long runs of this algorithm: False where the compiled
+    #: step measured slower than the eager one (``on`` still compiles it).
+    compile_pays: ClassVar[bool] = True
+    #: Set by the driver before :meth:`ready`: whether the steps above are compiled.
+    compiled: bool = False
+
     #: Whether one instance can train several seeds at once.
     batched: ClassVar[bool] = True
     #: Online with a dataset: the share of every minibatch drawn from it (RLPD's symmetric

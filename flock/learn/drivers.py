@@ -31,6 +31,7 @@ from flock.errors import FlockError
 from flock.evaluate import evaluate, training_levels
 from flock.learn.algorithm import Algorithm
 from flock.learn.checkpoint import CHECKPOINT_VERSION, load_checkpoint, save_checkpoint
+from flock.learn.compile import compile_seconds, compile_steps
 from flock.learn.replay import EpisodeReplay, ReplayBuffer, transition_fields
 from flock.learn.run import LossMeter, OnEval, RunDir, SeedRuns, advance, check_finite, progress, summary
 
@@ -134,6 +135,7 @@ def finish(batch: SeedRuns, algo: Algorithm, step: int, **extra: Any) -> list[di
     out = []
     final_step, own = algo.finish(step)
     for k, run in enumerate(batch.runs):
+        run.timing.update(compiled=algo.compiled, compile_seconds=round(compile_seconds(algo), 3))
         more = {**own, **extra}
         save_checkpoint(
             run.model, net=algo.member(k), config=run.cfg, stage=run.stage, step=final_step,
@@ -186,8 +188,10 @@ def run_offline(
     if ckpt is not None:
         meter = LossMeter(restore(ckpt, algo, rngs, batch)["losses"])
         start = int(ckpt["step"])
-    algo.ready()
     total, b = algo.total, algo.batch_size
+    updates = total * (n // b) if algo.schedule == "epochs" else total
+    compile_steps(algo, batch.cfg.train, updates, device)
+    algo.ready()
 
     def update(step: int, idx: torch.Tensor) -> None:
         _add_losses(meter, algo.update(tuple(a[idx] for a in arrays)), step, batch)
@@ -316,9 +320,10 @@ def run_online(
         for window, saved_returns in zip(returns, state["returns"]):
             window.extend(saved_returns)
         running = state["running"].numpy().copy()
-    algo.ready()
     total, b = algo.total, algo.batch_size
     freq = algo.train_freq or dq.train_freq
+    compile_steps(algo, batch.cfg.train, max(0, total - on.learning_starts) // freq, torch.device(algo.device))
+    algo.ready()
 
     def checkpoint() -> None:
         save_state(

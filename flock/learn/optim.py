@@ -23,6 +23,8 @@ class LeanAdam:
 
     def __init__(self, module: torch.nn.Module, lr: float, pad: bool = False) -> None:
         params = [p for p in module.parameters() if p.requires_grad]
+        #: The module's parameters, views of :attr:`flat` in order.
+        self.params = params
         flat = torch.cat([p.detach().reshape(-1) for p in params])
         if pad:
             # Whole SIMD blocks: the fused kernel's scalar tail rounds differently from its vector
@@ -66,11 +68,62 @@ class LeanAdam:
         )  # fmt: skip
 
 
+    def prime(self) -> None:
+        """Create Adam's state (zero moments, step 0) before the first step, as the first step would.
+
+        A compiled step reads the state and cannot create it; an eager step after this
+        one gives the same bits as without it.
+        """
+        if self.flat not in self.opt.state:
+            self.opt.state[self.flat] = {
+                "step": torch.tensor(0.0),
+                "exp_avg": torch.zeros_like(self.flat, memory_format=torch.preserve_format),
+                "exp_avg_sq": torch.zeros_like(self.flat, memory_format=torch.preserve_format),
+            }
+        st = self.opt.state[self.flat]
+        self._state = (st["exp_avg"], st["exp_avg_sq"], st["step"])
+
+    def traced_step(self, grads: tuple[torch.Tensor, ...]) -> None:
+        """Adam on the parameters from their gradients, in plain tensor ops that torch.compile traces.
+
+        The same update as torch's single-tensor Adam (the fused kernel's maths, not its
+        rounding). Each parameter is written in place, so the module sees the new values.
+        """
+        exp_avg, exp_avg_sq, steps = self._state  # type: ignore[misc]
+        group = self.opt.param_groups[0]
+        beta1, beta2 = group["betas"]
+        lr, eps, decay = group["lr"], group["eps"], group["weight_decay"]
+        grad = torch.cat([g.reshape(-1) for g in grads])
+        pad = exp_avg.numel() - grad.numel()
+        if pad:
+            grad = torch.cat([grad, grad.new_zeros(pad)])
+        with torch.no_grad():
+            if decay:
+                grad = grad + decay * self.flat
+            steps.add_(1)
+            exp_avg.lerp_(grad, 1 - beta1)
+            exp_avg_sq.mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
+            step_size = lr / (1 - beta1**steps)
+            denom = (exp_avg_sq.sqrt() / (1 - beta2**steps).sqrt()).add_(eps)
+            update = exp_avg / denom * step_size
+            offset = 0
+            for p in self.params:
+                n = p.numel()
+                p.sub_(update[offset : offset + n].view_as(p))
+                offset += n
+
+
 def apply_loss(opt: LeanAdam, loss: torch.Tensor) -> torch.Tensor:
     """One optimizer step on the sum of the members' losses ``loss`` (S,); returns them, detached.
 
-    Members share no parameter, so the sum's gradient is each member's own.
+    Members share no parameter, so the sum's gradient is each member's own. Inside a
+    compiled step (:mod:`flock.learn.compile`) the gradients come from
+    :func:`torch.autograd.grad` and Adam from :meth:`LeanAdam.traced_step`; eagerly,
+    from ``backward`` and torch's fused Adam kernel.
     """
+    if torch.compiler.is_compiling():
+        opt.traced_step(torch.autograd.grad(loss.sum(), opt.params))
+        return loss.detach()
     opt.zero_grad()
     loss.sum().backward()
     opt.step()

@@ -57,6 +57,8 @@ class RunDir:
         self.logger = logger
         self.rows: list[dict[str, float]] = []
         self.started = time.perf_counter()
+        #: More wall-clock figures for ``timing.json`` (the compile's seconds, whether it compiled).
+        self.timing: dict[str, Any] = {}
 
     @property
     def checkpoint(self) -> Path:
@@ -93,7 +95,7 @@ class RunDir:
         write_atomic(
             self.path / "metrics.json", (json.dumps(metrics, indent=2, allow_nan=True) + "\n").encode()
         )
-        timing = {"stage": self.stage, "wall_seconds": time.perf_counter() - self.started}
+        timing = {"stage": self.stage, "wall_seconds": time.perf_counter() - self.started, **self.timing}
         write_atomic(self.path / "timing.json", (json.dumps(timing, indent=2) + "\n").encode())
 
 

@@ -18,6 +18,7 @@ from flock.errors import FlockError
 from flock.learn.algorithm import Algorithm
 from flock.learn.losses import bc_loss
 from flock.learn.nets import QPolicy, build_network
+from flock.learn.optim import LeanAdam, apply_loss
 from flock.world.sim import N_ACTIONS
 
 
@@ -27,6 +28,7 @@ class BC(Algorithm):
     name = "bc"
     stages = ("bc",)
     schedule = "epochs"
+    compiled_steps = ("update",)
     #: Seeds differ in their train/validation split (bc.seed) and stop at their own epoch,
     #: so their minibatch schedules differ: each seed is its own run.
     batched = False
@@ -46,7 +48,7 @@ class BC(Algorithm):
         self.net = build_network(cfg.dqn, train.obs.shape[1])  # 13 inputs with env.observe_radii
         self.net.set_normalization(train.obs.mean(0), train.obs.std(0))
         self.net.to(device).train()
-        self.opt = torch.optim.Adam(self.net.parameters(), lr=bc.lr)
+        self.lean = LeanAdam(self.net, bc.lr)
         self.x = torch.as_tensor(train.obs, dtype=torch.float32, device=device)
         self.y = (
             torch.as_tensor(train.expert_actions, dtype=torch.int64, device=device)
@@ -59,7 +61,7 @@ class BC(Algorithm):
         self.best_state: dict[str, torch.Tensor] | None = None
 
     def modules(self) -> dict[str, Any]:
-        return {"net": self.net, "optimizer": self.opt}
+        return {"net": self.net, "optimizer": self.lean.opt}
 
     def member(self, k: int) -> torch.nn.Module:
         return self.net
@@ -72,11 +74,7 @@ class BC(Algorithm):
 
     def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, torch.Tensor]:
         x, y = batch
-        loss = bc_loss(self.net(x, train_bn=True), y)
-        self.opt.zero_grad(set_to_none=True)
-        loss.backward()
-        self.opt.step()
-        return {"loss": loss.detach().reshape(1)}
+        return {"loss": apply_loss(self.lean, bc_loss(self.net(x, train_bn=True), y).reshape(1))}
 
     def round_values(self) -> dict[str, float]:
         with torch.no_grad():

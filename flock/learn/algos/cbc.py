@@ -41,6 +41,7 @@ class ContinuousBC(Algorithm):
     action = "continuous"
     stages = ("bc",)
     schedule = "epochs"
+    compiled_steps = ("update",)
     #: As BC: seeds differ in their split and stop at their own epoch.
     batched = False
 

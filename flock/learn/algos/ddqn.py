@@ -54,6 +54,7 @@ class DoubleDQN(Algorithm):
 
     name = "ddqn"
     stages = ("offline", "online")
+    compiled_steps = ("_dqn_update", "_all_actions_update")
 
     def __init__(
         self,
@@ -123,6 +124,9 @@ class DoubleDQN(Algorithm):
         else:
             self.fast, self.fast_target = self.net.compiled(), self.target.compiled()
         self._greedy = EnsemblePolicy(self.fast, len(self.seeds), self.stage)
+        self._target_view = self.fast_target  # the target net's values while acting
+        if self.compiled:  # the compiled steps trace the modules themselves
+            self.fast, self.fast_target = self.net, self.target
 
     def member(self, k: int) -> QNetwork:
         return self.net.member(k)
@@ -158,6 +162,11 @@ class DoubleDQN(Algorithm):
         rows = slice(self._done * self.batch_size, (self._done + 1) * self.batch_size)
         target_next = None if self._target_next is None else self._target_next[:, rows]
         self._done += 1
+        if self.compiled:  # one graph: the online net's next-state values inside, the target's given
+            if target_next is None:
+                with torch.no_grad():
+                    target_next = self._target_view(batch[3], False)
+            return {"loss": self._dqn_update(batch, None, target_next)}
         return {"loss": self._dqn_update(batch, online_next, target_next)}
 
     def _dqn_update(
@@ -242,7 +251,7 @@ class DoubleDQN(Algorithm):
         self.epsilon = eps
         self._done, self._online_next, self._target_next = 0, None, None
         s = len(self.seeds)
-        if upcoming is not None:
+        if upcoming is not None and not self.compiled:
             b = self.batch_size
             x = torch.from_numpy(obs).reshape(s, -1, obs.shape[-1])
             with torch.no_grad():
@@ -252,6 +261,9 @@ class DoubleDQN(Algorithm):
             actions = q[:, b:].argmax(-1).reshape(-1).numpy()
         else:
             actions = self._greedy(obs)
+            if upcoming is not None:
+                with torch.no_grad():
+                    self._target_next = self._target_view(upcoming[3], False)
         worlds = len(obs) // s
         explore, random = np.empty(len(obs), bool), np.empty(len(obs), np.int64)
         for k, rng in enumerate(rngs):

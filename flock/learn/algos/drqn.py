@@ -83,6 +83,9 @@ class DRQN(RecurrentPolicies, Algorithm):
     recurrent = True
     stages = ("offline", "online")
     batched = False
+    compiled_steps = ("_sequence_update", "_all_actions_update")
+    #: Its unrolled LSTM compiles into a slower step than the eager one (docs/performance.md).
+    compile_pays = False
 
     def __init__(
         self,

@@ -18,6 +18,7 @@ from flock.errors import FlockError
 from flock.learn.algos.bc import BC
 from flock.learn.algos.drqn import episodes_of
 from flock.learn.losses import bc_loss
+from flock.learn.optim import LeanAdam, apply_loss
 from flock.learn.recurrent import RecurrentPolicies, build_recurrent
 from flock.world.sim import N_ACTIONS
 
@@ -27,6 +28,7 @@ class RecurrentBC(RecurrentPolicies, BC):
 
     name = "rbc"
     recurrent = True
+    compile_pays = False  # as DRQN's: the unrolled recurrent step is slower compiled
 
     def __init__(
         self, cfg: Config, stage: str, *, device: torch.device, train: Any, val: Any,
@@ -44,7 +46,7 @@ class RecurrentBC(RecurrentPolicies, BC):
         self.net = build_recurrent(cfg.drqn, cfg.dqn.negative_slope, train.obs.shape[1])
         self.net.set_normalization(train.obs.mean(0), train.obs.std(0))
         self.net.to(device).train()
-        self.opt = torch.optim.Adam(self.net.parameters(), lr=bc.lr)
+        self.lean = LeanAdam(self.net, bc.lr)
         obs = episodes_of(train, t)[:, :-1]
         self.x = torch.as_tensor(obs, dtype=torch.float32, device=device)
         e = len(obs)
@@ -62,10 +64,7 @@ class RecurrentBC(RecurrentPolicies, BC):
         x, y = batch
         logits, _ = self.net(x)
         loss = bc_loss(logits.reshape(-1, N_ACTIONS), y.reshape(-1, *y.shape[2:]))
-        self.opt.zero_grad(set_to_none=True)
-        loss.backward()
-        self.opt.step()
-        return {"loss": loss.detach().reshape(1)}
+        return {"loss": apply_loss(self.lean, loss.reshape(1))}
 
     def round_values(self) -> dict[str, float]:
         with torch.no_grad():

@@ -87,6 +87,7 @@ class TD3(Algorithm):
     action = "continuous"
     stages: ClassVar[tuple[str, ...]] = ("online",)
     loss_names = ("critic_loss", "actor_loss")
+    compiled_steps = ("_critic_step", "_actor_step")
     #: Settings of the ``td3`` section this algorithm pins (DDPG switches TD3's three off).
     switches: ClassVar[dict[str, Any]] = {}
 
@@ -216,44 +217,61 @@ class TD3(Algorithm):
 
     # -- the maths ----------------------------------------------------------------------------
 
-    def target_actions(self, next_obs: torch.Tensor) -> torch.Tensor:
-        """The target actor's velocities, smoothed with each member's clipped noise when ``target_noise`` > 0."""
-        a = self.actor_target(next_obs)
+    def target_noise_draw(self, next_obs: torch.Tensor) -> torch.Tensor | None:
+        """Each member's Gaussian noise for the target actions (S, B, 2), from its own generator; None without smoothing."""
         if self.target_noise == 0:
+            return None
+        shape = (next_obs.shape[1], 2)
+        return torch.stack([torch.randn(shape, generator=g, device=next_obs.device) for g in self.gens])
+
+    def target_actions(self, next_obs: torch.Tensor, noise: torch.Tensor | None) -> torch.Tensor:
+        """The target actor's velocities, smoothed with the members' clipped ``noise`` when there is any."""
+        a = self.actor_target(next_obs)
+        if noise is None:
             return a
-        noise = torch.stack([torch.randn(a.shape[1:], generator=g, device=a.device) for g in self.gens])
         return smoothed_target_actions(a, noise * self.target_noise, self.noise_clip)
 
     def critic_rows(self, batch: tuple[torch.Tensor, ...]) -> tuple[torch.Tensor, ...]:
         """(obs, actions, rewards, next_obs, terminated) the critics back up from a minibatch."""
         return batch[:5]
 
-    def actor_objective(
-        self, q: torch.Tensor, pi: torch.Tensor, batch: tuple[torch.Tensor, ...]
-    ) -> torch.Tensor:
-        """TD3's actor loss; fine-tuning with ``td3.finetune_bc_weight`` > 0 keeps TD3+BC's, towards the replayed action."""
+    def bc_reference(self, batch: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        """The velocities a BC term in the actor loss pulls towards: the replayed ones."""
+        return batch[1]
+
+    def actor_objective(self, q: torch.Tensor, pi: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
+        """TD3's actor loss; fine-tuning with ``td3.finetune_bc_weight`` > 0 keeps TD3+BC's, towards ``reference``."""
         if self.bc_weight == 0:
             return actor_loss(q)
-        return td3_bc_actor_loss(q, pi, batch[1], self.alpha, self.bc_weight)
+        return td3_bc_actor_loss(q, pi, reference, self.alpha, self.bc_weight)
 
     def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, torch.Tensor]:
-        obs, actions, rewards, next_obs, terminated = self.critic_rows(batch)
-        with torch.no_grad():
-            y = td3_target(
-                self.critic_target(next_obs, self.target_actions(next_obs)), rewards, terminated, self.gamma
-            )
-        out = {"critic_loss": apply_loss(self.critic_opt, critic_loss(self.critic(obs, actions), y))}
+        rows = self.critic_rows(batch)
+        out = {"critic_loss": self._critic_step(*rows, self.target_noise_draw(rows[3]))}
         self.updates += 1
         if self.updates % self.policy_delay != 0:
             return out
         if self.updates > self.warmup:  # during a warm-up the critics learn the fixed actor's values
-            states = batch[0]
-            pi = self.actor(states)
-            q = self.critic(states, pi, detach=True, first=True)[:, 0]  # the first critic, a constant function
-            out["actor_loss"] = apply_loss(self.actor_opt, self.actor_objective(q, pi, batch))
+            out["actor_loss"] = self._actor_step(batch[0], self.bc_reference(batch))
             self._actor_target_flat.lerp_(self.actor_opt.flat.detach(), self.tau)
         self._critic_target_flat.lerp_(self.critic_opt.flat.detach(), self.tau)
         return out
+
+    def _critic_step(
+        self, obs: torch.Tensor, actions: torch.Tensor, rewards: torch.Tensor, next_obs: torch.Tensor,
+        terminated: torch.Tensor, noise: torch.Tensor | None,
+    ) -> torch.Tensor:  # fmt: skip
+        """One step of the critics towards ``r + gamma * min_c Q_target_c(s', a')``; their losses (S,)."""
+        with torch.no_grad():
+            q_next = self.critic_target(next_obs, self.target_actions(next_obs, noise))
+            y = td3_target(q_next, rewards, terminated, self.gamma)
+        return apply_loss(self.critic_opt, critic_loss(self.critic(obs, actions), y))
+
+    def _actor_step(self, states: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
+        """One step of the actor up the first critic (a constant function of the velocity); its losses (S,)."""
+        pi = self.actor(states)
+        q = self.critic(states, pi, detach=True, first=True)[:, 0]
+        return apply_loss(self.actor_opt, self.actor_objective(q, pi, reference))
 
     # -- online ----------------------------------------------------------------------------------
 
@@ -378,7 +396,9 @@ class TD3BC(TD3):
             torch.zeros(shape, dtype=torch.bool, device=dev),
         )  # fmt: skip
 
-    def actor_objective(
-        self, q: torch.Tensor, pi: torch.Tensor, batch: tuple[torch.Tensor, ...]
-    ) -> torch.Tensor:
-        return td3_bc_actor_loss(q, pi, batch[5], self.alpha)
+    def bc_reference(self, batch: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        """The BC term's velocities: the dataset's a*_c labels (or its actions, ``td3.bc_target``)."""
+        return batch[5]
+
+    def actor_objective(self, q: torch.Tensor, pi: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
+        return td3_bc_actor_loss(q, pi, reference, self.alpha)
