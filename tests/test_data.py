@@ -438,6 +438,7 @@ def test_generate_still_writes_the_version_1_content(tmp_path: Path) -> None:
     assert new_cfg["generate"].pop("actions") == "discrete"  # the settings added since
     assert new_cfg["env"].pop("radii") == "fixed"
     assert new_cfg["env"].pop("observe_radii") is False
+    assert new_cfg["env"].pop("learners") == 1
     assert (new_cfg["env"].pop("inner_radius_range"), new_cfg["env"].pop("outer_radius_range")) == (
         [2.0, 4.0],
         [6.0, 14.0],
