@@ -11,6 +11,11 @@ and a default Adam. flock's loop is :func:`flock.learn.train.train_online` at th
 step), and also with one world, to show what each part brings. Reports
 environment steps per second, the ratio, and the projected time of the paper's
 500,000-step run (target: under 6 minutes on a 2-core machine).
+
+    python benchmarks/bench_train.py --compile --steps 500000
+
+times the paper's run itself with ``train.compile=off`` and then ``on`` with an empty compile
+cache, so the compiled figure includes the compile a fresh machine pays.
 """
 
 from __future__ import annotations
@@ -95,10 +100,30 @@ def flock_online(steps: int, *overrides: str) -> float:
         return steps / (time.perf_counter() - t0)
 
 
+def compiled_against_eager(steps: int) -> None:
+    """The paper's online run for ``steps`` steps, eager and compiled (cold: a fresh compile cache), in turn."""
+    times = {}
+    for mode in ("off", "on"):
+        with tempfile.TemporaryDirectory() as cache:
+            rate = flock_online(steps, f"train.compile={mode}", f"train.compile_cache={cache}")
+        times[mode] = steps / rate
+    print(f"{'online Double DQN, ' + format(steps, ',') + ' steps':<44}{'wall s':>9}{'500k steps':>12}")
+    for mode, label in (("off", "eager (train.compile=off)"), ("on", "compiled, cold cache (train.compile=on)")):
+        print(f"{label:<44}{times[mode]:>9.0f}{times[mode] * PAPER_STEPS / steps / 60:>10.1f} min")
+    print(f"speed-up, cold compile included: {times['off'] / times['on']:.2f}x")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=20_000, help="environment steps per loop")
+    ap.add_argument(
+        "--compile", action="store_true",
+        help="instead: the paper's run eager against compiled (cold compile included), --steps each",
+    )  # fmt: skip
     args = ap.parse_args()
+    if args.compile:
+        compiled_against_eager(args.steps)
+        return
     cfg = load_config(None, [])
     flock_online(2000)  # warm-up: kernel cache, TorchScript
     base = naive_online(args.steps, cfg)
