@@ -7,7 +7,9 @@ reward (which needs its own reference world, docs/many_learners.md). Measures
 LearnersVectorEnv.step at E = 1024 worlds with k = 1 and k = 10 learners, without
 labels and with a*_i labels (``label_expert=True``: nine one-step worlds per learner a
 step), and reports learner-steps/s and the ratio k = 10 / k = 1 (targets: at least 1.5
-without labels, at least 0.8 with). The parts of a step are timed on their own (the
+without labels, at least 0.8 with). The single-learner FlockVectorEnv is measured beside them
+(with labels it steps by reusing the label's nine candidate worlds, which the worlds of several
+learners cannot: their actual world has the other learners at their actions). The parts of a step are timed on their own (the
 transition kernel, the label kernel, the env's Python around them), so the report says
 where the time goes. Every figure is the best of ``--repeats`` timed runs.
 """
@@ -28,6 +30,7 @@ from collections.abc import Callable  # noqa: E402
 import numpy as np  # noqa: E402
 
 from flock.config import EnvConfig  # noqa: E402
+from flock.envs.boids import FlockVectorEnv  # noqa: E402
 from flock.envs.learners import LearnersVectorEnv  # noqa: E402
 from flock.world import sim  # noqa: E402
 from flock.world.dynamics import Dynamics  # noqa: E402
@@ -94,6 +97,12 @@ def main() -> None:
     for labels in (False, True):
         for k in (1, 10):
             rows[(k, labels)] = measure(e, k, labels, calls, repeats)
+    single = {}
+    for labels in (False, True):
+        env = FlockVectorEnv(e, label_expert=labels)
+        env.reset(seed=0)
+        acts = np.random.default_rng(0).integers(0, sim.N_ACTIONS, e)
+        single[labels] = e / best_seconds(lambda env=env, acts=acts: env.step(acts), calls, repeats)
     ratio_plain = rows[(10, False)]["learner_steps_per_s"] / rows[(1, False)]["learner_steps_per_s"]
     ratio_labels = rows[(10, True)]["learner_steps_per_s"] / rows[(1, True)]["learner_steps_per_s"]
     print(f"E = {e} worlds, one thread, best of {repeats} runs of {calls} steps; {cpu_name()}")
@@ -104,8 +113,13 @@ def main() -> None:
             f"{name:22}{r['learner_steps_per_s']:16,.0f}{1e3 * r['step_s']:10.2f}"
             f"{1e3 * r['transition_kernel_s']:12.2f}{1e3 * r['label_kernel_s']:10.2f}{1e3 * r['python_s']:10.2f}"
         )
+    for labels in (False, True):
+        name = "FlockVectorEnv" + (", labels" if labels else "")
+        print(f"{name:22}{single[labels]:16,.0f}{1e3 * e / single[labels]:10.2f}")
     print(f"k = 10 / k = 1 without labels: {ratio_plain:.2f}x (target >= {TARGETS['ratio_plain']})")
     print(f"k = 10 / k = 1 with labels:    {ratio_labels:.2f}x (target >= {TARGETS['ratio_labels']})")
+    vs_single = rows[(10, True)]["learner_steps_per_s"] / single[True]
+    print(f"k = 10 with labels / FlockVectorEnv with labels: {vs_single:.2f}x")
     if args.json:
         out = {
             "cpu": cpu_name(),
@@ -115,6 +129,8 @@ def main() -> None:
             "rows": {f"k{k}{'_labels' if lab else ''}": r for (k, lab), r in rows.items()},
             "ratio_plain": ratio_plain,
             "ratio_labels": ratio_labels,
+            "flock_vector_env": {"plain": single[False], "labels": single[True]},
+            "ratio_labels_vs_flock_vector_env": vs_single,
             "targets": TARGETS,
         }
         with open(args.json, "w") as f:
