@@ -193,3 +193,15 @@ def test_a_learners_recording_draws_every_learner(tmp_path, monkeypatch) -> None
         got = rec.values(f"/metrics/learners/learner_{i}", "Scalars:scalars")
         np.testing.assert_allclose(got, r.rewards[:, :, i].T.reshape(-1))
     assert len({tuple(c) for c in learner_colors(10)}) == 10
+    # the layout: a plot of every learner's reward, and the learners' radii hidden until asked for
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    names, hidden = set(), []
+    for chunk in reader.stream(store=reader.blueprints()[0]):
+        batch = chunk.to_record_batch()
+        if "ViewBlueprint:display_name" in batch.schema.names:
+            names.add(batch.column("ViewBlueprint:display_name").to_pylist()[0][0])
+        if "EntityBehavior:visible" in batch.schema.names and "/world/learners/radii" in chunk.entity_path:
+            hidden += batch.column("EntityBehavior:visible").to_pylist()
+    assert "reward of each learner" in names and hidden == [[False]]
