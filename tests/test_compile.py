@@ -403,3 +403,11 @@ def test_a_killed_compiled_run_resumes_to_the_same_bytes(algo, tmp_path, monkeyp
     train.train_online(cfg, out, algo=algo, resume=True)
     same_outputs(tmp_path / "straight", out)
     assert json.loads((out / "timing.json").read_text())["compiled"] is True
+
+
+def test_a_torch_that_cannot_compile_trains_eagerly_under_auto_and_says_so_under_on(monkeypatch):
+    monkeypatch.setattr(fcompile, "torch_can_compile", lambda: False)
+    algo = get("ddqn")(load_config(None), "online", device=torch.device("cpu"), **NORM)
+    assert not fcompile.compile_steps(algo, load_config(None).train, 10**9, torch.device("cpu"))
+    with pytest.raises(FlockError, match="cannot compile a training step"):
+        fcompile.compile_steps(algo, load_config(None, ["train.compile=on"]).train, 1, torch.device("cpu"))

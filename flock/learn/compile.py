@@ -60,6 +60,13 @@ def wants_compile(cfg: TrainConfig, updates: int, pays: bool = True) -> bool:
     return cfg.compile == "on" or (pays and updates >= cfg.compile_min_updates)
 
 
+def torch_can_compile() -> bool:
+    """Whether this torch traces gradients inside a compiled graph (torch 2.13 does; older ones may not)."""
+    import torch._dynamo.config as dynamo_config
+
+    return hasattr(dynamo_config, "trace_autograd_ops") and hasattr(torch.compiler, "set_stance")
+
+
 def check_toolchain(device: torch.device) -> None:
     """One clear line when this machine cannot compile: no C++ compiler (CPU) or no Triton (CUDA)."""
     if device.type == "cuda":
@@ -185,6 +192,12 @@ def compile_steps(algo: Any, cfg: TrainConfig, updates: int, device: torch.devic
     algo.compiled = False
     if not wants_compile(cfg, updates, algo.compile_pays) or not algo.compiled_steps:
         return False
+    if not torch_can_compile():
+        if cfg.compile == "auto":
+            return False  # an older torch: the eager step
+        raise FlockError(
+            f"train.compile=on: torch {torch.__version__} cannot compile a training step; use torch 2.13"
+        )
     check_toolchain(device)
     _configure(prepare_cache(cache_folder(cfg)), device)
     from flock.learn.optim import LeanAdam
