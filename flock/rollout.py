@@ -168,6 +168,19 @@ def _checked_actions(policy: Policy, actions: np.ndarray, continuous: bool, t: i
     return np.clip(actions.astype(np.float64), -1.0, 1.0)
 
 
+def _worlds_and_kind(seeds: int | Sequence[int], policy: Policy) -> tuple[list[int], bool]:
+    """The rollout's world seeds (a count or a list) and whether the policy acts with velocities."""
+    seed_list = list(range(seeds)) if isinstance(seeds, (int, np.integer)) else [int(s) for s in seeds]
+    if not seed_list:
+        raise ValueError("seeds: need at least one world")
+    kind = getattr(policy, "action_kind", "discrete")
+    if kind not in ("discrete", "continuous"):
+        raise ValueError(
+            f"policy {getattr(policy, 'name', policy)!r}: action_kind {kind!r} is not discrete or continuous"
+        )
+    return seed_list, kind == "continuous"
+
+
 def rollout(
     policy: Policy,
     seeds: int | Sequence[int],
@@ -199,15 +212,7 @@ def rollout(
 
     if not 0.0 <= epsilon <= 1.0:
         raise ValueError(f"epsilon: must lie in [0, 1], got {epsilon}")
-    seed_list = list(range(seeds)) if isinstance(seeds, (int, np.integer)) else [int(s) for s in seeds]
-    if not seed_list:
-        raise ValueError("seeds: need at least one world")
-    kind = getattr(policy, "action_kind", "discrete")
-    if kind not in ("discrete", "continuous"):
-        raise ValueError(
-            f"policy {getattr(policy, 'name', policy)!r}: action_kind {kind!r} is not discrete or continuous"
-        )
-    continuous = kind == "continuous"
+    seed_list, continuous = _worlds_and_kind(seeds, policy)
     cfg = config or EnvConfig()
     env = FlockVectorEnv(
         len(seed_list), cfg, backend=backend, label_expert=True, continuous=continuous,
@@ -288,15 +293,7 @@ def rollout_learners(
     """
     from flock.envs.learners import LearnersVectorEnv
 
-    seed_list = list(range(seeds)) if isinstance(seeds, (int, np.integer)) else [int(s) for s in seeds]
-    if not seed_list:
-        raise ValueError("seeds: need at least one world")
-    kind = getattr(policy, "action_kind", "discrete")
-    if kind not in ("discrete", "continuous"):
-        raise ValueError(
-            f"policy {getattr(policy, 'name', policy)!r}: action_kind {kind!r} is not discrete or continuous"
-        )
-    continuous = kind == "continuous"
+    seed_list, continuous = _worlds_and_kind(seeds, policy)
     cfg = config or EnvConfig()
     env = LearnersVectorEnv(
         len(seed_list), cfg, backend=backend, label_expert=True, continuous=continuous,
