@@ -165,21 +165,20 @@ class CompiledStep:
     def __call__(self, *args: Any) -> Any:
         args = tuple(_canonical(a) for a in args)
         if self._calls:
+            # One graph per step, called with tensors of one layout: its guards do not fail, and
+            # checking them costs about a quarter of a small step. The stance is this call's
+            # alone, so nothing else compiled in the process skips its guards.
             try:
-                return self.compiled(*args)
+                with torch.compiler.set_stance("default", skip_guard_eval_unsafe=True):
+                    return self.compiled(*args)
             except RuntimeError as exc:
                 if "skip_guard_eval_unsafe" not in str(exc):
                     raise
-            with torch.compiler.set_stance("default", skip_guard_eval_unsafe=False):
-                return self.compiled(*args)  # another layout: compiles again, guards checked
+            return self.compiled(*args)  # another layout: compiles again, guards checked
         start = time.perf_counter()
-        with torch.compiler.set_stance("default", skip_guard_eval_unsafe=False):
-            out = self.compiled(*args)
+        out = self.compiled(*args)
         self.compile_seconds = time.perf_counter() - start
         self._calls = 1
-        # One graph per step, called with tensors of one layout: its guards do not fail, and
-        # checking them costs about a quarter of a small step.
-        torch.compiler.set_stance("default", skip_guard_eval_unsafe=True)
         return out
 
 
