@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from flock.config import EnvConfig
-from flock.data.dataset import Transitions, iter_episodes
+from flock.data.loader import Transitions
+from flock.data.reader import iter_episodes
 from flock.errors import FlockError
 from flock.records import VelocityOutcomes
 from flock.world.dynamics import Dynamics
