@@ -32,24 +32,6 @@ def test_every_name_of_the_namespace_is_its_modules_object() -> None:
             assert defined.__module__ != "flock.data.dataset", f"{name} is defined in the namespace itself"
 
 
-def test_replacing_a_name_in_the_namespace_replaces_it_where_it_is_used(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    real = fd._add_messages
-    calls: list[int] = []
-
-    def counting(*args: object) -> None:
-        calls.append(len(args[4]))  # type: ignore[arg-type]
-        real(*args)  # type: ignore[arg-type]
-
-    monkeypatch.setattr(fd, "_add_messages", counting)
-    assert writer._add_messages is counting
-    fd.write_shard(tmp_path / fd.shard_name(0), [(0, continuous_rollout(3, steps=5))], meta())
-    assert calls == [3, 3]  # the episode messages, then the world messages
-    monkeypatch.undo()
-    assert writer._add_messages is real and fd._add_messages is real
-
-
 def test_the_same_rollouts_give_the_same_bytes_and_read_back(tmp_path: Path) -> None:
     parts = [(0, continuous_rollout(2, seed=3, steps=5)), (2, continuous_rollout(1, seed=4, steps=5))]
     (tmp_path / "a").mkdir()

@@ -166,7 +166,8 @@ KILLER = textwrap.dedent(
             real(src, dst)
         os.replace = replace
     else:  # killed in the middle of writing the second shard's world messages
-        real = fd._add_messages
+        import flock.data.writer as fw
+        real = fw._add_messages
         def add(*args):
             calls["n"] += 1
             if calls["n"] == 4:
@@ -174,7 +175,7 @@ KILLER = textwrap.dedent(
                     args[0].flush()
                 os.kill(os.getpid(), signal.SIGKILL)
             real(*args)
-        fd._add_messages = add
+        fw._add_messages = add
     from flock.cli import app
     app(["generate", "--episodes", "5", "--shard-episodes", "2", "--seed", "3", "--no-progress", "--out", out])
     """
@@ -235,7 +236,9 @@ def test_resume_never_mixes_datasets(tmp_path: Path) -> None:
 def test_ctrl_c_leaves_only_complete_shards(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, clean: Path
 ) -> None:
-    real = fd._add_messages
+    from flock.data import writer
+
+    real = writer._add_messages
     calls = {"n": 0}
 
     def interrupt(*args: object) -> None:
@@ -244,12 +247,12 @@ def test_ctrl_c_leaves_only_complete_shards(
             raise KeyboardInterrupt
         real(*args)
 
-    monkeypatch.setattr(fd, "_add_messages", interrupt)
+    monkeypatch.setattr(writer, "_add_messages", interrupt)
     out = tmp_path / "ds"
     res = invoke("generate", *ARGS, "--out", out)
     assert res.exit_code == 130 and "flock: interrupted" in res.stderr
     assert sorted(p.name for p in out.iterdir()) == ["shard-00000.mcap"]
-    monkeypatch.setattr(fd, "_add_messages", real)  # (undo() would also undo the chdir)
+    monkeypatch.setattr(writer, "_add_messages", real)  # (undo() would also undo the chdir)
     res = invoke("generate", *ARGS, "--out", out, "--resume")
     assert res.exit_code == 0, res.output
     assert file_bytes(out) == file_bytes(clean)

@@ -55,10 +55,6 @@ and :mod:`~flock.data.export` (:func:`to_dataframe`, :func:`export`).
 
 from __future__ import annotations
 
-import sys
-import types
-from typing import Any
-
 from flock.data.check import CheckResult, check
 from flock.data.codec import _decode_varints as _decode_varints
 from flock.data.codec import _encode_varints as _encode_varints
@@ -157,27 +153,3 @@ __all__ = [
     "write_shard",
 ]
 # (The ``x as x`` imports above are internals that tests reach through this module.)
-_HOMES = tuple(
-    sys.modules[f"flock.data.{m}"]
-    for m in ("schema", "codec", "writer", "reader", "loader", "check", "summary", "export")
-)
-_UNSET = object()
-
-
-class _Namespace(types.ModuleType):
-    """This module, where replacing a name (``fd._add_messages = f``) replaces it where it is used.
-
-    Every module of the package that holds the same object under that name gets
-    the new one, as when all of them were this one module.
-    """
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        old = self.__dict__.get(name, _UNSET)
-        if old is not _UNSET:
-            for home in _HOMES:
-                if home.__dict__.get(name, _UNSET) is old:
-                    setattr(home, name, value)
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _Namespace
