@@ -377,18 +377,12 @@ stages:
 
   evaluate:
     desc: every policy, plus random and the expert, on the same evaluation worlds
-    cmd:
-      - flock evaluate --policy random --json data/evaluate/random.json --rrd data/evaluate/random.rrd
-      - flock evaluate --policy expert --json data/evaluate/expert.json --rrd data/evaluate/expert.rrd
-      - flock evaluate --policy data/bc/model.pt --json data/evaluate/bc.json --rrd data/evaluate/bc.rrd
-      - flock evaluate --policy data/offline/model.pt --json data/evaluate/offline.json --rrd data/evaluate/offline.rrd
-      - flock evaluate --policy data/online/model.pt --json data/evaluate/online.json --rrd data/evaluate/online.rrd
-      - flock evaluate --policy data/online_scratch/model.pt --json data/evaluate/online_scratch.json --rrd data/evaluate/online_scratch.rrd
-      - flock evaluate --policy random --actions continuous --json data/evaluate/random_continuous.json --rrd data/evaluate/random_continuous.rrd
-      - flock evaluate --policy expert --actions continuous --json data/evaluate/expert_continuous.json --rrd data/evaluate/expert_continuous.rrd
-      - flock evaluate --policy data/cbc/model.pt --json data/evaluate/cbc.json --rrd data/evaluate/cbc.rrd
-      - flock evaluate --policy data/td3bc/model.pt --json data/evaluate/td3bc.json --rrd data/evaluate/td3bc.rrd
-      - flock evaluate --policy data/td3/model.pt --json data/evaluate/td3.json --rrd data/evaluate/td3.rrd
+    cmd: >-
+      flock evaluate --out data/evaluate --each random=random --each expert=expert
+      --each bc=data/bc/model.pt --each offline=data/offline/model.pt --each online=data/online/model.pt
+      --each online_scratch=data/online_scratch/model.pt
+      --each random_continuous=random:continuous --each expert_continuous=expert:continuous
+      --each cbc=data/cbc/model.pt --each td3bc=data/td3bc/model.pt --each td3=data/td3/model.pt
     deps:
       - data/bc/model.pt
       - data/offline/model.pt

@@ -10,18 +10,38 @@ import typer
 from flock.cli.common import ParamsOpt, SetOpt, guarded
 from flock.errors import FlockError
 from flock.pipeline.common import parse_seeds, resolve_config, write_result
+from flock.pipeline.evaluate import portable
 from flock.pipeline.train import OutputFolders, Stage, _open_recorder, run_evaluate, run_train
 
+_portable = portable
 
-def _portable(policy: str) -> str:
-    """A policy as a recording names it: no machine path (relative to the current folder, else its name)."""
-    path = Path(policy)
-    if not path.is_absolute():
-        return policy
-    try:
-        return str(path.relative_to(Path.cwd()))
-    except ValueError:
-        return path.name
+
+def _evaluate_each(
+    each: list[str],
+    out: Path | None,
+    workers: int | None,
+    record: bool,
+    cfg: Any,
+    episodes: int | None,
+    seed: int | None,
+    device: str,
+) -> None:
+    """``flock evaluate --each``: every named policy into ``out``, a line as each one finishes."""
+    from flock.pipeline.evaluate import evaluate_many, parse_entry
+
+    if out is None:
+        raise FlockError("--each: give --out, the folder for <name>.json and <name>.rrd")
+    entries = [parse_entry(text) for text in each]
+
+    def done(entry: Any, result: dict) -> None:
+        typer.echo(
+            f"{entry.name}: normalized score {result['normalized_score']:.4f} "
+            f"on {result['episodes']} worlds -> {out / (entry.name + '.json')}"
+        )
+
+    evaluate_many(
+        entries, cfg, out, episodes=episodes, seed=seed, device=device, record=record, workers=workers, on_done=done
+    )
 
 
 def register(app: typer.Typer) -> None:
@@ -173,12 +193,34 @@ def register(app: typer.Typer) -> None:
     @guarded
     def evaluate_cmd(
         policy: Annotated[
-            str,
+            str | None,
             typer.Option(
                 "--policy",
-                help="random, expert, or a checkpoint path; boids: every member a boid (the flock metrics only)",
+                help="random, expert (the default), or a checkpoint path; boids: every member a boid "
+                "(the flock metrics only)",
             ),
-        ] = "expert",
+        ] = None,
+        each: Annotated[
+            list[str] | None,
+            typer.Option(
+                "--each",
+                help="NAME=POLICY, repeatable: score several policies in one command into --out/NAME.json "
+                "and NAME.rrd, over --workers processes (POLICY: a checkpoint, random, expert, "
+                "random:continuous or expert:continuous)",
+            ),
+        ] = None,
+        out: Annotated[
+            Path | None, typer.Option("--out", help="with --each: the folder for the results and recordings")
+        ] = None,
+        workers: Annotated[
+            int | None,
+            typer.Option(
+                "--workers", min=1, help="with --each: processes side by side (default: the cores, at most one per policy)"
+            ),
+        ] = None,
+        record: Annotated[
+            bool, typer.Option("--record/--no-record", help="with --each: also write NAME.rrd")
+        ] = True,
         learners: Annotated[
             int | None,
             typer.Option(
@@ -227,6 +269,18 @@ def register(app: typer.Typer) -> None:
         from flock.evaluate import RESULT_KEYS
 
         cfg = resolve_config(params, set_)
+        if each:
+            given = [name for name, v in (("--policy", policy), ("--json", json_out), ("--rrd", rrd),
+                     ("--actions", actions), ("--learners", learners)) if v is not None]  # fmt: skip
+            if radii_grid:
+                given.append("--radii-grid")
+            if given:
+                raise FlockError(f"--each names every policy and its outputs; leave out {', '.join(given)}")
+            _evaluate_each(each, out, workers, record, cfg, episodes, seed, device)
+            return
+        if out is not None or workers is not None:
+            raise FlockError("--out and --workers go with --each; one policy takes --json and --rrd")
+        policy = "expert" if policy is None else policy
         k = cfg.env.learners if learners is None else learners
         if learners is not None or k != 1 or policy == "boids":
             if policy == "boids" and learners is not None:
