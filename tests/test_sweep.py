@@ -99,6 +99,9 @@ def test_bad_input_gets_one_line_and_writes_nothing(tmp_path):
     assert_one_line_error(invoke(*base, "--algo", "bc"), "--algo bc")
     assert_one_line_error(invoke(*base, "--init", tmp_path / "none.pt"), "no such checkpoint")
     assert_one_line_error(invoke("sweep", "--resume", "--out", out), "not a sweep folder")
+    assert_one_line_error(
+        invoke(*base, "--max-failures", "-1"), "--max-failures: -1 is not in the range x>=0"
+    )
     start = time.perf_counter()
     closed = free_port()
     assert_one_line_error(invoke(*base, "--address", f"127.0.0.1:{closed}"), "no Ray cluster answers")
@@ -131,6 +134,34 @@ def test_a_sweep_folder_of_another_version_is_refused(tmp_path):
     other.mkdir()
     (other / "file").write_text("x")
     assert_one_line_error(invoke("sweep", "--stage", "online", "--out", other), "not empty")
+
+
+def test_a_failed_trials_error_is_one_short_line():
+    class RayActorError(Exception):  # stands for Ray's: its name is what counts
+        pass
+
+    class ActorDiedError(RayActorError):
+        pass
+
+    class Wrapped(Exception):
+        def __init__(self, cause):
+            super().__init__(f"Traceback ...\n  File x\n{cause}")
+            self.cause = cause
+
+    died = ActorDiedError(
+        "The actor died unexpectedly.\n\tclass_name: ImplicitFunc\n\tpid: 4711\n\tip: 1.2.3.4\nlong"
+    )
+    assert sw.error_line(died) == "its Ray worker died, pid 4711"
+    no_start = ActorDiedError(
+        "The actor died because of an error raised in its creation task, ...\nImportError: x"
+    )
+    assert sw.error_line(no_start) == "its Ray worker failed: ImportError: x"
+    assert sw.error_line(Wrapped(FlockError("x.json: not valid JSON"))) == "x.json: not valid JSON"
+    assert sw.error_line(RuntimeError("first\n\n  last  \n")) == "last"
+    assert sw.error_line(None) == "no error recorded"
+    plan = sw.plan_sweep(Path("a b"), stage="online", seeds=1, overrides=TINY)
+    assert sw.resume_command(plan) == f"flock sweep --resume --out '{Path('a b').resolve()}'"
+    assert sw.resume_command(plan, "127.0.0.1:6379").endswith("--address 127.0.0.1:6379")
 
 
 def test_a_trial_keeps_a_finished_run_and_resumes_an_interrupted_one(tmp_path):
@@ -334,3 +365,152 @@ def test_sweep_on_a_ray_cluster_killed_and_resumed(tmp_path, ray_cluster):
         f"sweep of 4 tiny trials: killed after {killed_after:.0f} s, its trials ended {waited:.1f} s later, "
         f"resumed and finished in {resumed_in:.0f} s"
     )
+
+
+# -- a trial whose worker dies runs again by itself ---------------------------------------
+
+
+def _trial_worker(sweep_pid: int, dirname: str):
+    """The Ray worker (``ray::ImplicitFunc``) under the sweep process that runs the trial whose Tune
+    folder is ``dirname``: Tune runs each trial in a working folder of that name."""
+    import psutil
+
+    try:
+        procs = psutil.Process(sweep_pid).children(recursive=True)
+    except psutil.NoSuchProcess:
+        return None
+    for p in procs:
+        try:
+            if "ImplicitFunc" in " ".join(p.cmdline()) and Path(p.cwd()).name == dirname:
+                return p
+        except psutil.Error:
+            continue
+    return None
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """A sweep started in a session of its own, and every process under it (Ray's workers leave its group)."""
+    import psutil
+
+    with contextlib.suppress(psutil.Error):
+        below = psutil.Process(proc.pid).children(recursive=True)
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        for p in below:
+            with contextlib.suppress(psutil.Error):
+                p.kill()
+    proc.wait()
+
+
+def same_run(a: Path, b: Path) -> None:
+    """Two run folders hold the same training: weights exactly, metrics.json and curve.csv byte for byte,
+    the same evaluation (but for the policy's path)."""
+    wa = torch.load(a / "model.pt", weights_only=True)["model"]
+    wb = torch.load(b / "model.pt", weights_only=True)["model"]
+    assert wa.keys() == wb.keys()
+    for k in wa:
+        torch.testing.assert_close(wa[k], wb[k], rtol=0, atol=0, msg=k)
+    for name in ("metrics.json", "curve.csv"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), f"{a.name}/{name}"
+    ea, eb = (json.loads((f / "evaluation.json").read_text()) for f in (a, b))
+    assert {**ea, "policy": None} == {**eb, "policy": None}
+
+
+def test_a_trial_whose_worker_is_killed_runs_again_by_itself_and_matches_an_uninterrupted_sweep(tmp_path):
+    """On a local Ray instance (``flock sweep`` without --address): kill -9 of a trial's worker once its
+    run has a checkpoint. Tune runs the trial again, it resumes from that checkpoint, the sweep ends
+    with exit 0, and every seed's outputs equal an uninterrupted sweep's."""
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"} | {"RAY_USAGE_STATS_ENABLED": "0"}
+
+    def sweep_cmd(out: Path) -> list[str]:
+        return [sys.executable, "-m", "flock.cli", "sweep", "--stage", "online", "--out", str(out),
+                "--seeds", "2", *TINY_SET]  # fmt: skip
+
+    start = time.perf_counter()
+    straight = subprocess.run(
+        sweep_cmd(tmp_path / "straight"), capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600
+    )
+    assert straight.returncode == 0, straight.stdout + straight.stderr
+    straight_s = time.perf_counter() - start
+
+    out = tmp_path / "killed"
+    log = open(tmp_path / "killed.log", "w")  # noqa: SIM115
+    start = time.perf_counter()
+    proc = subprocess.Popen(
+        sweep_cmd(out), stdout=log, stderr=subprocess.STDOUT, env=env, cwd=tmp_path, start_new_session=True
+    )
+    killed = None
+    try:
+        deadline = time.monotonic() + 600
+        while killed is None:  # a trial with a checkpoint and no final score: kill its worker
+            assert proc.poll() is None, (
+                "the sweep ended before a worker was killed:\n" + (tmp_path / "killed.log").read_text()
+            )
+            assert time.monotonic() < deadline, (tmp_path / "killed.log").read_text()
+            for seed in (0, 1):
+                run = out / "default" / f"seed_{seed}"
+                if (run / "checkpoint.pt").is_file() and not (run / "evaluation.json").is_file():
+                    worker = _trial_worker(proc.pid, f"default-seed_{seed}")
+                    if worker is not None:
+                        worker.kill()  # SIGKILL
+                        killed = (seed, worker.pid, time.perf_counter() - start)
+                        break
+            time.sleep(0.2)
+        rc = proc.wait(timeout=600)
+    finally:
+        if proc.poll() is None:
+            _stop(proc)
+        log.close()
+    total_s = time.perf_counter() - start
+    output = (tmp_path / "killed.log").read_text()
+    assert rc == 0, output
+    seed, pid, killed_after = killed
+    other = 1 - seed
+    assert f"trial default/seed_{seed} failed (its Ray worker died, pid {pid}); retry 1 of 2" in output, (
+        output
+    )
+    assert f"trial default/seed_{seed} started again (retry 1 of 2)" in output, output
+    assert f"trial default/seed_{seed} finished (resumed from its checkpoint)" in output, output
+    assert f"trial default/seed_{other} finished (trained)" in output, output
+    assert output.count("retry 1 of 2") == 2 and "retry 2" not in output, output  # one retry, of one trial
+    for ray_text in ("Traceback", "raylet", "ActorDiedError", "WARNING", "ERROR"):
+        assert ray_text not in output, output  # Ray's own output is in ray.log
+    ray_log = (out / "ray.log").read_text()
+    assert "ActorDiedError" in ray_log and "Trial task failed for trial default/seed_" in ray_log
+    for k in (0, 1):
+        same_run(tmp_path / "straight" / "default" / f"seed_{k}", out / "default" / f"seed_{k}")
+    print(
+        f"sweep of 2 tiny trials on a local Ray instance: uninterrupted {straight_s:.0f} s; seed_{seed}'s "
+        f"worker killed after {killed_after:.0f} s, 1 retry, the sweep done in {total_s:.0f} s"
+    )
+
+
+def test_a_trial_that_still_fails_is_one_line_with_the_command_that_finishes_it(tmp_path, ray_cluster):
+    """Both trials raise each time they run (a damaged evaluation.json): each runs --max-failures more
+    times, then gets one line naming it and the --resume command; exit 1; Ray's tracebacks in ray.log."""
+    plan = sw.plan_sweep(tmp_path / "sweep", stage="online", seeds=2, overrides=TINY)
+    sw.write_sweep(plan)
+    for seed in plan.seeds:
+        plan.run_folder("default", seed).mkdir(parents=True)
+        (plan.run_folder("default", seed) / "evaluation.json").write_text("{not json")
+    address = ray_cluster["address"]
+    command = f"flock sweep --resume --out {plan.root} --address {address}"
+    for attempt in (1, 2):  # the second run restores Tune's errored trials: a new budget of retries
+        res = subprocess.run(
+            [sys.executable, "-m", "flock.cli", "sweep", "--resume", "--out", str(plan.root), "--max-failures",
+             "1", "--address", address], capture_output=True, text=True, env=ray_cluster["env"],
+            cwd=tmp_path, timeout=300,
+        )  # fmt: skip
+        output = res.stdout + res.stderr
+        assert res.returncode == 1, output
+        errors = sorted(line for line in output.splitlines() if line.startswith("flock: error:"))
+        assert errors == [
+            f"flock: error: trial default/seed_{seed} failed after 2 tries ({plan.run_folder('default', seed)}"
+            f"/evaluation.json: not valid JSON; delete it to evaluate the run again); finish it with {command}"
+            for seed in plan.seeds
+        ], output
+        for seed in plan.seeds:
+            assert f"trial default/seed_{seed} started again (retry 1 of 1)" in output, output
+        assert "Traceback" not in output and "Trial task failed" not in output, output
+        ray_log = (plan.root / "ray.log").read_text()
+        assert ray_log.count("Trial task failed for trial default/seed_0") == 2 * attempt, ray_log

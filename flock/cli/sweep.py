@@ -72,6 +72,16 @@ def register(app: typer.Typer) -> None:
                 "--resume", help="continue the sweep in OUT: finished trials kept, interrupted ones resumed"
             ),
         ] = False,
+        max_failures: Annotated[
+            int,
+            typer.Option(
+                "--max-failures",
+                min=0,
+                help="run a failed trial again (its Ray worker died, or it raised) up to N times, resuming "
+                "from its checkpoint; a trial that still fails is named with the --resume command that "
+                "finishes it (Ray's output: OUT/ray.log)",
+            ),
+        ] = sw.MAX_FAILURES,
         params: ParamsOpt = None,
         set_: SetOpt = None,
     ) -> None:
@@ -89,7 +99,14 @@ def register(app: typer.Typer) -> None:
                 raise FlockError(f"--stage: say which stage to sweep ({STAGE_HELP})")
             sweep = sw.plan_sweep(out, **{**given, "seeds": 5 if seeds is None else seeds})
             sw.check_new(sweep.root)
-        summary = sw.run_sweep(sweep, address=address, create=not resume, log=log)
+        try:
+            summary = sw.run_sweep(
+                sweep, address=address, create=not resume, log=log, max_failures=max_failures
+            )
+        except sw.TrialsFailed as exc:  # one line per trial that still failed
+            for line in exc.lines:
+                typer.echo(f"flock: error: {line}", err=True)
+            raise typer.Exit(1) from None
 
         from rich.console import Console
         from rich.table import Table

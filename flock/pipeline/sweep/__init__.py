@@ -6,7 +6,10 @@ on an existing cluster (``address``, else ``RAY_ADDRESS``), one CPU per trial. T
 the experiment state in ``SWEEP/.ray/`` and ``Tuner.restore`` resumes a killed sweep: its
 finished trials are kept, the others run again. What a trial has done lives in its run folder,
 so a trial that runs again skips a finished run (its ``evaluation.json`` is there) and resumes
-an interrupted one exactly from its ``checkpoint.pt`` (``run_train(..., resume=True)``).
+an interrupted one exactly from its ``checkpoint.pt`` (``run_train(..., resume=True)``). A
+trial whose worker dies, or whose training raises, runs again that way by itself, up to
+``max_failures`` times (Tune's ``FailureConfig``); one that still fails is named at the end with
+the ``flock sweep --resume`` command that finishes it.
 
 A sweep folder::
 
@@ -17,6 +20,7 @@ A sweep folder::
                                      folder (with its evaluation.json); seed_<k>/evaluation.json
                                      is the pipeline's final policy's (its online stage's)
     SWEEP/.ray/                      Ray Tune's experiment state
+    SWEEP/ray.log                    what Ray and Tune printed while the sweep ran (appended)
 
 ``<group>`` names one combination of the grid's values (``offline.lr=0.001,offline.steps=200``;
 ``default`` for an empty grid); a seed ``k`` sets the stage's seed field (``bc.seed``,
@@ -37,7 +41,13 @@ The parts: :mod:`~flock.pipeline.sweep.grid` (the grid and its groups' names),
 
 from __future__ import annotations
 
-from flock.pipeline.sweep.cluster import CONNECT_TIMEOUT_S, check_reachable, ray_session, resolve_address
+from flock.pipeline.sweep.cluster import (
+    CONNECT_TIMEOUT_S,
+    check_reachable,
+    ray_output,
+    ray_session,
+    resolve_address,
+)
 from flock.pipeline.sweep.grid import DEFAULT_GROUP, expand_grid, group_name, parse_grid
 from flock.pipeline.sweep.plan import (
     FORMAT,
@@ -53,10 +63,21 @@ from flock.pipeline.sweep.plan import (
     reopen_sweep,
     write_sweep,
 )
-from flock.pipeline.sweep.run import EXPERIMENT, RAY_FOLDER, progress_callback, run_sweep, summarize_sweep
+from flock.pipeline.sweep.run import (
+    EXPERIMENT,
+    MAX_FAILURES,
+    RAY_FOLDER,
+    RAY_LOG,
+    TrialsFailed,
+    progress_callback,
+    resume_command,
+    run_sweep,
+    summarize_sweep,
+)
 from flock.pipeline.sweep.trial import (
     HOW,
     Report,
+    error_line,
     read_json,
     run_trial,
     train_run,
@@ -66,9 +87,10 @@ from flock.pipeline.sweep.trial import (
 )
 
 __all__ = [
-    "CONNECT_TIMEOUT_S", "DEFAULT_GROUP", "EXPERIMENT", "FORMAT", "HOW", "PIPELINE_STAGES", "RAY_FOLDER",
-    "SEED_FIELDS", "STAGES", "SWEEP_FILE", "Report", "Sweep", "check_new", "check_reachable", "check_same",
-    "expand_grid", "group_name", "parse_grid", "plan_sweep", "progress_callback", "ray_session", "read_json",
-    "read_sweep", "reopen_sweep", "resolve_address", "run_sweep", "run_trial", "summarize_sweep",
-    "train_run", "trial_dirname", "trial_name", "trial_status", "write_sweep",
+    "CONNECT_TIMEOUT_S", "DEFAULT_GROUP", "EXPERIMENT", "FORMAT", "HOW", "MAX_FAILURES", "PIPELINE_STAGES",
+    "RAY_FOLDER", "RAY_LOG", "SEED_FIELDS", "STAGES", "SWEEP_FILE", "Report", "Sweep", "TrialsFailed",
+    "check_new", "check_reachable", "check_same", "error_line", "expand_grid", "group_name", "parse_grid",
+    "plan_sweep", "progress_callback", "ray_output", "ray_session", "read_json", "read_sweep", "reopen_sweep",
+    "resolve_address", "resume_command", "run_sweep", "run_trial", "summarize_sweep", "train_run",
+    "trial_dirname", "trial_name", "trial_status", "write_sweep",
 ]  # fmt: skip

@@ -1,15 +1,22 @@
 """Where a sweep's trials run: a local Ray instance or the cluster at ``--address`` (else ``RAY_ADDRESS``).
 
 The address is checked with a plain TCP connection first (``ray.init`` on a closed port retries
-for minutes), and ``ray.init`` runs quietly.
+for minutes), and ``ray.init`` runs quietly. While a sweep runs, what Ray and Tune print (from
+Python and from Ray's C++ core, to this process's stdout and stderr) goes to ``SWEEP/ray.log``
+(:func:`ray_output`); flock's own lines go to the terminal.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import socket
+import sys
+import tempfile
 from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import IO, Any, TextIO
 from urllib.parse import urlsplit
 
 from flock.errors import FlockError
@@ -69,9 +76,6 @@ def check_reachable(address: str, label: str, timeout: float = CONNECT_TIMEOUT_S
 @contextlib.contextmanager
 def _stderr_dropped() -> Iterator[None]:
     """File descriptor 2 into a throw-away file: Ray's C++ core logs each connection retry there."""
-    import sys
-    import tempfile
-
     sys.stderr.flush()
     saved = os.dup(2)
     try:
@@ -126,3 +130,75 @@ def ray_session(address: str | None, log: Callable[[str], None]) -> Iterator[str
         yield label
     finally:
         ray.shutdown()
+
+
+class RayOutput:
+    """Where Ray's output goes while a sweep runs (a file), and where flock's own goes (``terminal``)."""
+
+    def __init__(self, terminal: TextIO, sink: IO[bytes]) -> None:
+        self.terminal = terminal
+        self._sink = sink
+
+    def _point(self, sink: IO[bytes]) -> None:
+        _flush()
+        for fd in (1, 2):
+            os.dup2(sink.fileno(), fd)
+
+    def keep_in(self, path: Path) -> None:
+        """From now on into ``path`` (appended), with what was written so far (before the sweep folder existed)."""
+        _flush()
+        file = open(path, "ab")  # noqa: SIM115 - closed by close()
+        self._sink.seek(0)
+        shutil.copyfileobj(self._sink, file)
+        file.flush()
+        self._point(file)
+        self._sink.close()
+        self._sink = file
+
+    def close(self) -> None:
+        self._sink.close()
+
+
+def _flush() -> None:
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+
+
+def _on_fd(stream: Any, fd: int) -> bool:
+    try:
+        return stream.fileno() == fd
+    except (AttributeError, OSError, ValueError):
+        return False
+
+
+@contextlib.contextmanager
+def ray_output(path: Path | None) -> Iterator[RayOutput]:
+    """File descriptors 1 and 2 of this process into ``path`` (appended), or a temporary file until
+    :meth:`RayOutput.keep_in` names one; restored after.
+
+    Ray logs from Python and from its C++ core, and Tune writes each failed trial's traceback: all
+    of it goes to the file. ``terminal`` writes to what stderr was before, for flock's own lines.
+    """
+    _flush()
+    saved = {fd: os.dup(fd) for fd in (1, 2)}
+    if _on_fd(sys.stderr, 2):
+        encoding = getattr(sys.stderr, "encoding", None) or "utf-8"
+        terminal: TextIO = open(  # noqa: SIM115 - closed below
+            os.dup(saved[2]), "w", buffering=1, encoding=encoding, errors="backslashreplace"
+        )
+    else:  # stderr is no file descriptor (captured in a test): flock's lines go there as before
+        terminal = sys.stderr
+    sink: IO[bytes] = open(path, "ab") if path is not None else tempfile.TemporaryFile()  # noqa: SIM115
+    output = RayOutput(terminal, sink)
+    try:
+        output._point(sink)
+        yield output
+    finally:
+        _flush()
+        for fd, copy in saved.items():
+            os.dup2(copy, fd)
+            os.close(copy)
+        if terminal is not sys.stderr:
+            terminal.close()
+        output.close()

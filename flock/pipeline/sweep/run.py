@@ -1,8 +1,16 @@
-"""Running a sweep on Ray Tune: each (group, seed) one Tune trial, one CPU each; the scores at the end."""
+"""Running a sweep on Ray Tune: each (group, seed) one Tune trial, one CPU each; the scores at the end.
+
+A trial that fails (its Ray worker died, or its training raised) runs again, up to
+``max_failures`` times in one run of the sweep (Tune's ``FailureConfig``); it then resumes from
+its run folder's checkpoint exactly, as a resumed sweep does. A trial that still fails is named
+at the end, one line each, with the ``flock sweep --resume`` command that finishes it.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import os
+import shlex
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -10,13 +18,32 @@ from typing import Any
 
 from flock.errors import FlockError
 from flock.pipeline.common import EVALUATION_FILE
-from flock.pipeline.sweep.cluster import ray_session
+from flock.pipeline.sweep.cluster import ray_output, ray_session
 from flock.pipeline.sweep.plan import Sweep, write_sweep
-from flock.pipeline.sweep.trial import read_json, run_trial, trial_dirname, trial_name, trial_status
+from flock.pipeline.sweep.trial import (
+    error_line,
+    read_json,
+    run_trial,
+    trial_dirname,
+    trial_name,
+    trial_status,
+)
 
 #: Ray Tune's own state: ``SWEEP/.ray/<EXPERIMENT>``.
 RAY_FOLDER = ".ray"
 EXPERIMENT = "tune"
+#: What Ray and Tune print while the sweep runs: ``SWEEP/ray.log`` (appended by each run).
+RAY_LOG = "ray.log"
+#: How many times a failed trial runs again, by default, in one run of the sweep.
+MAX_FAILURES = 2
+
+
+class TrialsFailed(FlockError):
+    """Trials that still failed after their retries; ``lines``: one line each, naming it and its fix."""
+
+    def __init__(self, lines: list[str]) -> None:
+        super().__init__("\n".join(lines))
+        self.lines = lines
 
 
 def _ray_trainable(config: dict[str, Any], sweep: dict[str, Any]) -> None:
@@ -40,11 +67,57 @@ def progress_callback(console: Any = None) -> Any:
     return SweepProgress(console)
 
 
-def _error_line(error: Any) -> str:
-    cause = getattr(error, "cause", None)
-    text = str(cause if isinstance(cause, BaseException) else error)
-    lines = [line.strip() for line in text.splitlines() if line.strip()]
-    return lines[-1] if lines else type(error).__name__
+def resume_command(sweep: Sweep, address: str | None = None) -> str:
+    """The command that continues ``sweep`` (on the cluster at ``address``, when one was named)."""
+    command = f"flock sweep --resume --out {shlex.quote(str(sweep.root))}"
+    return command + (f" --address {shlex.quote(address)}" if address else "")
+
+
+def _tuner(sweep: Sweep, verbose: int, max_failures: int) -> Any:
+    """Tune's run of the sweep: restored from ``SWEEP/.ray`` when it has one, else a new one."""
+    from ray import tune
+
+    trainable = tune.with_resources(
+        tune.with_parameters(_ray_trainable, sweep={**sweep.to_json(), "root": str(sweep.root)}),
+        {"cpu": 1},
+    )
+    storage = sweep.root / RAY_FOLDER
+    experiment = storage / EXPERIMENT
+    if tune.Tuner.can_restore(str(experiment)):
+        # Its trials keep their failure count; the progress callback gives each max_failures more.
+        return tune.Tuner.restore(str(experiment), trainable, resume_unfinished=True, resume_errored=True)
+    return tune.Tuner(
+        trainable,
+        param_space={
+            "group": tune.grid_search(list(sweep.groups)),
+            "seed": tune.grid_search(list(sweep.seeds)),
+        },
+        tune_config=tune.TuneConfig(
+            num_samples=1, trial_name_creator=trial_name, trial_dirname_creator=trial_dirname
+        ),
+        run_config=tune.RunConfig(
+            name=EXPERIMENT,
+            storage_path=str(storage),
+            verbose=verbose,
+            callbacks=[progress_callback()],
+            failure_config=tune.FailureConfig(max_failures=max_failures),
+        ),
+    )
+
+
+def _failure_lines(failed: list[Any], watch: Any, command: str) -> list[str]:
+    """One line per trial that still failed: its name, its tries in this run, its last error, the fix."""
+    lines = []
+    for result in failed:
+        cfg = result.config or {}
+        if "group" in cfg:
+            name = f"{cfg['group']}/seed_{cfg['seed']}"
+        else:  # it never reported (its worker could not start it)
+            name = watch.names.get(str(result.path), Path(str(result.path)).name)
+        tries = watch.retries.get(name, 0) + 1
+        after = f" after {tries} tries" if tries > 1 else ""
+        lines.append(f"trial {name} failed{after} ({error_line(result.error)}); finish it with {command}")
+    return lines
 
 
 def run_sweep(
@@ -54,77 +127,53 @@ def run_sweep(
     create: bool = False,
     log: Callable[[str], None] = lambda _msg: None,
     verbose: int = 0,
+    max_failures: int = MAX_FAILURES,
 ) -> dict[str, Any]:
     """Run (or continue) the sweep's trials on Ray Tune; returns each group's seeds' final scores.
 
     ``sweep`` comes from :func:`plan_sweep` (with ``create``: its folder, checked by
-    :func:`check_new`, is written once Ray is reached) or :func:`read_sweep`. Raises :class:`FlockError` naming the first failed
-    trial if any failed (the others finish first; ``--resume`` retries the failed ones).
+    :func:`check_new`, is written once Ray is reached) or :func:`read_sweep`. A failed trial runs
+    again up to ``max_failures`` times, from its checkpoint. Raises :class:`TrialsFailed`, one line
+    per trial that still failed, once the others have finished; Ray's own output goes to
+    ``SWEEP/ray.log``, ``log`` gets flock's lines.
     """
+    if max_failures < 0:
+        raise FlockError(f"--max-failures {max_failures}: a count of retries, 0 or more")
     statuses = {(g, s): trial_status(sweep, g, s) for g, s in sweep.trials}
     counts = {k: sum(v == k for v in statuses.values()) for k in ("kept", "resumes", "new")}
     os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")  # no TensorBoard/CSV files per trial
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # the legacy engine is silent at verbose=0
     start = time.perf_counter()
-    with ray_session(address, log):
-        from ray import tune
+    with ray_output(None if create else sweep.root / RAY_LOG) as output:
 
-        if create:
-            write_sweep(sweep)
-        n_groups = len(sweep.groups)
-        log(
-            f"sweep {sweep.root}: {len(statuses)} trials ({n_groups} group{'s' * (n_groups != 1)} x "
-            f"{len(sweep.seeds)} seed{'s' * (len(sweep.seeds) != 1)}) of --stage {sweep.stage}: "
-            f"{counts['kept']} finished (kept), {counts['resumes']} resume from their checkpoints, "
-            f"{counts['new']} to start"
-        )
+        def say(msg: str) -> None:  # flock's lines to the terminal, past Ray's log
+            with contextlib.redirect_stderr(output.terminal):
+                log(msg)
 
-        trainable = tune.with_resources(
-            tune.with_parameters(_ray_trainable, sweep={**sweep.to_json(), "root": str(sweep.root)}),
-            {"cpu": 1},
-        )
-        storage = sweep.root / RAY_FOLDER
-        experiment = storage / EXPERIMENT
-        if tune.Tuner.can_restore(str(experiment)):
-            tuner = tune.Tuner.restore(
-                str(experiment), trainable, resume_unfinished=True, resume_errored=True
+        with ray_session(address, say):
+            if create:
+                write_sweep(sweep)
+                output.keep_in(sweep.root / RAY_LOG)
+            n_groups = len(sweep.groups)
+            say(
+                f"sweep {sweep.root}: {len(statuses)} trials ({n_groups} group{'s' * (n_groups != 1)} x "
+                f"{len(sweep.seeds)} seed{'s' * (len(sweep.seeds) != 1)}) of --stage {sweep.stage}: "
+                f"{counts['kept']} finished (kept), {counts['resumes']} resume from their checkpoints, "
+                f"{counts['new']} to start"
             )
-        else:
-            tuner = tune.Tuner(
-                trainable,
-                param_space={
-                    "group": tune.grid_search(list(sweep.groups)),
-                    "seed": tune.grid_search(list(sweep.seeds)),
-                },
-                tune_config=tune.TuneConfig(
-                    num_samples=1, trial_name_creator=trial_name, trial_dirname_creator=trial_dirname
-                ),
-                run_config=tune.RunConfig(
-                    name=EXPERIMENT,
-                    storage_path=str(storage),
-                    verbose=verbose,
-                    callbacks=[progress_callback()],
-                    failure_config=tune.FailureConfig(max_failures=0),
-                ),
-            )
-        grid = tuner.fit()
-        failed = []
-        for result in grid:
-            if result.error is not None:
-                cfg = result.config or {}
-                failed.append((cfg.get("group"), cfg.get("seed"), _error_line(result.error)))
-    unfinished = [t for t in sweep.trials if not (sweep.run_folder(*t) / EVALUATION_FILE).is_file()]
-    if unfinished and not failed:  # Tune stopped early (Ctrl-C): its state is saved
-        raise FlockError(
-            f"sweep stopped with {len(unfinished)} of {len(statuses)} trials unfinished; "
-            f"flock sweep --resume --out {sweep.root} continues it"
-        )
+            say(f"a failed trial runs again up to {max_failures} times; Ray's output: {sweep.root / RAY_LOG}")
+            from flock.pipeline.sweep.progress import Watch, watching
+
+            with watching(Watch(terminal=output.terminal, max_failures=max_failures)) as watch:
+                grid = _tuner(sweep, verbose, max_failures).fit()
+            failed = [r for r in grid if r.error is not None]
+    command = resume_command(sweep, address)
     if failed:
-        group, seed, line = failed[0]
-        more = f" (and {len(failed) - 1} more)" if len(failed) > 1 else ""
+        raise TrialsFailed(_failure_lines(failed, watch, command))
+    unfinished = [t for t in sweep.trials if not (sweep.run_folder(*t) / EVALUATION_FILE).is_file()]
+    if unfinished:  # Tune stopped early (Ctrl-C): its state is saved
         raise FlockError(
-            f"{len(failed)} of {len(statuses)} trials failed; {group}/seed_{seed}{more}: {line} "
-            f"(the others are kept: --resume retries the failed ones)"
+            f"sweep stopped with {len(unfinished)} of {len(statuses)} trials unfinished; {command} continues it"
         )
     return summarize_sweep(sweep, counts, time.perf_counter() - start)
 

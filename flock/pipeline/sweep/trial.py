@@ -9,6 +9,7 @@ one exactly from its ``checkpoint.pt`` (``run_train(..., resume=True)``).
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -153,3 +154,18 @@ def trial_dirname(trial: Any) -> str:
     """Tune's folder for a trial (in ``SWEEP/.ray/``), safe and short."""
     name = f"{trial.config['group']}-seed_{trial.config['seed']}"
     return name if len(name) <= 120 else name[:100] + "-" + trial.trial_id
+
+
+def error_line(error: Any) -> str:
+    """A failed trial's error as one short line: what flock raised, or that its Ray worker died."""
+    cause = getattr(error, "cause", None)
+    err = cause if isinstance(cause, BaseException) else error
+    if err is None:
+        return "no error recorded"
+    lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+    if any(c.__name__ == "RayActorError" for c in type(err).__mro__):  # Ray's, without importing Ray
+        if lines and "died unexpectedly" not in lines[0]:  # it raised while starting the trial
+            return f"its Ray worker failed: {lines[-1]}"
+        pid = re.search(r"\bpid: (\d+)", str(err))
+        return "its Ray worker died" + (f", pid {pid.group(1)}" if pid else "")
+    return lines[-1] if lines else type(err).__name__
