@@ -161,7 +161,8 @@ def run_sweep(
                 f"{counts['kept']} finished (kept), {counts['resumes']} resume from their checkpoints, "
                 f"{counts['new']} to start"
             )
-            say(f"a failed trial runs again up to {max_failures} times; Ray's output: {sweep.root / RAY_LOG}")
+            times = f"{max_failures} time{'s' * (max_failures != 1)}"
+            say(f"a failed trial runs again up to {times}; Ray's output: {sweep.root / RAY_LOG}")
             from flock.pipeline.sweep.progress import Watch, watching
 
             with watching(Watch(terminal=output.terminal, max_failures=max_failures)) as watch:
