@@ -32,6 +32,7 @@ class Watch:
     max_failures: int = 0
     retries: dict[str, int] = field(default_factory=dict)
     names: dict[str, str] = field(default_factory=dict)
+    live: list[Any] = field(default_factory=list)  # live displays to stop when the run ends
 
 
 _WATCH: Watch | None = None
@@ -46,6 +47,8 @@ def watching(watch: Watch) -> Iterator[Watch]:
         yield watch
     finally:
         _WATCH = None
+        for live in watch.live:  # Tune ended without on_experiment_end: the terminal is restored next
+            live.stop()
 
 
 def _last_error(trial: Any) -> str:
@@ -135,6 +138,7 @@ class SweepProgress(tune.Callback):
                 self._live = Live(self._table(), console=self.console, refresh_per_second=2,
                                   redirect_stdout=False, redirect_stderr=False)  # fmt: skip
                 self._live.start()
+                self.watch.live.append(self._live)
             self._live.update(self._table())
         elif line is not None:
             self.console.print(line, highlight=False, soft_wrap=True)
