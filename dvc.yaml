@@ -49,10 +49,10 @@ stages:
       - flock/pipeline
     params:
       - env
-      - dqn
+      - cloning
+      - ddqn
       - bc
       - evaluate
-      - train
     outs:
       - data/bc/model.pt
       - data/bc/checkpoint.pt
@@ -92,10 +92,9 @@ stages:
       - flock/pipeline
     params:
       - env
-      - dqn
+      - ddqn
       - offline
       - evaluate
-      - train
     outs:
       - data/offline/model.pt
       - data/offline/checkpoint.pt
@@ -135,19 +134,19 @@ stages:
       - flock/pipeline
     params:
       - env
-      - dqn
+      - ddqn
       - evaluate
       - online.num_envs
       - online.learning_starts
       - online.checkpoint_every
       - online.seed
       - online.finetune_steps
-      - online.finetune_eps_start
-      - online.finetune_lr
-      - online.finetune_cql_alpha
-      - online.finetune_batch_size
-      - online.finetune_freeze_bn
-      - train
+      - online.buffer_size
+      - online.eval_every
+      - online.eval_episodes
+      - online.compile
+      - online.compile_min_updates
+      - online.compile_cache
     outs:
       - data/online/model.pt
       - data/online/checkpoint.pt
@@ -185,14 +184,19 @@ stages:
       - flock/pipeline
     params:
       - env
-      - dqn
+      - ddqn
       - evaluate
       - online.steps
       - online.num_envs
       - online.learning_starts
       - online.checkpoint_every
       - online.seed
-      - train
+      - online.buffer_size
+      - online.eval_every
+      - online.eval_episodes
+      - online.compile
+      - online.compile_min_updates
+      - online.compile_cache
     outs:
       - data/online_scratch/model.pt
       - data/online_scratch/checkpoint.pt
@@ -262,11 +266,10 @@ stages:
       - flock/pipeline
     params:
       - env
-      - dqn
+      - cloning
       - bc
       - td3
       - evaluate
-      - train
     outs:
       - data/cbc/model.pt
       - data/cbc/checkpoint.pt
@@ -306,11 +309,9 @@ stages:
       - flock/pipeline
     params:
       - env
-      - dqn
       - offline
       - td3
       - evaluate
-      - train
     outs:
       - data/td3bc/model.pt
       - data/td3bc/checkpoint.pt
@@ -350,7 +351,6 @@ stages:
       - flock/pipeline
     params:
       - env
-      - dqn
       - evaluate
       - td3
       - online.num_envs
@@ -358,7 +358,12 @@ stages:
       - online.checkpoint_every
       - online.seed
       - online.finetune_steps
-      - train
+      - online.buffer_size
+      - online.eval_every
+      - online.eval_episodes
+      - online.compile
+      - online.compile_min_updates
+      - online.compile_cache
     outs:
       - data/td3/model.pt
       - data/td3/checkpoint.pt

@@ -22,32 +22,6 @@ env:
   outer_radius_range: [6.0, 14.0]
   # docs/spec.md, section 8: append (inner, outer) to the observation (13 values), the reference for memory
   observe_radii: false
-dqn:
-  hidden: [64, 32, 16]
-  negative_slope: 0.01
-  gamma: 0.9
-  lr: 0.001
-  buffer_size: 100000
-  batch_size: 34
-  target_update: 20000
-  train_freq: 1
-  eps_start: 0.9
-  eps_end: 0.01
-  eps_decay_steps: 250000
-  eval_every: 10000
-  eval_episodes: 20
-drqn:
-  # docs/spec.md, section 9: Linear 64 -> LeakyReLU -> LSTM 64 -> 32 -> 16 -> 9, no BatchNorm; whole episodes
-  # replayed from a zero state (17 episodes every 25 steps = Table 2's 34 transitions per step)
-  cell: lstm
-  input_size: 64
-  memory_size: 64
-  head: [32, 16]
-  batch_episodes: 17
-  train_every: 25
-  buffer_episodes: 2000
-  # offline: whole episodes per update; the schedule is the offline section's
-  offline_batch_episodes: 5
 generate:
   # 1000 episodes = the 50,000 expert transitions of the results table. epsilon: the pipeline's
   # dataset takes a uniformly random action 30% of the time (every step still labelled with a*),
@@ -62,45 +36,110 @@ generate:
   batch_worlds: 1000
 evaluate:
   # the results table averages 1000 episodes, so a normalized score has a standard error near 0.004
-  # (evaluations during training: dqn.eval_episodes = 20, the paper's 1000 steps)
+  # (evaluations during training: <stage>.eval_episodes = 20, the paper's 1000 steps)
   episodes: 1000
   seed: 1000000000
+# each driver's run settings: the epochs loop of behaviour cloning, the offline and the online driver.
+# compile: the update step is compiled (torch.compile) when the run makes at least compile_min_updates
+# updates (auto), always (on) or never (off, the eager reference); compiled graphs are kept in
+# compile_cache between runs (empty: ~/.cache/flock/compile)
 bc:
   epochs: 40
-  batch_size: 256
-  lr: 0.001
   val_fraction: 0.1
   patience: 6
-  label_temperature: 0.1
   seed: 0
+  eval_episodes: 20
+  compile: auto
+  compile_min_updates: 50000
+  compile_cache: ""
 offline:
-  # all_actions: every stored state backs up all nine actions, their rewards and next states
-  # recomputed from the stored worlds; with all_actions: false, cql_alpha 1.0 works best
   steps: 20000
-  batch_size: 256
-  lr: 0.0001
-  target_update: 2000
-  all_actions: true
-  cql_alpha: 0.0
   eval_every: 5000
   seed: 0
+  eval_episodes: 20
+  compile: auto
+  compile_min_updates: 50000
+  compile_cache: ""
 online:
   steps: 500000
+  finetune_steps: 100000
   num_envs: 8
   learning_starts: 1000
-  finetune_steps: 100000
-  finetune_eps_start: 0.05
-  finetune_lr: 0.0001
-  finetune_cql_alpha: 0.1
-  finetune_batch_size: 34
-  finetune_freeze_bn: true
+  buffer_size: 100000
+  eval_every: 10000
   checkpoint_every: 50000
   seed: 0
+  eval_episodes: 20
+  compile: auto
+  compile_min_updates: 50000
+  compile_cache: ""
+# each algorithm's numbers; offline_<key> and finetune_<key> replace <key> in the offline stage and when
+# fine-tuning from --init
+cloning:
+  # the supervised step of bc, cbc and rbc (each clones into its algorithm's network)
+  batch_size: 256
+  lr: 0.001
+  label_temperature: 0.1
+ddqn:
+  # Double DQN and DQN: paper Table 2 online from scratch
+  hidden: [64, 32, 16]
+  negative_slope: 0.01
+  gamma: 0.9
+  lr: 0.001
+  batch_size: 34
+  target_update: 20000
+  train_freq: 1
+  eps_start: 0.9
+  eps_end: 0.01
+  eps_decay_steps: 250000
+  cql_alpha: 0.0
+  all_actions: false
+  freeze_bn: false
+  # offline_all_actions: every stored state backs up all nine actions, their rewards and next states
+  # recomputed from the stored worlds; with offline_all_actions: false, offline_cql_alpha 1.0 works best
+  offline_lr: 0.0001
+  offline_batch_size: 256
+  offline_target_update: 2000
+  offline_all_actions: true
+  offline_cql_alpha: 0.0
+  finetune_lr: 0.0001
+  finetune_batch_size: 34
+  finetune_eps_start: 0.05
+  finetune_cql_alpha: 0.1
+  finetune_freeze_bn: true
+drqn:
+  # docs/spec.md, section 9: Linear 64 -> LeakyReLU -> LSTM 64 -> 32 -> 16 -> 9, no BatchNorm; whole episodes
+  # replayed from a zero state (17 episodes every 25 steps = Table 2's 34 transitions per step)
+  cell: lstm
+  input_size: 64
+  memory_size: 64
+  head: [32, 16]
+  negative_slope: 0.01
+  gamma: 0.9
+  lr: 0.001
+  batch_episodes: 17
+  train_every: 25
+  target_update: 20000
+  eps_start: 0.9
+  eps_end: 0.01
+  eps_decay_steps: 250000
+  cql_alpha: 0.0
+  all_actions: false
+  offline_lr: 0.0001
+  offline_batch_episodes: 5
+  offline_target_update: 2000
+  offline_all_actions: true
+  offline_cql_alpha: 0.0
+  finetune_lr: 0.0001
+  finetune_eps_start: 0.05
+  finetune_cql_alpha: 0.1
 td3:
   # continuous actions (docs/spec.md, section 7): DDPG = TD3 with twin_critics, policy_delay and target_noise off;
-  # TD3+BC = TD3 plus a BC term towards a*_c; continuous BC uses the bc section
+  # TD3+BC = TD3 plus a BC term towards a*_c; continuous BC clones into its actor (cloning section)
   actor_hidden: [64, 32, 16]
   critic_hidden: [64, 64]
+  negative_slope: 0.01
+  gamma: 0.9
   layer_norm: false
   twin_critics: true
   policy_delay: 2
@@ -110,6 +149,7 @@ td3:
   actor_lr: 0.001
   critic_lr: 0.001
   batch_size: 34
+  offline_batch_size: 256
   explore_noise: 0.1
   random_steps: 10000
   # the pipeline's TD3+BC weighs the Q term at alpha 0.5 (Fujimoto & Gu's 2.5 is the default outside
@@ -125,15 +165,10 @@ td3:
   sample_noise: 0.3
   actor_backups: false
   critic_warmup: 5000
+  bc_weight: 0.0
+  finetune_random_steps: 0
   finetune_actor_lr: 0.0001
   finetune_critic_lr: 0.0001
   finetune_explore_noise: 0.05
   finetune_bc_weight: 0.0
   symmetric_sampling: true
-train:
-  # every training stage: compile its update step (torch.compile) when the run makes at least
-  # compile_min_updates updates (auto), always (on) or never (off, the eager reference); compiled
-  # graphs are kept in compile_cache between runs (empty: ~/.cache/flock/compile)
-  compile: auto
-  compile_min_updates: 50000
-  compile_cache: ""

@@ -65,7 +65,7 @@ def plan(cfg: Config, seeds: list[int], depth: int, alone: np.ndarray) -> dict[s
     isolated = 0
     t0 = time.perf_counter()
     for _ in range(cfg.env.episode_steps):
-        actions = lookahead_values(env.positions, env.velocities, cfg.env, depth, cfg.dqn.gamma).argmax(-1)
+        actions = lookahead_values(env.positions, env.velocities, cfg.env, depth, cfg.ddqn.gamma).argmax(-1)
         _, reward, _, _, info = env.step(actions)
         total += reward
         isolated += int((info["eps_g"] < 0).sum())

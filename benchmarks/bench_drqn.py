@@ -140,7 +140,7 @@ def online_cases(cfg: Config, g: torch.Generator) -> list[Case]:
     mean, std = np.zeros(OBS_DIM), np.ones(OBS_DIM)
     ff = DoubleDQN(cfg, "online", device=dev, obs_mean=mean, obs_std=std)
     ff.ready()
-    b = cfg.dqn.batch_size
+    b = cfg.ddqn.batch_size
     batch = (torch.randn(1, b, OBS_DIM, generator=g), torch.randint(0, N_ACTIONS, (1, b), generator=g),
              torch.randn(1, b, generator=g), torch.randn(1, b, OBS_DIM, generator=g),
              torch.zeros(1, b, dtype=torch.bool))  # fmt: skip
@@ -149,7 +149,7 @@ def online_cases(cfg: Config, g: torch.Generator) -> list[Case]:
         ff._done = 0
         ff.update(batch)
 
-    cases: list[Case] = [("ddqn online", ff_update, b, cfg.dqn.train_freq)]
+    cases: list[Case] = [("ddqn online", ff_update, b, cfg.ddqn.train_freq)]
     for cell in ("lstm", "gru"):
         c = dataclasses.replace(cfg, drqn=dataclasses.replace(cfg.drqn, cell=cell))
         rq = DRQN(c, "online", device=dev, obs_mean=mean, obs_std=std)
@@ -171,10 +171,10 @@ def offline_cases(cfg: Config) -> list[Case]:
     off = DoubleDQN(cfg, "offline", device=dev, obs_mean=mean, obs_std=std, data=rows, outcomes=outcomes)
     off.ready()
     arrays = off.offline_arrays()
-    idx = torch.as_tensor(rng.integers(0, n, (1, cfg.offline.batch_size)))
+    idx = torch.as_tensor(rng.integers(0, n, (1, cfg.ddqn.offline_batch_size)))
     ff_batch = tuple(a[idx] for a in arrays)
     cases: list[Case] = [
-        ("ddqn offline all-actions", lambda: off.update(ff_batch), cfg.offline.batch_size, 0)
+        ("ddqn offline all-actions", lambda: off.update(ff_batch), cfg.ddqn.offline_batch_size, 0)
     ]
     for cell in ("lstm", "gru"):
         c = dataclasses.replace(cfg, drqn=dataclasses.replace(cfg.drqn, cell=cell))

@@ -49,7 +49,7 @@ def main() -> None:
     data = rollout_to_transitions(rollout(ExpertPolicy(), 1000, epsilon=0.3, seed=0), cls=Transitions)
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        net = build_network(cfg.dqn)
+        net = build_network(cfg.ddqn)
         net.set_normalization(data.obs.mean(0), data.obs.std(0))
         init = root / "init.pt"
         save_checkpoint(init, net=net, config=cfg, stage="offline", step=0, algo="ddqn")

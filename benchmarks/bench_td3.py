@@ -50,7 +50,7 @@ def mlp(widths: list[int], slope: float, out: nn.Module | None = None) -> nn.Seq
 
 def naive_online(steps: int, cfg) -> float:
     """The obvious single-env TD3 loop; returns environment steps per second."""
-    t, slope = cfg.td3, cfg.dqn.negative_slope
+    t, slope = cfg.td3, cfg.ddqn.negative_slope
     actor = mlp([11, *t.actor_hidden, 2], slope, nn.Tanh())
     critics = [mlp([13, *t.critic_hidden, 1], slope) for _ in range(2)]
     actor_t, critics_t = copy.deepcopy(actor), [copy.deepcopy(c) for c in critics]
@@ -67,7 +67,7 @@ def naive_online(steps: int, cfg) -> float:
         action = np.clip(a + rng.normal(0, t.explore_noise, 2), -1, 1).astype(np.float32)
         nxt, reward, term, trunc, info = env.step(action)
         buffer.append((obs, action, reward, info.get("final_obs", nxt) if trunc else nxt, term))
-        if len(buffer) > cfg.dqn.buffer_size:
+        if len(buffer) > cfg.online.buffer_size:
             buffer.pop(0)
         obs = env.reset()[0] if (term or trunc) else nxt
         if step >= cfg.online.learning_starts:
@@ -79,7 +79,7 @@ def naive_online(steps: int, cfg) -> float:
                 a2 = (actor_t(o2) + noise).clamp(-1, 1)
                 x2 = torch.cat([o2, a2], 1)
                 q2 = torch.min(critics_t[0](x2), critics_t[1](x2)).squeeze(1)
-                y = r + cfg.dqn.gamma * (1 - d) * q2
+                y = r + cfg.ddqn.gamma * (1 - d) * q2
             x = torch.cat([o, act], 1)
             loss = sum(nn.functional.mse_loss(c(x).squeeze(1), y) for c in critics)
             c_opt.zero_grad()
@@ -100,8 +100,8 @@ def naive_online(steps: int, cfg) -> float:
 def flock_online(steps: int, algo: str, *overrides: str) -> float:
     cfg = load_config(
         None,
-        [f"online.steps={steps}", f"dqn.eval_every={steps}", f"online.checkpoint_every={steps}",
-         "td3.random_steps=0", "dqn.eval_episodes=1", *overrides],
+        [f"online.steps={steps}", f"online.eval_every={steps}", f"online.checkpoint_every={steps}",
+         "td3.random_steps=0", "bc.eval_episodes=1", "offline.eval_episodes=1", "online.eval_episodes=1", *overrides],
     )  # fmt: skip
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()

@@ -47,7 +47,7 @@ PAPER_STEPS = 500_000
 
 def naive_online(steps: int, cfg) -> float:
     """The obvious single-env loop; returns environment steps per second."""
-    dq = cfg.dqn
+    dq = cfg.ddqn
     layers: list[nn.Module] = []
     width = 11
     for h in dq.hidden:
@@ -56,7 +56,7 @@ def naive_online(steps: int, cfg) -> float:
     q = nn.Sequential(*layers, nn.Linear(width, 9))
     target = copy.deepcopy(q).eval()
     opt = torch.optim.Adam(q.parameters(), lr=dq.lr)
-    buffer: deque = deque(maxlen=dq.buffer_size)
+    buffer: deque = deque(maxlen=cfg.online.buffer_size)
     env = gym.make(flock.ENV_ID)
     obs, _ = env.reset(seed=0)
     t0 = time.perf_counter()
@@ -92,7 +92,7 @@ def naive_online(steps: int, cfg) -> float:
 def flock_online(steps: int, *overrides: str) -> float:
     cfg = load_config(
         None,
-        [f"online.steps={steps}", f"dqn.eval_every={steps}", f"online.checkpoint_every={steps}", *overrides],
+        [f"online.steps={steps}", f"online.eval_every={steps}", f"online.checkpoint_every={steps}", *overrides],
     )
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
@@ -105,7 +105,7 @@ def compiled_against_eager(steps: int) -> None:
     times = {}
     for mode in ("off", "on"):
         with tempfile.TemporaryDirectory() as cache:
-            rate = flock_online(steps, f"train.compile={mode}", f"train.compile_cache={cache}")
+            rate = flock_online(steps, f"bc.compile={mode}", "offline.compile={mode}", "online.compile={mode}", f"bc.compile_cache={cache}", "offline.compile_cache={cache}", "online.compile_cache={cache}")
         times[mode] = steps / rate
     print(f"{'online Double DQN, ' + format(steps, ',') + ' steps':<44}{'wall s':>9}{'500k steps':>12}")
     for mode, label in (("off", "eager (train.compile=off)"), ("on", "compiled, cold cache (train.compile=on)")):

@@ -92,7 +92,7 @@ CASES = [
         "ddqn offline, CQL on dataset actions",
         "ddqn",
         "offline",
-        ("offline.all_actions=false", "offline.cql_alpha=1"),
+        ("ddqn.offline_all_actions=false", "drqn.offline_all_actions=false", "ddqn.offline_cql_alpha=1", "drqn.offline_cql_alpha=1"),
     ),
     Case("td3 online", "td3", "online"),
     Case("td3 online, vector step", "td3", "online", vector_step=True),
@@ -115,13 +115,13 @@ def build(case: Case, cfg: Config, compiled: bool) -> Any:
         kw.update(obs_mean=data.obs.mean(0), obs_std=data.obs.std(0), seeds=case.seeds)
         if case.stage == "offline":
             kw["data"] = data
-            if case.algo == "ddqn" and cfg.offline.all_actions:
+            if case.algo == "ddqn" and cfg.ddqn.offline_all_actions:
                 kw["outcomes"] = (
                     rng.normal(size=(5000, 9)),
                     rng.normal(size=(5000, 9, OBS_DIM)).astype(np.float32),
                 )
     algo = get(case.algo)(cfg, case.stage, **kw)
-    train = dataclasses.replace(cfg.train, compile="on" if compiled else "off")
+    train = dataclasses.replace(cfg.offline, compile="on" if compiled else "off")
     compile_steps(algo, train, 10**9, CPU)
     algo.ready()
     return algo
@@ -172,9 +172,9 @@ def best_us(fn: Callable[[Any], None], data: list[Any], repeats: int) -> float:
 
 def ddqn_macs(cfg: Config) -> int:
     """Multiply-adds of one Double DQN update: three forward passes and a backward pass (twice a forward)."""
-    widths = (OBS_DIM, *cfg.dqn.hidden, N_ACTIONS)
+    widths = (OBS_DIM, *cfg.ddqn.hidden, N_ACTIONS)
     per_row = sum(a * b for a, b in zip(widths[:-1], widths[1:]))
-    return per_row * cfg.dqn.batch_size * (3 + 2)
+    return per_row * cfg.ddqn.batch_size * (3 + 2)
 
 
 def main() -> None:

@@ -44,8 +44,8 @@ def reference_returns(cfg: Config, seeds: list[int]) -> tuple[float, float]:
 
 
 def training_levels(cfg: Config) -> tuple[float, float]:
-    """Random and expert rewards on the worlds of the evaluations during training (dqn.eval_episodes)."""
-    return reference_returns(cfg, evaluation_seeds(cfg, cfg.dqn.eval_episodes))
+    """Random and expert rewards on the worlds of the evaluations during training (online.eval_episodes)."""
+    return reference_returns(cfg, evaluation_seeds(cfg, cfg.online.eval_episodes))
 
 
 def evaluate(

@@ -15,10 +15,10 @@ stages:
       - flock
     params:
       - env
-      - dqn
+      - cloning
+      - ddqn
       - bc
       - evaluate
-      - train
     outs:
       - data/seeds/bc
 
@@ -34,10 +34,9 @@ stages:
       - flock
     params:
       - env
-      - dqn
+      - ddqn
       - offline
       - evaluate
-      - train
     outs:
       - data/seeds/offline
 
@@ -53,10 +52,9 @@ stages:
       - flock
     params:
       - env
-      - dqn
+      - ddqn
       - evaluate
       - online
-      - train
     outs:
       - data/seeds/online
 
@@ -68,10 +66,9 @@ stages:
       - flock
     params:
       - env
-      - dqn
+      - ddqn
       - evaluate
       - online
-      - train
     outs:
       - data/seeds/online_scratch
 
@@ -86,11 +83,10 @@ stages:
       - flock
     params:
       - env
-      - dqn
+      - cloning
       - td3
       - bc
       - evaluate
-      - train
     outs:
       - data/seeds/cbc
 
@@ -106,11 +102,9 @@ stages:
       - flock
     params:
       - env
-      - dqn
       - td3
       - offline
       - evaluate
-      - train
     outs:
       - data/seeds/td3bc
 
@@ -126,11 +120,9 @@ stages:
       - flock
     params:
       - env
-      - dqn
       - td3
       - evaluate
       - online
-      - train
     outs:
       - data/seeds/td3
 
@@ -148,14 +140,19 @@ stages:
       - flock
     params:
       - env
-      - dqn
+      - ddqn
       - evaluate
       - online.steps
       - online.num_envs
       - online.learning_starts
       - online.checkpoint_every
       - online.seed
-      - train
+      - online.buffer_size
+      - online.eval_every
+      - online.eval_episodes
+      - online.compile
+      - online.compile_min_updates
+      - online.compile_cache
     outs:
       - data/studies/online_scratch_dqn
 
@@ -174,7 +171,6 @@ stages:
       - flock
     params:
       - env
-      - dqn
       - evaluate
       - td3
       - online.steps
@@ -182,7 +178,12 @@ stages:
       - online.learning_starts
       - online.checkpoint_every
       - online.seed
-      - train
+      - online.buffer_size
+      - online.eval_every
+      - online.eval_episodes
+      - online.compile
+      - online.compile_min_updates
+      - online.compile_cache
     outs:
       - data/studies/ddpg_scratch
 
@@ -230,11 +231,11 @@ stages:
       - flock
     params:
       - env
-      - dqn
+      - cloning
+      - ddqn
       - drqn
       - bc
       - evaluate
-      - train
     outs:
       - data/radii/bc
 
@@ -250,11 +251,10 @@ stages:
       - flock
     params:
       - env
-      - dqn
+      - ddqn
       - drqn
       - offline
       - evaluate
-      - train
     outs:
       - data/radii/offline
 
@@ -270,11 +270,10 @@ stages:
       - flock
     params:
       - env
-      - dqn
+      - ddqn
       - drqn
       - online
       - evaluate
-      - train
     outs:
       - data/radii/online
 
@@ -288,11 +287,10 @@ stages:
       - flock
     params:
       - env
-      - dqn
+      - cloning
       - drqn
       - bc
       - evaluate
-      - train
     outs:
       - data/radii/drqn_bc
 
@@ -308,11 +306,9 @@ stages:
       - flock
     params:
       - env
-      - dqn
       - drqn
       - offline
       - evaluate
-      - train
     outs:
       - data/radii/drqn_offline
 
@@ -328,11 +324,9 @@ stages:
       - flock
     params:
       - env
-      - dqn
       - drqn
       - online
       - evaluate
-      - train
     outs:
       - data/radii/drqn_online
 
@@ -346,11 +340,10 @@ stages:
       - flock
     params:
       - env
-      - dqn
+      - cloning
       - drqn
       - bc
       - evaluate
-      - train
     outs:
       - data/radii/gru_bc
 
@@ -366,11 +359,9 @@ stages:
       - flock
     params:
       - env
-      - dqn
       - drqn
       - offline
       - evaluate
-      - train
     outs:
       - data/radii/gru_offline
 
@@ -386,11 +377,9 @@ stages:
       - flock
     params:
       - env
-      - dqn
       - drqn
       - online
       - evaluate
-      - train
     outs:
       - data/radii/gru_online
 
@@ -404,11 +393,11 @@ stages:
       - flock
     params:
       - env
-      - dqn
+      - cloning
+      - ddqn
       - drqn
       - bc
       - evaluate
-      - train
     outs:
       - data/radii/observe_bc
 
@@ -424,11 +413,10 @@ stages:
       - flock
     params:
       - env
-      - dqn
+      - ddqn
       - drqn
       - offline
       - evaluate
-      - train
     outs:
       - data/radii/observe_offline
 
@@ -444,11 +432,10 @@ stages:
       - flock
     params:
       - env
-      - dqn
+      - ddqn
       - drqn
       - online
       - evaluate
-      - train
     outs:
       - data/radii/observe_online
 
@@ -525,11 +512,11 @@ stages:
       - flock
     params:
       - env
-      - dqn
+      - cloning
+      - ddqn
       - drqn
       - bc
       - evaluate
-      - train
     outs:
       - data/radii_seeds/bc
 
@@ -545,11 +532,10 @@ stages:
       - flock
     params:
       - env
-      - dqn
+      - ddqn
       - drqn
       - offline
       - evaluate
-      - train
     outs:
       - data/radii_seeds/offline
 
@@ -565,11 +551,10 @@ stages:
       - flock
     params:
       - env
-      - dqn
+      - ddqn
       - drqn
       - online
       - evaluate
-      - train
     outs:
       - data/radii_seeds/online
 
@@ -583,11 +568,10 @@ stages:
       - flock
     params:
       - env
-      - dqn
+      - cloning
       - drqn
       - bc
       - evaluate
-      - train
     outs:
       - data/radii_seeds/drqn_bc
 
@@ -603,11 +587,9 @@ stages:
       - flock
     params:
       - env
-      - dqn
       - drqn
       - offline
       - evaluate
-      - train
     outs:
       - data/radii_seeds/drqn_offline
 
@@ -623,11 +605,9 @@ stages:
       - flock
     params:
       - env
-      - dqn
       - drqn
       - online
       - evaluate
-      - train
     outs:
       - data/radii_seeds/drqn_online
 

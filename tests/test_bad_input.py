@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 from flock.cli import app
 
 runner = CliRunner()
-TINY = ["--no-progress", "--set", "dqn.eval_episodes=2", "--set", "evaluate.episodes=2"]
+TINY = ["--no-progress", "--set", "bc.eval_episodes=2", "--set", "offline.eval_episodes=2", "--set", "online.eval_episodes=2", "--set", "evaluate.episodes=2"]
 
 
 def invoke(*args, **kwargs):
@@ -128,8 +128,8 @@ def small_checkpoint(tmp_path_factory):
     from flock.learn import checkpoint, nets
 
     path = tmp_path_factory.mktemp("ck") / "small.pt"
-    small = load_config(None, ["dqn.hidden=[8]"])
-    checkpoint.save_checkpoint(path, net=nets.build_network(small.dqn), config=small, stage="bc", step=1)
+    small = load_config(None, ["ddqn.hidden=[8]"])
+    checkpoint.save_checkpoint(path, net=nets.build_network(small.ddqn), config=small, stage="bc", step=1)
     return path
 
 
@@ -173,7 +173,7 @@ def test_failed_train_leaves_an_existing_folder_untouched(tmp_path, small_checkp
 
 def test_failed_resume_over_a_truncated_checkpoint_leaves_the_run_untouched(tmp_path):
     out = tmp_path / "o"
-    args = ["train", "--stage", "online", "--steps", 20, "--out", out, "--set", "dqn.eval_every=10",
+    args = ["train", "--stage", "online", "--steps", 20, "--out", out, "--set", "online.eval_every=10",
             "--set", "online.num_envs=2", "--set", "online.learning_starts=4",
             "--set", "online.checkpoint_every=10", *TINY]  # fmt: skip
     r = invoke(*args)
@@ -234,7 +234,7 @@ def test_train_out_on_a_read_only_file_system_is_one_line(tmp_path):
         pytest.skip("no mount namespaces here")
     cmd = (
         f"mount -t tmpfs -o ro tmpfs {ro} && {sys.executable} -m flock.cli train --stage online --steps 10 "
-        f"--no-progress --out {ro} --set dqn.eval_episodes=2"
+        f"--no-progress --out {ro} --set online.eval_episodes=2"
     )
     r = subprocess.run(["unshare", "-m", "sh", "-c", cmd], capture_output=True, text=True, cwd=tmp_path)
     assert r.returncode == 1, r.stderr

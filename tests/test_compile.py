@@ -48,7 +48,7 @@ def compile_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _cfg(*extra: str):
-    return load_config(None, ["train.compile=on", "offline.batch_size=32", "bc.batch_size=64", *extra])
+    return load_config(None, ["bc.compile=on", "offline.compile=on", "online.compile=on", "ddqn.offline_batch_size=32", "td3.offline_batch_size=32", "cloning.batch_size=64", *extra])
 
 
 def _tensors(algo: Any) -> dict[str, torch.Tensor]:
@@ -79,7 +79,7 @@ def _lr(algo: Any) -> float:
 
 def _build(name: str, stage: str, cfg: Any, compiled: bool, **kw: Any) -> Any:
     algo = get(name)(cfg, stage, device=torch.device("cpu"), **kw)
-    mode = dataclasses.replace(cfg.train, compile="on" if compiled else "off")
+    mode = dataclasses.replace(cfg.offline, compile="on" if compiled else "off")
     fcompile.compile_steps(algo, mode, 10**9, torch.device("cpu"))
     assert algo.compiled == compiled
     if not compiled:
@@ -178,7 +178,7 @@ def test_offline_double_dqn_backing_up_all_nine_actions_compiles(tiny_data, tiny
 
 def test_offline_cql_on_the_dataset_actions_compiles(tiny_data):
     kw = dict(data=tiny_data, obs_mean=tiny_data.obs.mean(0), obs_std=tiny_data.obs.std(0))
-    eager, comp = _pair("ddqn", "offline", "offline.all_actions=false", "offline.cql_alpha=1.0", **kw)
+    eager, comp = _pair("ddqn", "offline", "ddqn.offline_all_actions=false", "drqn.offline_all_actions=false", "ddqn.offline_cql_alpha=1.0", "drqn.offline_cql_alpha=1.0", **kw)
     check_equal(eager, comp, _rows(eager.offline_arrays(), 1, 32, UPDATES))
 
 
@@ -221,21 +221,21 @@ def test_auto_compiles_long_runs_only_and_reads_the_config_alone():
     assert cfg.compile == "auto"
     assert not fcompile.wants_compile(cfg, cfg.compile_min_updates - 1)
     assert fcompile.wants_compile(cfg, cfg.compile_min_updates)
-    assert fcompile.wants_compile(load_config(None, ["train.compile=on"]).train, 1)
-    assert not fcompile.wants_compile(load_config(None, ["train.compile=off"]).train, 10**9)
+    assert fcompile.wants_compile(load_config(None, ["bc.compile=on", "offline.compile=on", "online.compile=on"]).train, 1)
+    assert not fcompile.wants_compile(load_config(None, ["bc.compile=off", "offline.compile=off", "online.compile=off"]).train, 10**9)
 
 
 def test_a_short_run_stays_eager():
     cfg = load_config(None)
     algo = get("ddqn")(cfg, "online", device=torch.device("cpu"), **NORM)
-    assert not fcompile.compile_steps(algo, cfg.train, 1000, torch.device("cpu"))
+    assert not fcompile.compile_steps(algo, cfg.offline, 1000, torch.device("cpu"))
     assert not algo.compiled and not isinstance(algo._dqn_update, fcompile.CompiledStep)
 
 
 @pytest.mark.parametrize("value", ["maybe", "1", "yes please"])
 def test_a_bad_compile_mode_names_the_allowed_values(value):
     with pytest.raises(FlockError, match="train.compile: must be one of auto, on, off"):
-        load_config(None, [f"train.compile={value}"])
+        load_config(None, [f"bc.compile={value}", "offline.compile={value}", "online.compile={value}"])
 
 
 def test_yaml_on_and_off_read_as_the_modes(tmp_path):
@@ -265,7 +265,7 @@ def _cli(args: list[str], cwd: Path, env: dict[str, str] | None = None) -> subpr
 
 TINY_ONLINE = [
     "train", "--stage", "online", "--no-progress", "--no-record", "--set", "online.steps=300",
-    "--set", "online.learning_starts=100", "--set", "dqn.eval_every=300", "--set", "dqn.eval_episodes=2",
+    "--set", "online.learning_starts=100", "--set", "online.eval_every=300", "--set", "bc.eval_episodes=2", "--set", "offline.eval_episodes=2", "--set", "online.eval_episodes=2",
     "--set", "evaluate.episodes=2", "--set", "online.num_envs=4",
 ]  # fmt: skip
 
@@ -274,9 +274,9 @@ def test_cli_bad_input_is_one_line(tmp_path):
     locked = tmp_path / "locked"
     locked.write_text("a file, not a folder")
     cases = [
-        (["--set", "train.compile=sometimes"], {}, "train.compile: must be one of auto, on, off"),
-        (["--set", "train.compile=on"], {"CXX": "no-such-compiler-anywhere"}, "no C++ compiler found"),
-        (["--set", "train.compile=on", "--set", f"train.compile_cache={locked}/cache"], {}, "cannot write the compile cache"),
+        (["--set", "bc.compile=sometimes", "--set", "offline.compile=sometimes", "--set", "online.compile=sometimes"], {}, "train.compile: must be one of auto, on, off"),
+        (["--set", "bc.compile=on", "--set", "offline.compile=on", "--set", "online.compile=on"], {"CXX": "no-such-compiler-anywhere"}, "no C++ compiler found"),
+        (["--set", "bc.compile=on", "--set", "offline.compile=on", "--set", "online.compile=on", "--set", f"bc.compile_cache={locked}/cache", "offline.compile_cache={locked}/cache", "online.compile_cache={locked}/cache"], {}, "cannot write the compile cache"),
     ]  # fmt: skip
     for extra, env, text in cases:
         r = _cli([*TINY_ONLINE, "--out", str(tmp_path / "run"), *extra], tmp_path, env)
@@ -293,9 +293,9 @@ from flock.config import load_config
 from flock.learn.algos import get
 from flock.learn.compile import compile_steps, compile_seconds
 import numpy as np
-cfg = load_config(None, ["train.compile=on"])
+cfg = load_config(None, ["bc.compile=on", "offline.compile=on", "online.compile=on"])
 algo = get("td3")(cfg, "online", device=torch.device("cpu"), obs_mean=np.zeros(11), obs_std=np.ones(11))
-compile_steps(algo, cfg.train, 1, torch.device("cpu"))
+compile_steps(algo, cfg.offline, 1, torch.device("cpu"))
 algo.ready()
 g = torch.Generator().manual_seed(0)
 for _ in range(40):
@@ -342,7 +342,7 @@ def short_episodes():
 
 def test_recurrent_bc_compiles(short_episodes):
     data, _ = short_episodes
-    eager, comp = _pair("rbc", "bc", *SHORT, "bc.batch_size=40", train=data, val=data)
+    eager, comp = _pair("rbc", "bc", *SHORT, "cloning.batch_size=40", train=data, val=data)
     check_equal(eager, comp, _rows(eager.offline_arrays(), None, eager.batch_size, 60))
 
 
@@ -358,7 +358,7 @@ def test_online_drqn_sequence_step_compiles(short_episodes):
     kw = dict(obs_mean=data.obs.mean(0), obs_std=data.obs.std(0))
     eager, comp = _pair("drqn", "online", *SHORT, "drqn.batch_episodes=4", **kw)
     # whole episodes as the episode replay gives them: (obs (T + 1), actions, rewards, terminated)
-    cfg = _cfg(*SHORT, "offline.all_actions=false")
+    cfg = _cfg(*SHORT, "ddqn.offline_all_actions=false", "drqn.offline_all_actions=false")
     source = get("drqn")(cfg, "offline", device=torch.device("cpu"), data=data, **kw)
     check_equal(eager, comp, _rows(source.offline_arrays(), 1, 4, 60))
 
@@ -371,8 +371,8 @@ class Killed(BaseException):
 
 
 RESUME = [
-    "train.compile=on", "dqn.eval_episodes=2", "evaluate.episodes=2", "online.steps=300", "online.num_envs=4",
-    "online.learning_starts=40", "online.checkpoint_every=80", "dqn.eval_every=100", "dqn.target_update=60",
+    "bc.compile=on", "offline.compile=on", "online.compile=on", "bc.eval_episodes=2", "offline.eval_episodes=2", "online.eval_episodes=2", "evaluate.episodes=2", "online.steps=300", "online.num_envs=4",
+    "online.learning_starts=40", "online.checkpoint_every=80", "online.eval_every=100", "ddqn.target_update=60", "drqn.target_update=60",
     "td3.random_steps=60", "td3.batch_size=16",
 ]  # fmt: skip
 
@@ -410,4 +410,4 @@ def test_a_torch_that_cannot_compile_trains_eagerly_under_auto_and_says_so_under
     algo = get("ddqn")(load_config(None), "online", device=torch.device("cpu"), **NORM)
     assert not fcompile.compile_steps(algo, load_config(None).train, 10**9, torch.device("cpu"))
     with pytest.raises(FlockError, match="cannot compile a training step"):
-        fcompile.compile_steps(algo, load_config(None, ["train.compile=on"]).train, 1, torch.device("cpu"))
+        fcompile.compile_steps(algo, load_config(None, ["bc.compile=on", "offline.compile=on", "online.compile=on"]).train, 1, torch.device("cpu"))

@@ -15,7 +15,7 @@ def test_defaults_are_the_papers_tables():
     assert (env.separation_strength, env.border_strength) == (0.1, 0.5)
     assert env.update == "sequential"
     assert dqn.hidden == (64, 32, 16) and dqn.negative_slope == 0.01
-    assert (dqn.gamma, dqn.lr, dqn.buffer_size, dqn.batch_size) == (0.9, 1e-3, 100_000, 34)
+    assert (dqn.gamma, dqn.lr, Config().online.buffer_size, dqn.batch_size) == (0.9, 1e-3, 100_000, 34)
     assert (dqn.target_update, dqn.eps_start, dqn.eps_end, dqn.eps_decay_steps) == (
         20_000,
         0.9,
@@ -54,8 +54,8 @@ def test_bad_env_config_names_the_field(kwargs, field):
 
 
 def test_overrides_and_unknown_keys(tmp_path):
-    cfg = apply_overrides(Config(), ["env.update=synchronous", "dqn.hidden=[8, 8]", "env.size=40"])
-    assert cfg.env.update == "synchronous" and cfg.dqn.hidden == (8, 8) and cfg.env.size == 40.0
+    cfg = apply_overrides(Config(), ["env.update=synchronous", "ddqn.hidden=[8, 8]", "env.size=40"])
+    assert cfg.env.update == "synchronous" and cfg.ddqn.hidden == (8, 8) and cfg.env.size == 40.0
     with pytest.raises(ConfigError, match="env.nope"):
         apply_overrides(Config(), ["env.nope=1"])
     with pytest.raises(ConfigError, match="section.key=value"):
@@ -70,14 +70,14 @@ def test_overrides_and_unknown_keys(tmp_path):
 
 def test_exponent_floats_without_a_dot_are_numbers(tmp_path):
     # YAML 1.1 (PyYAML) reads 3e-5 as a string; the config takes it as the number it means
-    cfg = apply_overrides(Config(), ["online.finetune_lr=3e-5", "dqn.lr=1E-3"])
-    assert cfg.online.finetune_lr == 3e-5 and isinstance(cfg.online.finetune_lr, float)
-    assert cfg.dqn.lr == 1e-3
+    cfg = apply_overrides(Config(), ["ddqn.finetune_lr=3e-5", "drqn.finetune_lr=3e-5", "ddqn.lr=1E-3", "drqn.lr=1E-3"])
+    assert cfg.ddqn.finetune_lr == 3e-5 and isinstance(cfg.ddqn.finetune_lr, float)
+    assert cfg.ddqn.lr == 1e-3
     p = tmp_path / "p.yaml"
-    p.write_text("offline: {lr: 2e-4}\n")
-    assert load_config(p).offline.lr == 2e-4
+    p.write_text("ddqn: {offline_lr: 2e-4}\n")
+    assert load_config(p).ddqn.offline_lr == 2e-4
     with pytest.raises(ConfigError, match="dqn.lr: must be a finite number"):
-        apply_overrides(Config(), ["dqn.lr=fast"])
+        apply_overrides(Config(), ["ddqn.lr=fast", "drqn.lr=fast"])
 
 
 def test_round_trip_through_dict():

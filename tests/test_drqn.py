@@ -22,9 +22,9 @@ from flock.learn.replay import EpisodeReplay, transition_fields
 torch.set_num_threads(1)
 runner = CliRunner()
 SMALL = [
-    "dqn.eval_episodes=2", "evaluate.episodes=2", "bc.epochs=3", "offline.steps=40", "offline.eval_every=20",
+    "bc.eval_episodes=2", "offline.eval_episodes=2", "online.eval_episodes=2", "evaluate.episodes=2", "bc.epochs=3", "offline.steps=40", "offline.eval_every=20",
     "online.steps=400", "online.finetune_steps=400", "online.num_envs=4", "online.learning_starts=40",
-    "online.checkpoint_every=100", "dqn.eval_every=200", "dqn.target_update=150", "drqn.batch_episodes=3",
+    "online.checkpoint_every=100", "online.eval_every=200", "ddqn.target_update=150", "drqn.target_update=150", "drqn.batch_episodes=3",
     "drqn.train_every=5", "drqn.offline_batch_episodes=2",
 ]  # fmt: skip
 

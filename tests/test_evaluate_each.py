@@ -32,7 +32,7 @@ def bc_model(tmp_path_factory):
     assert r.exit_code == 0, r.output
     r = invoke(
         "train", "--stage", "bc", "--data", root / "data", "--out", root / "bc", "--no-progress", "--no-record",
-        "--set", "bc.epochs=1", "--set", "dqn.eval_episodes=2",
+        "--set", "bc.epochs=1", "--set", "bc.eval_episodes=2", "--set", "offline.eval_episodes=2", "--set", "online.eval_episodes=2",
     )  # fmt: skip
     assert r.exit_code == 0, r.output
     return root / "bc" / "model.pt"

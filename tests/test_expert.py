@@ -71,7 +71,7 @@ def test_outcomes_for_rows_follow_any_order_and_refuse_foreign_rows(dataset):
 
 
 def test_bc_targets_follow_the_training_rows_of_a_split(dataset):
-    cfg = load_config(None, ["bc.label_temperature=0.05"])
+    cfg = load_config(None, ["cloning.label_temperature=0.05"])
     tr, val = load(dataset, val_fraction=0.3, seed=1)
     targets = bc_targets([dataset], tr, cfg)
     assert targets.shape == (len(tr), 9)

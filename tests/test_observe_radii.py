@@ -32,11 +32,11 @@ torch.set_num_threads(1)
 runner = CliRunner()
 ON = EnvConfig(observe_radii=True)
 PER_EPISODE = EnvConfig(observe_radii=True, radii="per_episode", episode_steps=5)
-TINY = ["--no-progress", "--no-record", "--set", "dqn.eval_episodes=2", "--set", "evaluate.episodes=2"]
+TINY = ["--no-progress", "--no-record", "--set", "bc.eval_episodes=2", "--set", "offline.eval_episodes=2", "--set", "online.eval_episodes=2", "--set", "evaluate.episodes=2"]
 SMALL = [
-    "bc.epochs=2", "offline.steps=20", "offline.eval_every=10", "offline.batch_size=16",
+    "bc.epochs=2", "offline.steps=20", "offline.eval_every=10", "ddqn.offline_batch_size=16", "td3.offline_batch_size=16",
     "online.steps=80", "online.num_envs=4", "online.learning_starts=20", "online.checkpoint_every=40",
-    "dqn.eval_every=40", "dqn.batch_size=16", "td3.random_steps=20", "td3.batch_size=16",
+    "online.eval_every=40", "ddqn.batch_size=16", "td3.random_steps=20", "td3.batch_size=16",
     "td3.sampled_actions=3", "td3.critic_warmup=4", "td3.actor_backups=true",
 ]  # fmt: skip
 
@@ -366,10 +366,10 @@ def test_continuous_bc_and_td3bc_train_on_13_inputs(tmp_path) -> None:
 
 def test_init_refuses_another_input_width_in_one_line(tmp_path) -> None:
     cfg = load_config(None, [])
-    wide = nets.build_network(cfg.dqn, 13)
+    wide = nets.build_network(cfg.ddqn, 13)
     checkpoint.save_checkpoint(tmp_path / "wide.pt", net=wide, config=cfg, stage="bc", step=1)
     with pytest.raises(FlockError, match="env.observe_radii must be true") as err:
-        checkpoint.init_from(nets.build_network(cfg.dqn), tmp_path / "wide.pt")
+        checkpoint.init_from(nets.build_network(cfg.ddqn), tmp_path / "wide.pt")
     assert len(str(err.value).splitlines()) == 1
     assert (
         checkpoint.network_from_checkpoint(torch.load(tmp_path / "wide.pt", weights_only=True)).obs_dim == 13

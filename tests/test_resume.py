@@ -34,11 +34,11 @@ def cfg(*extra: str):
     return load_config(
         None,
         [
-            "dqn.eval_episodes=3", "evaluate.episodes=3", "bc.epochs=5", "bc.patience=10",
-            "offline.steps=90", "offline.eval_every=30", "offline.batch_size=32",
+            "bc.eval_episodes=3", "offline.eval_episodes=3", "online.eval_episodes=3", "evaluate.episodes=3", "bc.epochs=5", "bc.patience=10",
+            "offline.steps=90", "offline.eval_every=30", "ddqn.offline_batch_size=32", "td3.offline_batch_size=32",
             "online.steps=300", "online.num_envs=7", "online.learning_starts=40",
-            "online.checkpoint_every=70", "dqn.eval_every=50", "dqn.target_update=60",
-            "dqn.eps_decay_steps=200", *extra,
+            "online.checkpoint_every=70", "online.eval_every=50", "ddqn.target_update=60", "drqn.target_update=60",
+            "ddqn.eps_decay_steps=200", "drqn.eps_decay_steps=200", *extra,
         ],
     )  # fmt: skip
 
@@ -114,9 +114,9 @@ def test_resume_refuses_another_algorithm(tmp_path, tiny_data, tiny_outcomes):
 
 def test_sigkill_then_resume_from_the_command_line(tmp_path):
     sets = [
-        "dqn.eval_episodes=3", "evaluate.episodes=3", "online.steps=4000", "online.num_envs=4",
-        "online.learning_starts=100", "online.checkpoint_every=400", "dqn.eval_every=500",
-        "dqn.eps_decay_steps=2000",
+        "bc.eval_episodes=3", "offline.eval_episodes=3", "online.eval_episodes=3", "evaluate.episodes=3", "online.steps=4000", "online.num_envs=4",
+        "online.learning_starts=100", "online.checkpoint_every=400", "online.eval_every=500",
+        "ddqn.eps_decay_steps=2000", "drqn.eps_decay_steps=2000",
     ]  # fmt: skip
     args = [sys.executable, "-m", "flock.cli", "train", "--stage", "online", "--no-progress", "--no-record"]
     for s in sets:

@@ -28,11 +28,11 @@ def cfg(*extra: str):
     return load_config(
         None,
         [
-            "dqn.eval_episodes=3", "evaluate.episodes=3",
-            "offline.steps=60", "offline.eval_every=30", "offline.batch_size=32", "offline.target_update=20",
+            "bc.eval_episodes=3", "offline.eval_episodes=3", "online.eval_episodes=3", "evaluate.episodes=3",
+            "offline.steps=60", "offline.eval_every=30", "ddqn.offline_batch_size=32", "td3.offline_batch_size=32", "ddqn.offline_target_update=20", "drqn.offline_target_update=20",
             "online.steps=210", "online.finetune_steps=210", "online.num_envs=5", "online.learning_starts=40",
-            "online.checkpoint_every=70", "dqn.eval_every=70", "dqn.target_update=50",
-            "dqn.eps_decay_steps=150", *extra,
+            "online.checkpoint_every=70", "online.eval_every=70", "ddqn.target_update=50", "drqn.target_update=50",
+            "ddqn.eps_decay_steps=150", "drqn.eps_decay_steps=150", *extra,
         ],
     )  # fmt: skip
 
@@ -54,7 +54,7 @@ def run(kind: str, out: Path, seeds, data, outcomes, init=None):
     if kind == "offline":
         return train.train_offline(cfg(), data, out, outcomes=outcomes, seeds=seeds, init=init)
     if kind == "offline_cql":
-        c = cfg("offline.all_actions=false", "offline.cql_alpha=0.5")
+        c = cfg("ddqn.offline_all_actions=false", "drqn.offline_all_actions=false", "ddqn.offline_cql_alpha=0.5", "drqn.offline_cql_alpha=0.5")
         return train.train_offline(c, data, out, seeds=seeds, init=init)
     if kind == "online_dqn":
         return train.train_online(cfg(), out, seeds=seeds, algo="dqn")
@@ -191,7 +191,7 @@ def test_seeds_on_the_command_line(tmp_path):
         app, ["generate", "--out", str(data), "--episodes", "6", "--no-progress", "--no-record"]
     )
     assert r.exit_code == 0, r.output
-    common = ["--no-progress", "--no-record", "--set", "evaluate.episodes=3", "--set", "dqn.eval_episodes=2"]
+    common = ["--no-progress", "--no-record", "--set", "evaluate.episodes=3", "--set", "bc.eval_episodes=2", "--set", "offline.eval_episodes=2", "--set", "online.eval_episodes=2"]
     r = runner.invoke(app, ["train", "--stage", "bc", "--data", str(data), "--out", str(tmp_path / "bc"),
                             "--seeds", "2", "--set", "bc.epochs=2", *common])  # fmt: skip
     assert r.exit_code == 0, r.output

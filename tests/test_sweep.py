@@ -30,7 +30,7 @@ runner = CliRunner()
 #: A tiny online run (about 10 s in a fresh process here): long enough to be killed between checkpoints.
 TINY = [
     "online.steps=800", "online.num_envs=4", "online.learning_starts=100", "online.checkpoint_every=100",
-    "dqn.eval_every=400", "dqn.eval_episodes=4", "dqn.buffer_size=2000", "evaluate.episodes=20",
+    "online.eval_every=400", "bc.eval_episodes=4", "offline.eval_episodes=4", "online.eval_episodes=4", "online.buffer_size=2000", "evaluate.episodes=20",
 ]  # fmt: skip
 TINY_SET = [a for item in TINY for a in ("--set", item)]
 #: The test cluster and its drivers: a Ray node that binds only to 127.0.0.1 (Ray's single-machine
@@ -63,23 +63,23 @@ def free_port() -> int:
 
 
 def test_grid_values_groups_and_seed_fields():
-    grid = sw.parse_grid(["offline.lr=1e-3,1e-4", "dqn.hidden=[64, 32],[32, 16]"])
-    assert grid == [("offline.lr", ["1e-3", "1e-4"]), ("dqn.hidden", ["[64, 32]", "[32, 16]"])]
+    grid = sw.parse_grid(["ddqn.offline_lr=1e-3,1e-4", "ddqn.hidden=[64, 32],[32, 16]"])
+    assert grid == [("ddqn.offline_lr", ["1e-3", "1e-4"]), ("ddqn.hidden", ["[64, 32]", "[32, 16]"])]
     groups = sw.expand_grid(grid)
-    assert list(groups)[0] == "offline.lr=1e-3,dqn.hidden=[64,32]"
-    assert groups["offline.lr=1e-4,dqn.hidden=[32,16]"] == ["offline.lr=1e-4", "dqn.hidden=[32, 16]"]
+    assert list(groups)[0] == "ddqn.offline_lr=1e-3,ddqn.hidden=[64,32]"
+    assert groups["ddqn.offline_lr=1e-4,ddqn.hidden=[32,16]"] == ["ddqn.offline_lr=1e-4", "ddqn.hidden=[32, 16]"]
     assert sw.expand_grid([]) == {"default": []}
     assert all("/" not in name for name in groups)
     assert sw.group_name(["generate.policy=runs/a b.pt"]) == "generate.policy=runs_ab.pt"
-    long = sw.group_name([f"dqn.hidden=[{','.join(['64'] * 60)}]"])
+    long = sw.group_name([f"ddqn.hidden=[{','.join(['64'] * 60)}]"])
     assert len(long) <= 120
-    plan = sw.plan_sweep(Path("unused"), stage="pipeline", grid=["dqn.lr=0.01,0.001"], seeds=3)
-    cfg = plan.trial_config("dqn.lr=0.01", 2)
-    assert (cfg.bc.seed, cfg.offline.seed, cfg.online.seed, cfg.dqn.lr) == (2, 2, 2, 0.01)
-    assert cfg.generate.seed == plan.trial_config("dqn.lr=0.01", 0).generate.seed  # the dataset's stays
-    assert plan.run_folder("dqn.lr=0.01", 2) == Path("unused").resolve() / "dqn.lr=0.01" / "seed_2"
-    for text, bad in [("offline.lr", "expected section.key"), ("offline.lr=1,,2", "empty value"),
-                      ("offline.lr=1,1", "given twice")]:  # fmt: skip
+    plan = sw.plan_sweep(Path("unused"), stage="pipeline", grid=["ddqn.lr=0.01,0.001"], seeds=3)
+    cfg = plan.trial_config("ddqn.lr=0.01", 2)
+    assert (cfg.bc.seed, cfg.offline.seed, cfg.online.seed, cfg.ddqn.lr) == (2, 2, 2, 0.01)
+    assert cfg.generate.seed == plan.trial_config("ddqn.lr=0.01", 0).generate.seed  # the dataset's stays
+    assert plan.run_folder("ddqn.lr=0.01", 2) == Path("unused").resolve() / "ddqn.lr=0.01" / "seed_2"
+    for text, bad in [("ddqn.offline_lr", "expected section.key"), ("ddqn.offline_lr=1,,2", "empty value"),
+                      ("ddqn.offline_lr=1,1", "given twice")]:  # fmt: skip
         with pytest.raises(FlockError, match=bad):
             sw.parse_grid([text])
 
@@ -112,14 +112,14 @@ def test_bad_input_gets_one_line_and_writes_nothing(tmp_path):
 
 def test_a_sweep_folder_of_another_version_is_refused(tmp_path):
     out = tmp_path / "sweep"
-    plan = sw.plan_sweep(out, stage="online", grid=["dqn.lr=0.01,0.001"], seeds=2, overrides=TINY)
+    plan = sw.plan_sweep(out, stage="online", grid=["ddqn.lr=0.01,0.001"], seeds=2, overrides=TINY)
     sw.write_sweep(plan)
     stored = sw.read_sweep(out)
     assert stored.to_json() == plan.to_json()
     assert_one_line_error(invoke("sweep", "--stage", "online", "--out", out), "already holds a sweep")
     assert_one_line_error(invoke("sweep", "--resume", "--out", out, "--seeds", "3"), "--seeds")
     assert_one_line_error(
-        invoke("sweep", "--resume", "--out", out, "--set", "dqn.lr=0.5"), "other parameters"
+        invoke("sweep", "--resume", "--out", out, "--set", "ddqn.lr=0.5"), "other parameters"
     )
     data = json.loads((out / "sweep.json").read_text())
     for key, value, text in [
@@ -188,7 +188,7 @@ def test_a_pipeline_trial_runs_every_stage_into_its_seed_folder(tmp_path):
     tiny = [
         "generate.episodes=8", "generate.shard_episodes=4", "bc.epochs=2", "offline.steps=40",
         "offline.eval_every=20", "online.finetune_steps=100", "online.num_envs=4", "online.learning_starts=20",
-        "online.checkpoint_every=50", "dqn.eval_every=50", "dqn.eval_episodes=4", "dqn.buffer_size=2000",
+        "online.checkpoint_every=50", "online.eval_every=50", "bc.eval_episodes=4", "offline.eval_episodes=4", "online.eval_episodes=4", "online.buffer_size=2000",
         "evaluate.episodes=20",
     ]  # fmt: skip
     plan = sw.plan_sweep(tmp_path / "s", stage="pipeline", seeds=[3], overrides=tiny)
@@ -290,7 +290,7 @@ def _folders(out: Path) -> dict[str, Path]:
 def test_sweep_on_a_ray_cluster_killed_and_resumed(tmp_path, ray_cluster):
     out = tmp_path / "sweep"
     cmd = [sys.executable, "-m", "flock.cli", "sweep", "--stage", "online", "--out", str(out),
-           "--grid", "dqn.lr=0.001,0.0005", "--seeds", "2", *TINY_SET]  # fmt: skip
+           "--grid", "ddqn.lr=0.001,0.0005", "--seeds", "2", *TINY_SET]  # fmt: skip
     first_log = open(tmp_path / "first.log", "w")  # noqa: SIM115
     start = time.perf_counter()
     proc = subprocess.Popen(
@@ -328,7 +328,7 @@ def test_sweep_on_a_ray_cluster_killed_and_resumed(tmp_path, ray_cluster):
     mtimes = {k: (runs[k] / "evaluation.json").stat().st_mtime_ns for k in finished}
     stored = json.loads((out / "sweep.json").read_text())
     assert (stored["format"], stored["stage"], stored["seeds"]) == (sw.FORMAT, "online", [0, 1])
-    assert stored["grid"] == [["dqn.lr", ["0.001", "0.0005"]]]
+    assert stored["grid"] == [["ddqn.lr", ["0.001", "0.0005"]]]
 
     # resume through RAY_ADDRESS this time: the same cluster
     start = time.perf_counter()
@@ -344,7 +344,7 @@ def test_sweep_on_a_ray_cluster_killed_and_resumed(tmp_path, ray_cluster):
     for k in interrupted:
         assert f"trial {k} finished (resumed from its checkpoint)" in output, output
     runs = _folders(out)
-    assert sorted(runs) == sorted(f"dqn.lr={lr}/seed_{s}" for lr in ("0.001", "0.0005") for s in (0, 1))
+    assert sorted(runs) == sorted(f"ddqn.lr={lr}/seed_{s}" for lr in ("0.001", "0.0005") for s in (0, 1))
     for k in finished:  # kept, not trained again
         assert (runs[k] / "evaluation.json").read_bytes() == finished[k]
         assert (runs[k] / "evaluation.json").stat().st_mtime_ns == mtimes[k]
@@ -355,7 +355,7 @@ def test_sweep_on_a_ray_cluster_killed_and_resumed(tmp_path, ray_cluster):
     from flock.pipeline.aggregate import aggregate
 
     agg = aggregate(out)
-    assert set(agg) == {"dqn.lr=0.001", "dqn.lr=0.0005"}
+    assert set(agg) == {"ddqn.lr=0.001", "ddqn.lr=0.0005"}
     for group, entry in agg.items():
         assert entry["seeds"] == [0, 1]
         assert entry["scores"] == [own[f"{group}/seed_{s}"] for s in (0, 1)]

@@ -19,11 +19,11 @@ from flock.learn.algos.td3 import DDPG, TD3, TD3BC
 
 torch.set_num_threads(1)
 runner = CliRunner()
-TINY = ["--no-progress", "--no-record", "--set", "dqn.eval_episodes=2", "--set", "evaluate.episodes=2"]
+TINY = ["--no-progress", "--no-record", "--set", "bc.eval_episodes=2", "--set", "offline.eval_episodes=2", "--set", "online.eval_episodes=2", "--set", "evaluate.episodes=2"]
 SMALL = [
-    "dqn.eval_episodes=2", "evaluate.episodes=2", "bc.epochs=3", "offline.steps=40", "offline.eval_every=20",
-    "offline.batch_size=16", "online.steps=240", "online.finetune_steps=240", "online.num_envs=4",
-    "online.learning_starts=40", "online.checkpoint_every=80", "dqn.eval_every=80", "td3.random_steps=60",
+    "bc.eval_episodes=2", "offline.eval_episodes=2", "online.eval_episodes=2", "evaluate.episodes=2", "bc.epochs=3", "offline.steps=40", "offline.eval_every=20",
+    "ddqn.offline_batch_size=16", "td3.offline_batch_size=16", "online.steps=240", "online.finetune_steps=240", "online.num_envs=4",
+    "online.learning_starts=40", "online.checkpoint_every=80", "online.eval_every=80", "td3.random_steps=60",
     "td3.batch_size=16", "td3.sampled_actions=3", "td3.critic_warmup=10",
 ]  # fmt: skip
 
@@ -377,7 +377,7 @@ def test_bad_input_gets_one_clear_line(tmp_path, cdata, ddata, runs):
         "a dataset of discrete actions",
     )
     r = invoke("train", "--stage", "online", "--steps", "60", "--out", tmp_path / "dq", *TINY,
-               "--set", "online.learning_starts=20", "--set", "dqn.eval_every=60")  # fmt: skip
+               "--set", "online.learning_starts=20", "--set", "online.eval_every=60")  # fmt: skip
     assert r.exit_code == 0, r.output
     assert_one_line_error(
         invoke("train", "--stage", "online", "--algo", "td3", "--init", tmp_path / "dq" / "model.pt", "--out", out,

@@ -44,7 +44,7 @@ def test_all_actions_target_backs_up_every_action():
 def test_all_actions_target_of_the_taken_action_is_the_double_dqn_target():
     r = rollout(ExpertPolicy(), 3, epsilon=0.5, seed=1)
     tr, (rewards, next_obs) = transitions_from_rollout(r), outcomes_from_rollout(r)
-    online, target = nets.build_network(tiny_cfg().dqn).eval(), nets.build_network(tiny_cfg().dqn).eval()
+    online, target = nets.build_network(tiny_cfg().ddqn).eval(), nets.build_network(tiny_cfg().ddqn).eval()
     with torch.no_grad():
         flat = torch.from_numpy(next_obs).reshape(-1, 11)
         shape = (len(tr), 9, 9)
@@ -79,7 +79,7 @@ def test_bc_loss_is_cross_entropy():
 
 def test_network_is_table_2_and_normalization_travels(tmp_path):
     cfg = load_config(None, [])
-    net = nets.build_network(cfg.dqn)
+    net = nets.build_network(cfg.ddqn)
     widths = [b.linear.out_features for b in net.blocks] + [net.head.out_features]
     assert widths == [64, 32, 16, 9]
     assert all(b.negative_slope == 0.01 for b in net.blocks)
@@ -102,12 +102,12 @@ def test_bad_checkpoints_get_clear_errors(tmp_path):
     torch.save({"format": "flock-checkpoint", "version": 99}, tmp_path / "v99.pt")
     with pytest.raises(FlockError, match="version 99"):
         load_checkpoint(tmp_path / "v99.pt")
-    small = load_config(None, ["dqn.hidden=[8, 8]"])
+    small = load_config(None, ["ddqn.hidden=[8, 8]"])
     checkpoint.save_checkpoint(
-        tmp_path / "small.pt", net=nets.build_network(small.dqn), config=small, stage="bc", step=1
+        tmp_path / "small.pt", net=nets.build_network(small.ddqn), config=small, stage="bc", step=1
     )
     with pytest.raises(FlockError, match="another architecture"):
-        checkpoint.init_from(nets.build_network(cfg.dqn), tmp_path / "small.pt")
+        checkpoint.init_from(nets.build_network(cfg.ddqn), tmp_path / "small.pt")
     with pytest.raises(FlockError, match="no such checkpoint"):
         load_checkpoint(tmp_path / "none.pt")
 
@@ -117,18 +117,18 @@ def tiny_cfg(*extra):
         None,
         [
             "evaluate.episodes=4",
-            "dqn.eval_episodes=4",
+            "bc.eval_episodes=4", "offline.eval_episodes=4", "online.eval_episodes=4",
             "bc.epochs=3",
             "offline.steps=60",
             "offline.eval_every=30",
-            "offline.batch_size=32",
+            "ddqn.offline_batch_size=32", "td3.offline_batch_size=32",
             "online.steps=240",
             "online.finetune_steps=240",
             "online.learning_starts=40",
             "online.checkpoint_every=120",
-            "dqn.eval_every=120",
-            "dqn.target_update=50",
-            "dqn.eps_decay_steps=200",
+            "online.eval_every=120",
+            "ddqn.target_update=50", "drqn.target_update=50",
+            "ddqn.eps_decay_steps=200", "drqn.eps_decay_steps=200",
             *extra,
         ],
     )
@@ -179,7 +179,7 @@ def test_offline_with_dataset_actions_only_and_without_outcomes(tmp_path, tiny_d
     with pytest.raises(FlockError, match="nine outcomes"):
         train.train_offline(tiny_cfg(), tiny_data, tmp_path / "a")
     m = train.train_offline(
-        tiny_cfg("offline.all_actions=false", "offline.cql_alpha=1"), tiny_data, tmp_path / "b"
+        tiny_cfg("ddqn.offline_all_actions=false", "drqn.offline_all_actions=false", "ddqn.offline_cql_alpha=1", "drqn.offline_cql_alpha=1"), tiny_data, tmp_path / "b"
     )
     assert m["steps"] == 60 if "steps" in m else (tmp_path / "b" / "model.pt").is_file()
 
@@ -209,7 +209,7 @@ def test_online_resumes_exactly_after_a_crash_with_an_odd_number_of_worlds(tmp_p
 def test_resume_refuses_another_config(tmp_path):
     train.train_online(tiny_cfg("online.steps=120"), tmp_path / "r")
     with pytest.raises(FlockError, match="another config"):
-        train.train_online(tiny_cfg("online.steps=120", "dqn.lr=0.01"), tmp_path / "r", resume=True)
+        train.train_online(tiny_cfg("online.steps=120", "ddqn.lr=0.01", "drqn.lr=0.01"), tmp_path / "r", resume=True)
 
 
 def test_non_finite_loss_stops_and_keeps_the_checkpoint(tmp_path, tiny_data, tiny_outcomes, monkeypatch):
@@ -276,7 +276,7 @@ def test_replay_buffer_holds_other_fields_and_checks_them():
 def test_version_1_checkpoints_load_as_policies_but_do_not_resume(tmp_path):
     """A model.pt of flock 0.1 before the registry (no algo, no modules) still loads and acts."""
     cfg = tiny_cfg()
-    net = nets.build_network(cfg.dqn)
+    net = nets.build_network(cfg.ddqn)
     v1 = {"format": "flock-checkpoint", "version": 1, "stage": "online", "step": 5,
           "config": cfg.to_dict(), "model": net.state_dict()}  # fmt: skip
     torch.save(v1, tmp_path / "model.pt")
@@ -294,7 +294,7 @@ def test_version_1_checkpoints_load_as_policies_but_do_not_resume(tmp_path):
 
 
 def test_a_checkpoint_names_its_algorithm_and_loading_dispatches_on_it(tmp_path):
-    cfg = tiny_cfg("online.steps=60", "dqn.eval_every=60", "online.checkpoint_every=60")
+    cfg = tiny_cfg("online.steps=60", "online.eval_every=60", "online.checkpoint_every=60")
     m = train.train_online(cfg, tmp_path / "dqn", algo="dqn")
     assert m["algo"] == "dqn"
     ckpt = load_checkpoint(tmp_path / "dqn" / "model.pt")

@@ -12,7 +12,7 @@ from flock.config import load_config
 from flock.learn import checkpoint, nets
 
 runner = CliRunner()
-TINY = ["--no-progress", "--no-record", "--set", "dqn.eval_episodes=2", "--set", "evaluate.episodes=2"]
+TINY = ["--no-progress", "--no-record", "--set", "bc.eval_episodes=2", "--set", "offline.eval_episodes=2", "--set", "online.eval_episodes=2", "--set", "evaluate.episodes=2"]
 
 
 def invoke(*args):
@@ -51,9 +51,9 @@ def test_bad_arguments_get_one_clear_line(tmp_path, dataset):
         invoke("train", "--stage", "online", "--init", tmp_path / "none.pt", "--out", out),
         "no such checkpoint",
     )
-    small = load_config(None, ["dqn.hidden=[8, 8]"])
+    small = load_config(None, ["ddqn.hidden=[8, 8]"])
     checkpoint.save_checkpoint(
-        tmp_path / "small.pt", net=nets.build_network(small.dqn), config=small, stage="bc", step=1
+        tmp_path / "small.pt", net=nets.build_network(small.ddqn), config=small, stage="bc", step=1
     )
     assert_one_line_error(
         invoke(
@@ -90,12 +90,13 @@ def test_offline_flags_reach_the_saved_config_and_evaluate_writes_its_keys(tmp_p
     ]
     r = invoke("train", *args, "--dataset-actions", "--cql-alpha", "0.5", *TINY)
     assert r.exit_code == 0, r.output
-    saved = yaml.safe_load((out / "config.yaml").read_text())["offline"]
-    assert saved["all_actions"] is False and saved["cql_alpha"] == 0.5 and saved["steps"] == 20
+    saved = yaml.safe_load((out / "config.yaml").read_text())
+    assert saved["ddqn"]["offline_all_actions"] is False and saved["ddqn"]["offline_cql_alpha"] == 0.5
+    assert saved["offline"]["steps"] == 20
     assert torch.load(out / "model.pt", weights_only=True)["stage"] == "offline"
     r = invoke("train", *args, "--all-actions", *TINY)
     assert r.exit_code == 0, r.output
-    assert yaml.safe_load((out / "config.yaml").read_text())["offline"]["all_actions"] is True
+    assert yaml.safe_load((out / "config.yaml").read_text())["ddqn"]["offline_all_actions"] is True
     r = invoke("evaluate", "--policy", out / "model.pt", "--episodes", "3", "--json", tmp_path / "e.json")
     assert r.exit_code == 0, r.output
     result = json.loads((tmp_path / "e.json").read_text())

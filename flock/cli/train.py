@@ -11,7 +11,14 @@ from flock.cli.common import ParamsOpt, SetOpt, guarded
 from flock.errors import FlockError
 from flock.pipeline.common import parse_seeds, resolve_config, write_result
 from flock.pipeline.evaluate import portable
-from flock.pipeline.train import OutputFolders, Stage, _open_recorder, run_evaluate, run_train
+from flock.pipeline.train import (
+    OutputFolders,
+    Stage,
+    _open_recorder,
+    option_overrides,
+    run_evaluate,
+    run_train,
+)
 
 _portable = portable
 
@@ -124,16 +131,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Train a policy, one seed or several at once: behaviour cloning, offline RL on a dataset, or online RL (from scratch or fine-tuning a checkpoint); discrete, continuous or recurrent (--algo)."""
         seed_list = parse_seeds(seeds) if seeds is not None else None
-        overrides = list(set_ or [])
-        if steps is not None:
-            if stage is Stage.bc:
-                raise FlockError("--steps is for offline and online; bc runs for bc.epochs")
-            key = "finetune_steps" if stage is Stage.online and init is not None else "steps"
-            overrides.append(f"{stage.value}.{key}={steps}")
-        if cql_alpha is not None:
-            overrides.append(f"offline.cql_alpha={cql_alpha}")
-        if all_actions is not None:
-            overrides.append(f"offline.all_actions={str(all_actions).lower()}")
+        overrides = [*(set_ or []), *option_overrides(stage, algo, init, steps, cql_alpha, all_actions)]
         cfg = resolve_config(params, overrides)
         rrd_path = rrd or out / "run.rrd"
         folders = [(f"--out {out}", out)] + ([(f"--rrd {rrd_path}", rrd_path.parent)] if record else [])

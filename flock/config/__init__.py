@@ -9,26 +9,33 @@ from the checks each field declares) and raises :class:`ConfigError` with a mess
 that names the offending field.
 
 The sections: :mod:`flock.config.world` (env, generate, evaluate) and
-:mod:`flock.config.learn` (the learners and their drivers); :mod:`flock.config.load`
-reads and overrides them.
+:mod:`flock.config.learn` (each driver's run settings, each algorithm's numbers);
+:mod:`flock.config.overlay` applies an algorithm's offline and fine-tuning overlay;
+:mod:`flock.config.load` reads and overrides them; :mod:`flock.config.renames` turns an
+old key into one line naming its new one, and moves an old checkpoint's config.
 """
 
 from flock.config.checks import ConfigError, Section, setting, validate
 from flock.config.learn import (
     COMPILE_MODES,
     BCConfig,
+    CloningConfig,
+    DDQNConfig,
     DQNConfig,
     DRQNConfig,
     OfflineConfig,
     OnlineConfig,
+    RunConfig,
     TD3Config,
-    TrainConfig,
 )
-from flock.config.load import Config, apply_overrides, load_config
+from flock.config.load import Config, apply_overrides, config_from_saved, load_config
+from flock.config.overlay import for_stage
+from flock.config.renames import RENAMED, old_key_message
 from flock.config.world import RADII_MODES, UPDATE_ORDERS, EnvConfig, EvaluateConfig, GenerateConfig
 
 __all__ = [
-    "COMPILE_MODES", "RADII_MODES", "UPDATE_ORDERS", "BCConfig", "Config", "ConfigError", "DQNConfig",
-    "DRQNConfig", "EnvConfig", "EvaluateConfig", "GenerateConfig", "OfflineConfig", "OnlineConfig",
-    "Section", "TD3Config", "TrainConfig", "apply_overrides", "load_config", "setting", "validate",
+    "COMPILE_MODES", "RADII_MODES", "RENAMED", "UPDATE_ORDERS", "BCConfig", "CloningConfig", "Config",
+    "ConfigError", "DDQNConfig", "DQNConfig", "DRQNConfig", "EnvConfig", "EvaluateConfig", "GenerateConfig",
+    "OfflineConfig", "OnlineConfig", "RunConfig", "Section", "TD3Config", "apply_overrides",
+    "config_from_saved", "for_stage", "load_config", "old_key_message", "setting", "validate",
 ]  # fmt: skip

@@ -1,7 +1,14 @@
 """The sections of the learners and their drivers (paper Table 2, docs/spec.md): one frozen dataclass each.
 
-Every field is a :func:`~flock.config.checks.setting` that declares what it accepts;
-:class:`~flock.config.checks.Section` checks them all on construction.
+By concern: each driver has one section for its run settings (``bc``: the epochs loop,
+``offline``, ``online``: steps, evaluation cadence and episodes, replay, worlds, seed,
+compile); each algorithm has one section holding all its own numbers (``ddqn`` for
+Double DQN and DQN, ``drqn``, ``td3`` for TD3, DDPG and TD3+BC, ``cloning`` for the
+behaviour-cloning step of bc, cbc and rbc). A field ``offline_<name>`` or
+``finetune_<name>`` of an algorithm's section is its overlay: it replaces ``<name>`` in
+the offline stage or when fine-tuning from ``--init``, applied in one place
+(:func:`flock.config.overlay.for_stage`). Every field is a
+:func:`~flock.config.checks.setting` that declares what it accepts.
 """
 
 from __future__ import annotations
@@ -12,36 +19,150 @@ from typing import Literal
 from flock.config.checks import Section
 from flock.config.checks import setting as _help
 
-#: ``train.compile``: whether a training stage compiles its update step (docs/performance.md).
+#: ``<driver>.compile``: whether a training stage compiles its update step (docs/performance.md).
 COMPILE_MODES = ("auto", "on", "off")
 
 
 @dataclass(frozen=True)
-class DQNConfig(Section):
-    """Double DQN hyperparameters (paper Table 2, docs/spec.md, section 5)."""
+class RunConfig(Section):
+    """What every driver's section holds: the seed, the training evaluations and the compiled step."""
 
-    section = "dqn"
+    seed: int = _help("seed of the initial weights, the minibatch order and the exploration", 0, low=0)
+    eval_episodes: int = _help(
+        "episodes of each evaluation during training (20 x 50 = the paper's 1000 steps)", 20, low=1
+    )
+    compile: str = _help(
+        "compile the update step with torch.compile: auto (runs of at least compile_min_updates "
+        "updates, on the CPU or CUDA), on, or off (eager, the readable reference)",
+        "auto",
+        choices=COMPILE_MODES,
+    )
+    compile_min_updates: int = _help(
+        "with compile: auto, the fewest updates a run needs to be compiled: a cold compile costs "
+        "10 to 60 s per update step, a compiled update saves about 0.5 ms",
+        50_000,
+        low=0,
+    )
+    compile_cache: str = _help(
+        "folder of the compiled-graph cache, kept between runs; empty: $TORCHINDUCTOR_CACHE_DIR, "
+        "else ~/.cache/flock/compile",
+        "",
+        nonempty=False,
+    )
+
+
+@dataclass(frozen=True)
+class BCConfig(RunConfig):
+    """``flock train --stage bc``: the epochs loop of behaviour cloning (bc, cbc, rbc), early stopping."""
+
+    section = "bc"
+
+    epochs: int = _help("maximum passes over the training episodes", 40, low=1)
+    val_fraction: float = _help(
+        "fraction of episodes held out for validation (split by episode)", 0.1, above=0, below=1
+    )
+    patience: int = _help("epochs without a better validation score before stopping", 6, low=1)
+
+
+@dataclass(frozen=True)
+class OfflineConfig(RunConfig):
+    """``flock train --stage offline``: the offline driver's run on a dataset (ddqn, dqn, drqn, td3bc)."""
+
+    section = "offline"
+
+    steps: int = _help("gradient updates", 20_000, low=1)
+    eval_every: int = _help("updates between evaluations", 5000, low=1)
+
+
+@dataclass(frozen=True)
+class OnlineConfig(RunConfig):
+    """``flock train --stage online``: the online driver's run in FlockVectorEnv (ddqn, dqn, drqn, td3, ddpg)."""
+
+    section = "online"
+
+    steps: int = _help("environment steps from scratch; the paper's 500,000", 500_000, low=1)
+    finetune_steps: int = _help("environment steps when starting from a checkpoint (--init)", 100_000, low=1)
+    num_envs: int = _help(
+        "worlds stepped together per seed; training world e is seeded seed * num_envs + e", 8, low=1
+    )
+    learning_starts: int = _help("environment steps before the first update", 1000, low=0)
+    buffer_size: int = _help(
+        "replay capacity in transitions (a recurrent learner keeps buffer_size / env.episode_steps episodes)",
+        100_000,
+        low=1,
+    )
+    eval_every: int = _help("environment steps between evaluations", 10_000, low=1)
+    checkpoint_every: int = _help("environment steps between checkpoints", 50_000, low=1)
+
+
+@dataclass(frozen=True)
+class CloningConfig(Section):
+    """The supervised step of behaviour cloning (bc, cbc, rbc); each clones into its algorithm's network."""
+
+    section = "cloning"
+
+    batch_size: int = _help("minibatch size (rbc: this many transitions as whole episodes)", 256, low=1)
+    lr: float = _help("Adam learning rate", 1e-3, above=0)
+    label_temperature: float = _help(
+        "0: one-hot a* targets; > 0: softmax((r_k - max r) / T) over the expert's nine one-step rewards",
+        0.1,
+        low=0,
+    )
+
+
+@dataclass(frozen=True)
+class DDQNConfig(Section):
+    """Double DQN and DQN (paper Table 2, docs/spec.md, section 5): online from scratch, offline_*, finetune_*."""
+
+    section = "ddqn"
 
     hidden: tuple[int, ...] = _help("hidden widths of the Linear-BatchNorm-LeakyReLU blocks", (64, 32, 16))
     negative_slope: float = _help("LeakyReLU negative slope", 0.01, low=0)
     gamma: float = _help("discount factor", 0.9, low=0, high=1)
     lr: float = _help("Adam learning rate", 1e-3, above=0)
-    buffer_size: int = _help("replay buffer capacity (transitions)", 100_000, low=1)
     batch_size: int = _help("minibatch size", 34, low=1)
-    target_update: int = _help("environment steps between target-network syncs", 20_000, low=1)
-    train_freq: int = _help("environment steps per gradient update", 1, low=1)
+    target_update: int = _help("updates between target-network syncs", 20_000, low=1)
+    train_freq: int = _help("online: environment steps per gradient update", 1, low=1)
     eps_start: float = _help("initial exploration epsilon", 0.9, low=0, high=1)
     eps_end: float = _help("final exploration epsilon", 0.01, low=0, high=1)
     eps_decay_steps: int = _help("steps of linear epsilon decay", 250_000, low=1)
-    eval_every: int = _help("environment steps between evaluations", 10_000, low=1)
-    eval_episodes: int = _help(
-        "episodes of each evaluation during training (20 x 50 = the paper's 1000 steps)", 20, low=1
+    cql_alpha: float = _help("weight of the discrete CQL penalty; 0 = plain Double DQN", 0.0, low=0)
+    all_actions: bool = _help(
+        "back up all nine actions of every stored state, their rewards and next states recomputed from "
+        "the stored worlds (a dataset's only); false: the replayed actions",
+        False,
     )
+    freeze_bn: bool = _help("keep BatchNorm on its running statistics while training", False)
+    offline_lr: float = _help("lr offline", 1e-4, above=0)
+    offline_batch_size: int = _help("batch_size offline", 256, low=1)
+    offline_target_update: int = _help("target_update offline (in updates)", 2000, low=1)
+    offline_all_actions: bool = _help(
+        "all_actions offline (with false, offline_cql_alpha 1.0 works best)", True
+    )
+    offline_cql_alpha: float = _help(
+        "cql_alpha offline (1.0 suits offline_all_actions=false; with all nine actions backed up nothing is "
+        "unseen)",
+        0.0,
+        low=0,
+    )
+    finetune_lr: float = _help("lr when fine-tuning from a checkpoint (--init)", 1e-4, above=0)
+    finetune_batch_size: int = _help("batch_size when fine-tuning from a checkpoint", 34, low=1)
+    finetune_eps_start: float = _help("eps_start when fine-tuning from a checkpoint", 0.05, low=0, high=1)
+    finetune_cql_alpha: float = _help(
+        "cql_alpha when fine-tuning from a checkpoint: the CQL weight kept (0 = plain DDQN)", 0.1, low=0
+    )
+    finetune_freeze_bn: bool = _help(
+        "freeze_bn when fine-tuning: keep BatchNorm on the checkpoint's running statistics", True
+    )
+
+
+#: The name the Double DQN section had as a class: still importable.
+DQNConfig = DDQNConfig
 
 
 @dataclass(frozen=True)
 class DRQNConfig(Section):
-    """The recurrent Q-network (docs/spec.md, section 9) and its whole-episode replay; the rest is the dqn section's."""
+    """DRQN (docs/spec.md, section 9): the recurrent Q-network, whole-episode updates, offline_*, finetune_*."""
 
     section = "drqn"
 
@@ -53,97 +174,37 @@ class DRQNConfig(Section):
     head: tuple[int, ...] = _help(
         "hidden widths of the Linear-LeakyReLU layers after it", (32, 16), nonempty=False
     )
-    batch_episodes: int = _help("online: whole episodes per update (17 x 50 steps)", 17, low=1)
+    negative_slope: float = _help("LeakyReLU negative slope", 0.01, low=0)
+    gamma: float = _help("discount factor", 0.9, low=0, high=1)
+    lr: float = _help("Adam learning rate", 1e-3, above=0)
+    batch_episodes: int = _help("whole episodes per update (17 x 50 steps)", 17, low=1)
     train_every: int = _help(
         "online: environment steps between updates; 17 episodes of 50 steps every 25 steps replay "
         "Table 2's 34 transitions per step",
         25,
         low=1,
     )
-    buffer_episodes: int = _help(
-        "online: replay capacity in episodes (2000 x 50 = Table 2's 100,000)", 2000, low=1
+    target_update: int = _help(
+        "updates (online: environment steps) between target-network syncs", 20_000, low=1
     )
+    eps_start: float = _help("initial exploration epsilon", 0.9, low=0, high=1)
+    eps_end: float = _help("final exploration epsilon", 0.01, low=0, high=1)
+    eps_decay_steps: int = _help("steps of linear epsilon decay", 250_000, low=1)
+    cql_alpha: float = _help("weight of the discrete CQL penalty; 0 = plain Double DQN", 0.0, low=0)
+    all_actions: bool = _help("back up all nine actions of every stored step (a dataset's only)", False)
+    offline_lr: float = _help("lr offline", 1e-4, above=0)
     offline_batch_episodes: int = _help(
-        "offline: whole episodes per update (5 x 50 = 250 transitions, near offline.batch_size); "
-        "offline.steps, offline.target_update and offline.eval_every count these updates",
+        "batch_episodes offline (5 x 50 = 250 transitions); offline.steps and offline.eval_every count these "
+        "updates",
         5,
         low=1,
     )
-
-
-@dataclass(frozen=True)
-class BCConfig(Section):
-    """``flock train --stage bc``: cross-entropy on a* from the dataset's observations."""
-
-    section = "bc"
-
-    epochs: int = _help("maximum passes over the training episodes", 40, low=1)
-    batch_size: int = _help("minibatch size", 256, low=1)
-    lr: float = _help("Adam learning rate", 1e-3, above=0)
-    val_fraction: float = _help(
-        "fraction of episodes held out for validation (split by episode)", 0.1, above=0, below=1
-    )
-    patience: int = _help("epochs without a better validation agreement before stopping", 6, low=1)
-    label_temperature: float = _help(
-        "0: one-hot a* targets; > 0: softmax((r_k - max r) / T) over the expert's nine one-step rewards",
-        0.1,
-        low=0,
-    )
-    seed: int = _help("seed of the split, the initial weights and the minibatch order", 0, low=0)
-
-
-@dataclass(frozen=True)
-class OfflineConfig(Section):
-    """``flock train --stage offline``: Double DQN (optionally conservative) on the dataset."""
-
-    section = "offline"
-
-    steps: int = _help("gradient updates", 20_000, low=1)
-    batch_size: int = _help("minibatch size", 256, low=1)
-    lr: float = _help("Adam learning rate", 1e-4, above=0)
-    target_update: int = _help("updates between target-network syncs", 2000, low=1)
-    all_actions: bool = _help(
-        "back up all nine actions of every stored state, their rewards and next states "
-        "recomputed from the stored worlds; false: the dataset's actions only",
-        True,
-    )
-    cql_alpha: float = _help(
-        "weight of the discrete CQL penalty; 0 = plain Double DQN "
-        "(1.0 suits all_actions=false; with all nine actions backed up nothing is unseen)",
-        0.0,
-        low=0,
-    )
-    eval_every: int = _help("updates between evaluations", 5000, low=1)
-    seed: int = _help("seed of the initial weights and the minibatch order", 0, low=0)
-
-
-@dataclass(frozen=True)
-class OnlineConfig(Section):
-    """``flock train --stage online``: Double DQN in FlockVectorEnv with the dqn section's settings."""
-
-    section = "online"
-
-    steps: int = _help("environment steps (one gradient update each); the paper's 500,000", 500_000, low=1)
-    num_envs: int = _help(
-        "worlds stepped together; each world step is one environment step with its own update", 8, low=1
-    )
-    learning_starts: int = _help("environment steps before the first update", 1000, low=0)
-    finetune_steps: int = _help("environment steps when starting from a checkpoint (--init)", 100_000, low=1)
-    finetune_eps_start: float = _help(
-        "initial epsilon when starting from a checkpoint (--init)", 0.05, low=0, high=1
-    )
-    finetune_lr: float = _help("Adam learning rate when starting from a checkpoint (--init)", 1e-4, above=0)
-    finetune_cql_alpha: float = _help(
-        "CQL weight kept during fine-tuning from a checkpoint (0 = plain DDQN)", 0.1, low=0
-    )
-    finetune_batch_size: int = _help("minibatch size when fine-tuning from a checkpoint", 34, low=1)
-    finetune_freeze_bn: bool = _help(
-        "keep BatchNorm on the checkpoint's running statistics when fine-tuning", True
-    )
-    checkpoint_every: int = _help("environment steps between checkpoints", 50_000, low=1)
-    seed: int = _help(
-        "seed of the weights and the exploration; training world e is seeded seed * num_envs + e", 0, low=0
-    )
+    offline_target_update: int = _help("target_update offline", 2000, low=1)
+    offline_all_actions: bool = _help("all_actions offline", True)
+    offline_cql_alpha: float = _help("cql_alpha offline", 0.0, low=0)
+    finetune_lr: float = _help("lr when fine-tuning from a checkpoint (--init)", 1e-4, above=0)
+    finetune_eps_start: float = _help("eps_start when fine-tuning", 0.05, low=0, high=1)
+    finetune_cql_alpha: float = _help("cql_alpha when fine-tuning", 0.1, low=0)
 
 
 @dataclass(frozen=True)
@@ -152,8 +213,10 @@ class TD3Config(Section):
 
     DDPG (``--algo ddpg``) is TD3 with ``twin_critics``, ``policy_delay`` and
     ``target_noise`` switched off; TD3+BC (``--algo td3bc``) is TD3 whose actor loss
-    adds a behaviour-cloning term. Step counts, seeds and evaluation cadence come from
-    the ``offline`` and ``online`` sections, BC's epochs and split from ``bc``.
+    adds a behaviour-cloning term. Every number of the three is here; ``offline_*`` and
+    ``finetune_*`` replace their base setting in the offline stage and when fine-tuning
+    from ``--init`` (:func:`~flock.config.overlay.for_stage`). Step counts, seeds and
+    evaluation cadence are the drivers' (``offline``, ``online``).
     """
 
     section = "td3"
@@ -162,6 +225,8 @@ class TD3Config(Section):
         "actor layer widths (LeakyReLU, no BatchNorm), then a tanh to the velocity in [-1, 1]^2", (64, 32, 16)
     )
     critic_hidden: tuple[int, ...] = _help("critic layer widths: (observation, velocity) -> Q", (64, 64))
+    negative_slope: float = _help("LeakyReLU negative slope of the actor and the critics", 0.01, low=0)
+    gamma: float = _help("discount factor", 0.9, low=0, high=1)
     layer_norm: bool = _help("LayerNorm after every hidden layer of the critics", False)
     twin_critics: bool = _help("two critics, the target takes their minimum (TD3); false: one (DDPG)", True)
     policy_delay: int = _help("critic updates per actor and target update (TD3: 2; DDPG: 1)", 2, low=1)
@@ -170,13 +235,10 @@ class TD3Config(Section):
     )
     noise_clip: float = _help("the target noise is clipped to [-noise_clip, noise_clip]", 0.5, low=0)
     tau: float = _help("Polyak rate of the target networks at every actor update", 0.005, above=0, high=1)
-    actor_lr: float = _help("Adam learning rate of the actor (online from scratch, offline)", 1e-3, above=0)
-    critic_lr: float = _help(
-        "Adam learning rate of the critics (online from scratch, offline)", 1e-3, above=0
-    )
-    batch_size: int = _help(
-        "minibatch size online (Table 2's 34); offline uses offline.batch_size", 34, low=1
-    )
+    actor_lr: float = _help("Adam learning rate of the actor", 1e-3, above=0)
+    critic_lr: float = _help("Adam learning rate of the critics", 1e-3, above=0)
+    batch_size: int = _help("minibatch size online (Table 2's 34)", 34, low=1)
+    offline_batch_size: int = _help("minibatch size offline (TD3+BC)", 256, low=1)
     explore_noise: float = _help("std of the Gaussian exploration noise on the actor's velocity", 0.1, low=0)
     random_steps: int = _help(
         "online from scratch: uniformly random velocities for this many steps", 10_000, low=0
@@ -220,6 +282,13 @@ class TD3Config(Section):
         5000,
         low=0,
     )
+    finetune_random_steps: int = _help("random_steps when fine-tuning (--init): none", 0, low=0)
+    bc_weight: float = _help(
+        "online: weight of a BC term towards the replayed action in the actor loss, lambda = alpha / mean |Q| "
+        "(0: plain TD3)",
+        0.0,
+        low=0,
+    )
     finetune_actor_lr: float = _help(
         "actor learning rate when fine-tuning from a checkpoint (--init)", 1e-4, above=0
     )
@@ -228,8 +297,7 @@ class TD3Config(Section):
     )
     finetune_explore_noise: float = _help("exploration noise std when fine-tuning (--init)", 0.05, low=0)
     finetune_bc_weight: float = _help(
-        "fine-tuning keeps TD3+BC's actor loss with lambda = alpha / mean |Q| and this weight on the BC "
-        "term towards the replayed action (0: plain TD3)",
+        "bc_weight when fine-tuning: keeps TD3+BC's actor loss with this weight on the BC term (0: plain TD3)",
         0.0,
         low=0,
     )
@@ -237,30 +305,4 @@ class TD3Config(Section):
         "fine-tuning with --data: half of every minibatch from the dataset, half from the online replay "
         "(RLPD); false: the dataset only seeds the replay",
         True,
-    )
-
-
-@dataclass(frozen=True)
-class TrainConfig(Section):
-    """How every training stage runs its update step: compiled or eager (docs/performance.md)."""
-
-    section = "train"
-
-    compile: str = _help(
-        "compile the update step with torch.compile: auto (runs of at least compile_min_updates "
-        "updates, on the CPU or CUDA), on, or off (eager, the readable reference)",
-        "auto",
-        choices=COMPILE_MODES,
-    )
-    compile_min_updates: int = _help(
-        "with compile: auto, the fewest updates a run needs to be compiled: a cold compile costs "
-        "10 to 60 s per update step, a compiled update saves about 0.5 ms",
-        50_000,
-        low=0,
-    )
-    compile_cache: str = _help(
-        "folder of the compiled-graph cache, kept between runs; empty: $TORCHINDUCTOR_CACHE_DIR, "
-        "else ~/.cache/flock/compile",
-        "",
-        nonempty=False,
     )

@@ -10,30 +10,40 @@ from typing import Any
 from flock.config.checks import ConfigError
 from flock.config.learn import (
     BCConfig,
-    DQNConfig,
+    CloningConfig,
+    DDQNConfig,
     DRQNConfig,
     OfflineConfig,
     OnlineConfig,
     TD3Config,
-    TrainConfig,
 )
+from flock.config.renames import OLD_SECTIONS, check_old_key, is_old, upgrade
 from flock.config.world import EnvConfig, EvaluateConfig, GenerateConfig
 
 
 @dataclass(frozen=True)
 class Config:
-    """Everything flock reads: one section per dataclass, as in ``params.yaml``."""
+    """Everything flock reads: one section per concern, as in ``params.yaml``.
+
+    The world and the commands around it (``env``, ``generate``, ``evaluate``), each
+    driver's run settings (``bc``, ``offline``, ``online``) and each algorithm's numbers
+    (``cloning``, ``ddqn``, ``drqn``, ``td3``).
+    """
 
     env: EnvConfig = field(default_factory=EnvConfig)
-    dqn: DQNConfig = field(default_factory=DQNConfig)
     generate: GenerateConfig = field(default_factory=GenerateConfig)
     evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
     bc: BCConfig = field(default_factory=BCConfig)
     offline: OfflineConfig = field(default_factory=OfflineConfig)
     online: OnlineConfig = field(default_factory=OnlineConfig)
-    td3: TD3Config = field(default_factory=TD3Config)
+    cloning: CloningConfig = field(default_factory=CloningConfig)
+    ddqn: DDQNConfig = field(default_factory=DDQNConfig)
     drqn: DRQNConfig = field(default_factory=DRQNConfig)
-    train: TrainConfig = field(default_factory=TrainConfig)
+    td3: TD3Config = field(default_factory=TD3Config)
+
+    def run(self, stage: str) -> BCConfig | OfflineConfig | OnlineConfig:
+        """The run settings of a stage's driver: ``bc``, ``offline`` or ``online``."""
+        return getattr(self, stage)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Plain nested dict (tuples as lists), fit for YAML, JSON and checkpoints."""
@@ -45,10 +55,14 @@ class Config:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> Config:
-        """Build from a nested dict; unknown sections are ignored, unknown keys are errors."""
+        """Build from a nested dict; unknown sections are ignored, unknown keys are errors (an old key: one
+        line naming its new one)."""
         data = data or {}
         if not isinstance(data, dict):
             raise ConfigError("config: expected a mapping of sections")
+        for section in OLD_SECTIONS:
+            for key in data.get(section) or {}:
+                check_old_key(f"{section}.{key}")
         kwargs = {}
         for f in fields(cls):
             section_cls = f.default_factory  # type: ignore[misc]
@@ -56,11 +70,18 @@ class Config:
         return cls(**kwargs)
 
 
+def config_from_saved(data: dict[str, Any]) -> Config:
+    """The config a checkpoint stored, from this flock or an earlier one (its keys moved, :func:`upgrade`)."""
+    return Config.from_dict(upgrade(data) if is_old(data) else data)
+
+
 def _build_section(section_cls: type, values: dict[str, Any]) -> Any:
     if not isinstance(values, dict):
         raise ConfigError(f"{section_cls.section}: expected a mapping, got {values!r}")
     known = {f.name: f for f in fields(section_cls)}
     unknown = sorted(set(values) - set(known))
+    for key in unknown:
+        check_old_key(f"{section_cls.section}.{key}")
     if unknown:
         raise ConfigError(f"{section_cls.section}.{unknown[0]}: unknown setting")
     coerced = {}
@@ -106,7 +127,7 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
             raise ConfigError(f"{p}: not valid YAML ({where}{problem})") from None
         if not isinstance(data, dict):
             raise ConfigError(
-                f"{p}: must be a mapping of sections (env:, dqn:, ...), not a {type(data).__name__}"
+                f"{p}: must be a mapping of sections (env:, ddqn:, ...), not a {type(data).__name__}"
             )
         try:
             cfg = Config.from_dict(data)
@@ -129,6 +150,7 @@ def apply_overrides(cfg: Config, overrides: list[str]) -> Config:
         section, dot, name = key.strip().partition(".")
         if not sep or not dot or not name:
             raise ConfigError(f"{item}: override must look like section.key=value")
+        check_old_key(key.strip())
         if section not in data:
             raise ConfigError(f"{section}: unknown section (known: {', '.join(data)})")
         try:

@@ -33,6 +33,8 @@ class Algorithm:
 
     #: Registry name, written into every checkpoint.
     name: ClassVar[str] = ""
+    #: The config section holding its numbers (``ddqn``, ``drqn``, ``td3``, ``cloning``).
+    section: ClassVar[str] = ""
     #: Which actions it emits and learns from.
     action: ClassVar[Literal["discrete", "continuous"]] = "discrete"
     #: Whether its policy keeps state per world.
@@ -43,9 +45,9 @@ class Algorithm:
     loss_names: ClassVar[tuple[str, ...]] = ("loss",)
 
     #: The methods that are whole update steps (tensors in, tensors out, module state changed in
-    #: place): with ``train.compile`` the driver compiles each (:mod:`flock.learn.compile`).
+    #: place): with ``<stage>.compile`` the driver compiles each (:mod:`flock.learn.compile`).
     compiled_steps: ClassVar[tuple[str, ...]] = ()
-    #: Whether ``train.compile: auto`` compiles long runs of this algorithm: False where the compiled
+    #: Whether ``<stage>.compile: auto`` compiles long runs of this algorithm: False where the compiled
     #: step measured slower than the eager one (``on`` still compiles it).
     compile_pays: ClassVar[bool] = True
     #: Set by the driver before :meth:`ready`: whether the steps above are compiled.
@@ -56,10 +58,8 @@ class Algorithm:
     #: Online with a dataset: the share of every minibatch drawn from it (RLPD's symmetric
     #: sampling: 0.5); 0 seeds the replay buffer with the dataset instead.
     offline_fraction: float = 0.0
-    #: Online: environment steps between updates (None: ``dqn.train_freq``).
-    train_freq: int | None = None
-    #: Online replay capacity of a recurrent algorithm, in whole episodes (:class:`~flock.learn.replay.EpisodeReplay`).
-    replay_episodes: int = 0
+    #: Online: environment steps between updates.
+    train_freq: int = 1
 
     cfg: Config
     #: The training seeds, one member each.

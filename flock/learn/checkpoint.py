@@ -27,7 +27,7 @@ from typing import Any
 
 import torch
 
-from flock.config import Config
+from flock.config import Config, config_from_saved
 from flock.errors import FlockError
 from flock.files import replacing
 from flock.learn.nets import QNetwork, build_network
@@ -128,8 +128,8 @@ def check_init_width(path: str | Path, theirs: int, own: int) -> None:
 def network_from_checkpoint(ckpt: dict[str, Any], path: str | Path = "checkpoint") -> QNetwork:
     """Rebuild the checkpoint's Q-network from its own config, on the input width its weights hold
     (the saved ``obs_mean``'s length); architecture mismatches are errors."""
-    cfg = Config.from_dict(ckpt["config"])
-    return load_weights(build_network(cfg.dqn, saved_obs_dim(ckpt["model"])), ckpt, path)
+    cfg = config_from_saved(ckpt["config"])
+    return load_weights(build_network(cfg.ddqn, saved_obs_dim(ckpt["model"])), ckpt, path)
 
 
 def load_weights(net: torch.nn.Module, ckpt: dict[str, Any], path: str | Path) -> Any:

@@ -4,7 +4,7 @@ An algorithm writes its update as plain torch maths, in methods listed in its
 ``compiled_steps``: each takes tensors, returns tensors, and changes nothing but the
 tensors of its modules and optimizers (no Python counters, no random generators, no
 numpy). Those methods, run as they are, are the eager reference. With
-``train.compile`` the driver wraps each in ``torch.compile(fullgraph=True)``: the
+``<stage>.compile`` the driver wraps each in ``torch.compile(fullgraph=True)``: the
 forward passes, the loss, the gradients (traced with :func:`torch.autograd.grad`),
 Adam (:meth:`flock.learn.optim.LeanAdam.traced_step`) and BatchNorm's running
 statistics become one compiled call. The same maths, two speeds; ``tests/test_compile.py``
@@ -12,13 +12,13 @@ holds them equal to float tolerance.
 
 When it compiles (docs/performance.md, "The compiled update step"):
 
-- ``train.compile: off``: never (the eager reference);
+- ``<stage>.compile: off``: never (the eager reference);
 - ``on``: always; a missing C++ compiler is one clear line;
-- ``auto`` (the default): when the run makes at least ``train.compile_min_updates``
+- ``auto`` (the default): when the run makes at least ``<stage>.compile_min_updates``
   updates. The decision reads the config alone, never the cache, so a run takes the
   same path, and gives the same bits, on a fresh machine and on a warm one.
 
-Compiled graphs are cached on disk (``train.compile_cache``) between runs: a cold
+Compiled graphs are cached on disk (``<stage>.compile_cache``) between runs: a cold
 compile costs 10 to 60 s per step, a warm one a few seconds.
 """
 
@@ -34,22 +34,22 @@ from typing import Any
 
 import torch
 
-from flock.config import TrainConfig
+from flock.config import RunConfig
 from flock.errors import FlockError
 
 #: The C++ compilers inductor looks for on the CPU, after ``$CXX``.
 CXX_CANDIDATES = ("g++", "clang++", "c++")
 
 
-def cache_folder(cfg: TrainConfig) -> Path:
-    """Where compiled graphs are kept: ``train.compile_cache``, $TORCHINDUCTOR_CACHE_DIR, or ~/.cache/flock/compile."""
+def cache_folder(cfg: RunConfig) -> Path:
+    """Where compiled graphs are kept: ``<stage>.compile_cache``, $TORCHINDUCTOR_CACHE_DIR, or ~/.cache/flock/compile."""
     if cfg.compile_cache:
         return Path(cfg.compile_cache).expanduser()
     env = os.environ.get("TORCHINDUCTOR_CACHE_DIR")
     return Path(env) if env else Path.home() / ".cache" / "flock" / "compile"
 
 
-def wants_compile(cfg: TrainConfig, updates: int, pays: bool = True) -> bool:
+def wants_compile(cfg: RunConfig, updates: int, pays: bool = True) -> bool:
     """Whether a run of ``updates`` updates compiles its steps, from the config alone.
 
     ``pays``: whether compiling this algorithm's step makes it faster at all (its
@@ -74,7 +74,7 @@ def check_toolchain(device: torch.device) -> None:
             import triton  # noqa: F401
         except ImportError:
             raise FlockError(
-                "train.compile=on: compiling for CUDA needs Triton (pip install triton)"
+                "<stage>.compile=on: compiling for CUDA needs Triton (pip install triton)"
             ) from None
         return
     cxx = os.environ.get("CXX")
@@ -84,8 +84,8 @@ def check_toolchain(device: torch.device) -> None:
     if found is None:
         wanted = f"CXX={cxx}" if cxx else " or ".join(CXX_CANDIDATES)
         raise FlockError(
-            f"train.compile=on: no C++ compiler found ({wanted}); install one (apt-get install g++) "
-            "or set train.compile=off"
+            f"<stage>.compile=on: no C++ compiler found ({wanted}); install one (apt-get install g++) "
+            "or set <stage>.compile=off"
         )
 
 
@@ -98,8 +98,8 @@ def prepare_cache(folder: Path) -> Path:
     except OSError as exc:
         reason = exc.strerror or type(exc).__name__
         raise FlockError(
-            f"train.compile_cache: cannot write the compile cache {folder} ({reason}); "
-            "choose another folder or set train.compile=off"
+            f"<stage>.compile_cache: cannot write the compile cache {folder} ({reason}); "
+            "choose another folder or set <stage>.compile=off"
         ) from None
     return folder
 
@@ -182,7 +182,7 @@ class CompiledStep:
         return out
 
 
-def compile_steps(algo: Any, cfg: TrainConfig, updates: int, device: torch.device) -> bool:
+def compile_steps(algo: Any, cfg: RunConfig, updates: int, device: torch.device) -> bool:
     """Compile the algorithm's ``compiled_steps`` when ``cfg`` asks for it; returns whether it did.
 
     Sets ``algo.compiled`` (an algorithm reads it in ``ready`` to skip its TorchScript
@@ -195,7 +195,7 @@ def compile_steps(algo: Any, cfg: TrainConfig, updates: int, device: torch.devic
         if cfg.compile == "auto":
             return False  # an older torch: the eager step
         raise FlockError(
-            f"train.compile=on: torch {torch.__version__} cannot compile a training step; use torch 2.13"
+            f"{cfg.section}.compile=on: torch {torch.__version__} cannot compile a training step; use torch 2.13"
         )
     check_toolchain(device)
     _configure(prepare_cache(cache_folder(cfg)), device)

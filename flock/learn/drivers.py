@@ -28,7 +28,7 @@ import torch
 
 from flock.config import Config
 from flock.errors import FlockError
-from flock.evaluate import evaluate, training_levels
+from flock.evaluate import evaluate, evaluation_seeds, reference_returns
 from flock.learn.algorithm import Algorithm
 from flock.learn.checkpoint import CHECKPOINT_VERSION, load_checkpoint, save_checkpoint
 from flock.learn.compile import compile_seconds, compile_steps
@@ -99,7 +99,7 @@ def save_state(
 
 
 def _evaluate(algo: Algorithm, run: RunDir, k: int, step: int, on_eval: OnEval | None) -> dict[str, float]:
-    metrics, roll = evaluate(algo.policy(run.stage, k), run.cfg, episodes=run.cfg.dqn.eval_episodes)
+    metrics, roll = evaluate(algo.policy(run.stage, k), run.cfg, episodes=run.cfg.run(run.stage).eval_episodes)
     if on_eval is not None:
         on_eval(run.stage if algo.seeds == [run.seed] else f"{run.stage} seed {run.seed}", step, roll)
     return metrics
@@ -145,7 +145,7 @@ def finish(batch: SeedRuns, algo: Algorithm, step: int, **extra: Any) -> list[di
         metrics = {**summary(run.rows, final), **more, "algo": algo.name}
         metrics.update({key: final[key] for key in ("mean_reward", "normalized_score")})
         run.write_config()
-        run.write_curve(training_levels(run.cfg))
+        run.write_curve(reference_returns(run.cfg, evaluation_seeds(run.cfg, run.cfg.run(run.stage).eval_episodes)))
         run.write_metrics(metrics)
         out.append(metrics)
     return out
@@ -190,7 +190,7 @@ def run_offline(
         start = int(ckpt["step"])
     total, b = algo.total, algo.batch_size
     updates = total * (n // b) if algo.schedule == "epochs" else total
-    compile_steps(algo, batch.cfg.train, updates, device)
+    compile_steps(algo, batch.cfg.run(batch.stage), updates, device)
     algo.ready()
 
     def update(step: int, idx: torch.Tensor) -> None:
@@ -269,7 +269,7 @@ def run_online(
     """
     from flock.envs import AutoresetMode, FlockVectorEnv  # gymnasium's, or flock's shim on gymnasium 1.0
 
-    dq, on = batch.cfg.dqn, batch.cfg.online
+    on = batch.cfg.online
     members, per = len(algo.seeds), on.num_envs
     rngs = _rngs(algo)
     env = FlockVectorEnv(
@@ -287,12 +287,12 @@ def run_online(
             return EpisodeReplay(max(1, rows // steps), fields, steps, members * per, members)
         return ReplayBuffer(rows, fields, members=members)
 
-    buffer = replay(algo.replay_episodes * steps if algo.recurrent else dq.buffer_size)
+    buffer = replay(on.buffer_size)
     has_data = dataset is not None and len(dataset.obs) > 0
     fraction = algo.offline_fraction if has_data else 0.0
     offline: Replay | None = None  # RLPD: the dataset as a replay of its own, a fixed share of each batch
     if has_data:
-        keep = slice(None) if fraction > 0 else slice(-dq.buffer_size, None)
+        keep = slice(None) if fraction > 0 else slice(-on.buffer_size, None)
         columns = (
             dataset.obs[keep], dataset.actions[keep], dataset.rewards[keep],
             dataset.next_obs[keep], dataset.terminated[keep],
@@ -321,8 +321,8 @@ def run_online(
             window.extend(saved_returns)
         running = state["running"].numpy().copy()
     total, b = algo.total, algo.batch_size
-    freq = algo.train_freq or dq.train_freq
-    compile_steps(algo, batch.cfg.train, max(0, total - on.learning_starts) // freq, torch.device(algo.device))
+    freq = algo.train_freq
+    compile_steps(algo, on, max(0, total - on.learning_starts) // freq, torch.device(algo.device))
     algo.ready()
 
     def checkpoint() -> None:
@@ -360,7 +360,7 @@ def run_online(
                     _add_losses(meter, algo.update(tuple(t[:, rows] for t in batches)), step, batch)  # type: ignore[union-attr]
                     done += 1
                 algo.on_step(step)
-                if step % dq.eval_every == 0 or step == total:
+                if step % on.eval_every == 0 or step == total:
                     shared = algo.log_values()
                     values = [
                         {**own, **shared, "train_return": float(np.mean(w)) if w else float("nan")}

@@ -17,7 +17,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from flock.config import DQNConfig
+from flock.config import DDQNConfig
 from flock.rollout import StatelessPolicy
 from flock.world.sim import N_ACTIONS, OBS_DIM
 
@@ -218,7 +218,7 @@ class SingleQ(nn.Module):
         return SingleQ(torch.jit.script(self.net))
 
 
-def build_network(cfg: DQNConfig, obs_dim: int = OBS_DIM) -> QNetwork:
+def build_network(cfg: DDQNConfig, obs_dim: int = OBS_DIM) -> QNetwork:
     """The Table 2 network for a config, on ``obs_dim`` inputs (13 with ``env.observe_radii``)."""
     return QNetwork(cfg.hidden, cfg.negative_slope, obs_dim)
 

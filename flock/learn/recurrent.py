@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from flock.config import Config, DRQNConfig
+from flock.config import DRQNConfig, config_from_saved
 from flock.errors import FlockError
 from flock.world.sim import N_ACTIONS, OBS_DIM
 
@@ -179,9 +179,9 @@ class RecurrentQNetwork(nn.Module):
         self.obs_std.copy_(torch.where(std_t > 1e-6, std_t, torch.ones_like(std_t)))
 
 
-def build_recurrent(cfg: DRQNConfig, negative_slope: float, obs_dim: int = OBS_DIM) -> RecurrentQNetwork:
+def build_recurrent(cfg: DRQNConfig, obs_dim: int = OBS_DIM) -> RecurrentQNetwork:
     """The network of docs/spec.md, section 9, for a config."""
-    return RecurrentQNetwork(obs_dim, cfg.input_size, cfg.memory_size, cfg.head, cfg.cell, negative_slope)
+    return RecurrentQNetwork(obs_dim, cfg.input_size, cfg.memory_size, cfg.head, cfg.cell, cfg.negative_slope)
 
 
 def recurrent_from_checkpoint(ckpt: dict[str, Any], path: str | Path = "checkpoint") -> RecurrentQNetwork:
@@ -193,9 +193,9 @@ def recurrent_from_checkpoint(ckpt: dict[str, Any], path: str | Path = "checkpoi
         )
     from flock.learn.checkpoint import load_weights, saved_obs_dim
 
-    cfg = Config.from_dict(ckpt["config"])
+    cfg = config_from_saved(ckpt["config"])
     return load_weights(
-        build_recurrent(cfg.drqn, cfg.dqn.negative_slope, saved_obs_dim(ckpt["model"])), ckpt, path
+        build_recurrent(cfg.drqn, saved_obs_dim(ckpt["model"])), ckpt, path
     )
 
 

@@ -173,7 +173,7 @@ def train_offline(
 ) -> Any:
     """Offline training on the dataset's transitions; metrics (a list of them with ``seeds``).
 
-    With ``offline.all_actions`` each minibatch state backs up all nine actions:
+    With ``ddqn.offline_all_actions`` each minibatch state backs up all nine actions:
     ``outcomes`` holds their rewards (M, 9) and next observations (M, 9, 11), recomputed
     from the stored worlds (:func:`flock.data.outcomes.outcomes_for_rows`). ``init``
     may give one checkpoint per seed. With ``env.observe_radii`` the rows' radii join

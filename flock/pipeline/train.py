@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from flock.config import Config
+from flock.config import Config, for_stage
 from flock.errors import FlockError
 
 
@@ -66,7 +66,7 @@ def run_train(
     if stage is Stage.bc:
         if init is not None:
             raise FlockError("--stage bc trains from scratch; --init is for offline and online")
-        soft = cfg.bc.label_temperature > 0 and cls.action == "discrete"  # soft targets: the nine actions
+        soft = cfg.cloning.label_temperature > 0 and cls.action == "discrete"  # soft targets: the nine actions
 
         def clone(cfg_k: Config, folder: Path, labelled: bool) -> dict:
             tr, val = datasets.load(data, val_fraction=cfg_k.bc.val_fraction, seed=cfg_k.bc.seed)
@@ -88,7 +88,7 @@ def run_train(
             outcomes = (
                 None if velocities is None else velocity_outcomes(data, transitions, velocities, cfg.env)
             )
-        elif cfg.offline.all_actions and len(transitions):
+        elif for_stage(getattr(cfg, cls.section), "offline").all_actions and len(transitions):
             outcomes = outcomes_for_rows(data, transitions, cfg.env)
         else:
             outcomes = None
@@ -99,6 +99,32 @@ def run_train(
             check_action_kind(dataset, cls, algo, data)
         metrics = train.train_online(cfg, out, init=inits, dataset=dataset, seeds=seeds, **kw)
     return metrics if seeds is None else _score_seeds(out, seeds, metrics, cfg, device)
+
+
+def option_overrides(
+    stage: Stage, algo: str | None, init: Path | None, steps: int | None, cql_alpha: float | None,
+    all_actions: bool | None,
+) -> list[str]:  # fmt: skip
+    """``flock train``'s shortcut options as the ``section.key=value`` overrides they stand for.
+
+    ``--steps`` is the stage's driver setting (``finetune_steps`` online from ``--init``);
+    ``--cql-alpha`` and ``--all-actions`` are the offline overlay of the algorithm's section.
+    """
+    out = []
+    if steps is not None:
+        if stage is Stage.bc:
+            raise FlockError("--steps is for offline and online; bc runs for bc.epochs")
+        key = "finetune_steps" if stage is Stage.online and init is not None else "steps"
+        out.append(f"{stage.value}.{key}={steps}")
+    if cql_alpha is not None or all_actions is not None:
+        from flock.learn import algos
+
+        section = algos.get(algo or algos.DEFAULT_ALGOS[stage.value]).section
+        if cql_alpha is not None:
+            out.append(f"{section}.offline_cql_alpha={cql_alpha}")
+        if all_actions is not None:
+            out.append(f"{section}.offline_all_actions={str(all_actions).lower()}")
+    return out
 
 
 def check_action_kind(rows: Any, cls: Any, algo: str, data: list[Path] | None) -> None:
@@ -143,7 +169,7 @@ def bc_targets(data: list[Path], tr: Any, cfg: Config) -> np.ndarray:
     from flock.world.expert import soft_targets
 
     rewards, _ = outcomes_for_rows(data, tr, cfg.env)
-    return soft_targets(rewards, cfg.bc.label_temperature)
+    return soft_targets(rewards, cfg.cloning.label_temperature)
 
 
 def run_evaluate(

@@ -1,8 +1,10 @@
 """Behaviour cloning of the Reynolds expert a*, on the Table 2 network (its logits initialise the later stages).
 
 Cross-entropy on a* (or on soft targets from the nine one-step rewards,
-``bc.label_temperature``), with early stopping on validation agreement with a*:
-the policy kept is the epoch with the best agreement. Settings: the ``bc`` section.
+``cloning.label_temperature``), with early stopping on validation agreement with a*:
+the policy kept is the epoch with the best agreement. Settings: the ``cloning`` section (batch
+size, learning rate), the ``bc`` driver section (epochs, split, patience, seed) and the network
+of the ``ddqn`` section, whose ``--init`` it becomes.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ class BC(Algorithm):
     """Supervised learning of a* by epochs, for the offline driver."""
 
     name = "bc"
+    section = "cloning"
     stages = ("bc",)
     schedule = "epochs"
     compiled_steps = ("update",)
@@ -37,18 +40,18 @@ class BC(Algorithm):
         self, cfg: Config, stage: str, *, device: torch.device, train: Any, val: Any,
         targets: np.ndarray | None = None, **_: Any,
     ) -> None:  # fmt: skip
-        bc = cfg.bc
+        bc, own = cfg.bc, cfg.cloning
         if len(train.obs) == 0 or len(val.obs) == 0:
             raise FlockError("bc: the dataset has no transitions to train or validate on")
         if targets is not None and targets.shape != (len(train.obs), N_ACTIONS):
             raise FlockError(f"bc: targets of shape {targets.shape} for {len(train.obs)} transitions")
         self.cfg, self.device, self.seeds = cfg, device, [bc.seed]
-        self.total, self.batch_size, self.patience = bc.epochs, bc.batch_size, bc.patience
+        self.total, self.batch_size, self.patience = bc.epochs, own.batch_size, bc.patience
         torch.manual_seed(bc.seed)
-        self.net = build_network(cfg.dqn, train.obs.shape[1])  # 13 inputs with env.observe_radii
+        self.net = build_network(cfg.ddqn, train.obs.shape[1])  # 13 inputs with env.observe_radii
         self.net.set_normalization(train.obs.mean(0), train.obs.std(0))
         self.net.to(device).train()
-        self.lean = LeanAdam(self.net, bc.lr)
+        self.lean = LeanAdam(self.net, own.lr)
         self.x = torch.as_tensor(train.obs, dtype=torch.float32, device=device)
         self.y = (
             torch.as_tensor(train.expert_actions, dtype=torch.int64, device=device)

@@ -3,8 +3,9 @@
 Mean squared error between the actor's velocity and the dataset's a*_c labels
 (``expert_velocity``), with early stopping on the validation error: the policy kept
 is the epoch with the lowest. Its model file holds the actor alone, which
-``--init`` of ``td3bc`` (or of ``td3``) starts from. Settings: the ``bc`` section
-(epochs, batch size, learning rate, split, patience, seed) and ``td3.actor_hidden``.
+``--init`` of ``td3bc`` (or of ``td3``) starts from. Settings: the ``cloning`` section (batch
+size, learning rate), the ``bc`` driver section (epochs, split, patience, seed) and the actor
+of the ``td3`` section (``actor_hidden``, ``negative_slope``).
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ class ContinuousBC(Algorithm):
     """Supervised regression of a*_c by epochs, for the offline driver; ``--algo cbc``."""
 
     name = "cbc"
+    section = "cloning"
     action = "continuous"
     stages = ("bc",)
     schedule = "epochs"
@@ -48,16 +50,16 @@ class ContinuousBC(Algorithm):
     def __init__(
         self, cfg: Config, stage: str, *, device: torch.device, train: Any, val: Any, **_: Any
     ) -> None:
-        bc = cfg.bc
+        bc, own = cfg.bc, cfg.cloning
         if len(train.obs) == 0 or len(val.obs) == 0:
             raise FlockError("cbc: the dataset has no transitions to train or validate on")
         self.cfg, self.device, self.seeds = cfg, torch.device(device), [bc.seed]
-        self.total, self.batch_size, self.patience = bc.epochs, bc.batch_size, bc.patience
+        self.total, self.batch_size, self.patience = bc.epochs, own.batch_size, bc.patience
         torch.manual_seed(bc.seed)
-        self.actor = Actor(1, cfg.td3.actor_hidden, cfg.dqn.negative_slope, train.obs.shape[1])
+        self.actor = Actor(1, cfg.td3.actor_hidden, cfg.td3.negative_slope, train.obs.shape[1])
         self.actor.set_normalization(train.obs.mean(0), train.obs.std(0))
         self.actor.to(self.device).train()
-        self.lean = LeanAdam(self.actor, bc.lr, pad=True)
+        self.lean = LeanAdam(self.actor, own.lr, pad=True)
         dev = self.device
         self.x = torch.as_tensor(train.obs, dtype=torch.float32, device=dev)
         self.y = torch.as_tensor(expert_velocities(train, "cbc"), device=dev)

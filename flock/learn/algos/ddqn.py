@@ -3,14 +3,15 @@
 The online net picks the next action and the target net evaluates it
 (:meth:`DoubleDQN.td_target`). Offline it trains on a dataset, either backing up
 all nine actions of every stored state (their rewards and next observations
-recomputed from the stored worlds, ``offline.all_actions``) or the dataset's own
+recomputed from the stored worlds, ``ddqn.offline_all_actions``) or the dataset's own
 actions with an optional discrete CQL penalty. Online it explores epsilon-greedily
-in the vector env; fine-tuning from a checkpoint uses the ``online.finetune_*``
+in the vector env; fine-tuning from a checkpoint uses the ``ddqn.finetune_*``
 settings, since a pre-trained Q collapses under the from-scratch ones.
 
-Settings come from the ``dqn`` section (Table 2) and the stage's section
-(``offline`` or ``online``); they stay in :mod:`flock.config` because
-``params.yaml`` is read before torch is imported.
+Every number is the ``ddqn`` section's (Table 2), with its ``offline_*`` or ``finetune_*``
+overlay applied (:func:`flock.config.for_stage`); the run's length and cadence are the
+stage's driver section (``offline`` or ``online``). They stay in :mod:`flock.config`
+because ``params.yaml`` is read before torch is imported.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from flock.config import Config
+from flock.config import Config, DDQNConfig, for_stage
 from flock.errors import FlockError
 from flock.learn.algorithm import Algorithm
 from flock.learn.checkpoint import init_from
@@ -37,12 +38,12 @@ def epsilon_at(step: int, start: float, end: float, decay_steps: int) -> float:
     return end + (start - end) * max(0.0, 1.0 - step / decay_steps)
 
 
-def new_q(cfg: Config, init: str | Path | None, mean: np.ndarray, std: np.ndarray) -> QNetwork:
+def new_q(cfg: DDQNConfig, init: str | Path | None, mean: np.ndarray, std: np.ndarray) -> QNetwork:
     """The Table 2 network with this input normalisation, or the weights (and normalisation) of ``init``.
 
     Its input width is the normalisation's: 11, or 13 with ``env.observe_radii``.
     """
-    net = build_network(cfg.dqn, len(mean))
+    net = build_network(cfg, len(mean))
     net.set_normalization(mean, std)
     if init is not None:
         init_from(net, init)
@@ -53,6 +54,8 @@ class DoubleDQN(Algorithm):
     """Double DQN on the Table 2 Q-network, for the offline and the online driver."""
 
     name = "ddqn"
+    #: Its section of the config.
+    section = "ddqn"
     stages = ("offline", "online")
     compiled_steps = ("_dqn_update", "_all_actions_update")
 
@@ -70,40 +73,32 @@ class DoubleDQN(Algorithm):
         seeds: list[int] | None = None,
     ) -> None:
         """``seeds=None`` trains the stage's seed on a :class:`SingleQ`; a list, one ensemble member each."""
-        dq, off, on = cfg.dqn, cfg.offline, cfg.online
+        run = cfg.run(stage)
         self.cfg, self.stage, self.device = cfg, stage, device
         self.ensemble = seeds is not None
-        self.seeds = list(seeds) if seeds is not None else [off.seed if stage == "offline" else on.seed]
+        self.seeds = list(seeds) if seeds is not None else [run.seed]
         inits = list(init) if isinstance(init, (list, tuple)) else [init] * len(self.seeds)
         if len(inits) != len(self.seeds):
             raise FlockError(f"{stage}: {len(inits)} --init checkpoints for {len(self.seeds)} seeds")
-        self.gamma = dq.gamma
-        if stage == "offline":
-            self.total, lr, self.cql_alpha, self.train_bn = off.steps, off.lr, off.cql_alpha, True
-            self.batch_size, self.target_update, self.eval_every = (
-                off.batch_size,
-                off.target_update,
-                off.eval_every,
+        finetune = inits[0] is not None
+        self.own = own = for_stage(cfg.ddqn, stage, finetune)
+        self.total = run.finetune_steps if stage == "online" and finetune else run.steps
+        self.gamma, lr, self.cql_alpha, self.train_bn = own.gamma, own.lr, own.cql_alpha, not own.freeze_bn
+        self.batch_size, self.target_update, self.eval_every = (
+            own.batch_size,
+            own.target_update,
+            run.eval_every,
+        )
+        self.all_actions, self.eps_start, self.train_freq = own.all_actions, own.eps_start, own.train_freq
+        if own.all_actions and (outcomes is None or len(outcomes[0]) != len(data.obs)):
+            raise FlockError(
+                "ddqn.offline_all_actions: needs every stored state's nine outcomes (pass outcomes)"
             )
-            self.all_actions, self.eps_start = off.all_actions, dq.eps_start
-            if off.all_actions and (outcomes is None or len(outcomes[0]) != len(data.obs)):
-                raise FlockError(
-                    "offline.all_actions: needs every stored state's nine outcomes (pass outcomes)"
-                )
-        else:
-            finetune = inits[0] is not None
-            self.total = on.finetune_steps if finetune else on.steps
-            lr = on.finetune_lr if finetune else dq.lr
-            self.cql_alpha = on.finetune_cql_alpha if finetune else 0.0
-            self.train_bn = not (finetune and on.finetune_freeze_bn)
-            self.batch_size = on.finetune_batch_size if finetune else dq.batch_size
-            self.eps_start = on.finetune_eps_start if finetune else dq.eps_start
-            self.target_update, self.all_actions = dq.target_update, False
         self.data, self.outcomes = data, outcomes
         members = []
         for seed, path in zip(self.seeds, inits):
             torch.manual_seed(seed)  # each member starts as a single-seed run of its seed would
-            members.append(new_q(cfg, path, obs_mean, obs_std))
+            members.append(new_q(own, path, obs_mean, obs_std))
         net = QEnsemble.stack(members) if self.ensemble else SingleQ(members[0])
         self.net: QEnsemble | SingleQ = net.to(device).train()
         self.target = copy.deepcopy(self.net)
@@ -247,7 +242,7 @@ class DoubleDQN(Algorithm):
         (BatchNorm on running statistics: rows independent) gives the greedy actions and the
         first update's next-state values, and one pass of the target net (fixed until its next
         sync) serves every update of this vector step."""
-        eps = epsilon_at(step, self.eps_start, self.cfg.dqn.eps_end, self.cfg.dqn.eps_decay_steps)
+        eps = epsilon_at(step, self.eps_start, self.own.eps_end, self.own.eps_decay_steps)
         self.epsilon = eps
         self._done, self._online_next, self._target_next = 0, None, None
         s = len(self.seeds)

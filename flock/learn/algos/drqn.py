@@ -8,9 +8,10 @@ over the same episode, picks the next action and the target net evaluates it
 offline stage does: their rewards and next observations are recomputed from the stored worlds, and
 each next observation is fed for one more step from the state the sequence had reached.
 
-Settings: the ``drqn`` section (network, episodes per update, replay), the ``dqn`` section (gamma,
-epsilon, online target sync) and the stage's section (``offline``: steps, lr, target sync,
-all_actions, cql_alpha; ``online``, with the ``finetune_*`` settings when starting from ``--init``). One seed per run: ``--seeds`` trains them one by one.
+Settings: every number is the ``drqn`` section's (network, discount, episodes per update, epsilon,
+target sync), with its ``offline_*`` or ``finetune_*`` overlay (:func:`flock.config.for_stage`); the
+run's length, cadence and replay are the stage's driver section. One seed per run: ``--seeds``
+trains them one by one.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from flock.config import Config
+from flock.config import Config, DRQNConfig, for_stage
 from flock.errors import FlockError
 from flock.learn.algorithm import Algorithm
 from flock.learn.algos.ddqn import epsilon_at
@@ -66,10 +67,10 @@ def episodes_of(rows: Any, steps: int) -> np.ndarray:
 
 
 def new_recurrent(
-    cfg: Config, init: str | Path | None, mean: np.ndarray, std: np.ndarray
+    cfg: DRQNConfig, init: str | Path | None, mean: np.ndarray, std: np.ndarray
 ) -> RecurrentQNetwork:
     """The network of docs/spec.md, section 9, with this input normalisation, or the weights (and normalisation) of ``init``."""
-    net = build_recurrent(cfg.drqn, cfg.dqn.negative_slope, len(mean))
+    net = build_recurrent(cfg, len(mean))
     net.set_normalization(mean, std)
     if init is not None:
         init_recurrent(net, init)
@@ -80,6 +81,7 @@ class DRQN(RecurrentPolicies, Algorithm):
     """Double DQN on whole episodes with the recurrent Q-network, for the offline and the online driver."""
 
     name = "drqn"
+    section = "drqn"
     recurrent = True
     stages = ("offline", "online")
     batched = False
@@ -100,44 +102,35 @@ class DRQN(RecurrentPolicies, Algorithm):
         outcomes: tuple[np.ndarray, np.ndarray] | None = None,
         seeds: list[int] | None = None,
     ) -> None:
-        dq, dr, off, on = cfg.dqn, cfg.drqn, cfg.offline, cfg.online
+        run = cfg.run(stage)
         if seeds is not None and len(seeds) != 1:
             raise FlockError("drqn trains one seed per run; give --seeds one at a time")
         if isinstance(init, (list, tuple)):
             init = init[0]
         self.cfg, self.stage, self.device = cfg, stage, device
-        self.seeds = list(seeds) if seeds is not None else [off.seed if stage == "offline" else on.seed]
-        self.gamma, self.steps = dq.gamma, cfg.env.episode_steps
+        self.seeds = list(seeds) if seeds is not None else [run.seed]
+        finetune = init is not None
+        self.own = own = for_stage(cfg.drqn, stage, finetune)
+        self.gamma, self.steps = own.gamma, cfg.env.episode_steps
+        self.total = run.finetune_steps if stage == "online" and finetune else run.steps
+        lr, self.cql_alpha, self.eps_start = own.lr, own.cql_alpha, own.eps_start
+        self.batch_size, self.target_update, self.all_actions = (
+            own.batch_episodes,
+            own.target_update,
+            own.all_actions,
+        )
+        self.eval_every, self.train_freq = run.eval_every, own.train_every
         if stage == "offline":
-            self.total, lr, self.cql_alpha = off.steps, off.lr, off.cql_alpha
-            self.batch_size, self.target_update, self.eval_every = (
-                dr.offline_batch_episodes,
-                off.target_update,
-                off.eval_every,
-            )
-            self.all_actions, self.eps_start = off.all_actions, dq.eps_start
             if data is None or len(data.obs) == 0:
                 raise FlockError("offline: the dataset has no transitions")
             self.episode_obs = episodes_of(data, self.steps)
-            if off.all_actions and (outcomes is None or len(outcomes[0]) != len(data.obs)):
-                raise FlockError(
-                    "offline.all_actions: needs every stored state's nine outcomes (pass outcomes)"
-                )
-        else:
-            finetune = init is not None
-            self.total = on.finetune_steps if finetune else on.steps
-            lr = on.finetune_lr if finetune else dq.lr
-            self.cql_alpha = on.finetune_cql_alpha if finetune else 0.0
-            self.eps_start = on.finetune_eps_start if finetune else dq.eps_start
-            self.batch_size, self.train_freq = dr.batch_episodes, dr.train_every
-            self.replay_episodes, self.target_update, self.all_actions = (
-                dr.buffer_episodes,
-                dq.target_update,
-                False,
+        if own.all_actions and (outcomes is None or len(outcomes[0]) != len(data.obs)):
+            raise FlockError(
+                "drqn.offline_all_actions: needs every stored state's nine outcomes (pass outcomes)"
             )
         self.data, self.outcomes = data, outcomes
         torch.manual_seed(self.seeds[0])
-        self.net = new_recurrent(cfg, init, obs_mean, obs_std).to(device).train()
+        self.net = new_recurrent(own, init, obs_mean, obs_std).to(device).train()
         self.target = copy.deepcopy(self.net)
         self.lean = LeanAdam(self.net, lr)
         self.epsilon: float | None = None
@@ -229,7 +222,7 @@ class DRQN(RecurrentPolicies, Algorithm):
         upcoming: tuple[torch.Tensor, ...] | None,
     ) -> np.ndarray:
         """Epsilon-greedy actions; every world's state advances on its observation whatever the action."""
-        eps = epsilon_at(step, self.eps_start, self.cfg.dqn.eps_end, self.cfg.dqn.eps_decay_steps)
+        eps = epsilon_at(step, self.eps_start, self.own.eps_end, self.own.eps_decay_steps)
         self.epsilon = eps
         x = torch.as_tensor(obs, dtype=torch.float32, device=self.device).unsqueeze(1)
         if self.hidden is None or self.hidden.shape[1] != len(obs):

@@ -1,9 +1,9 @@
 """Recurrent behaviour cloning: the recurrent network of docs/spec.md, section 9, learns a* at every step of whole episodes.
 
-Each minibatch holds ``bc.batch_size`` transitions as whole episodes (256 // 50 = 5), unrolled from a zero state; the
-loss is the cross-entropy on a* (or the soft targets of ``bc.label_temperature``) over every
+Each minibatch holds ``cloning.batch_size`` transitions as whole episodes (256 // 50 = 5), unrolled from a zero state; the
+loss is the cross-entropy on a* (or the soft targets of ``cloning.label_temperature``) over every
 step. Early stopping on validation agreement with a*, as :mod:`flock.learn.algos.bc` does; its
-logits initialise offline DRQN (``--init``). Settings: the ``bc`` and ``drqn`` sections.
+logits initialise offline DRQN (``--init``). Settings: the ``cloning`` section, the ``bc`` driver section and the network of ``drqn``.
 """
 
 from __future__ import annotations
@@ -34,19 +34,19 @@ class RecurrentBC(RecurrentPolicies, BC):
         self, cfg: Config, stage: str, *, device: torch.device, train: Any, val: Any,
         targets: np.ndarray | None = None, **_: Any,
     ) -> None:  # fmt: skip
-        bc, t = cfg.bc, cfg.env.episode_steps
+        bc, own, t = cfg.bc, cfg.cloning, cfg.env.episode_steps
         if len(train.obs) == 0 or len(val.obs) == 0:
             raise FlockError("bc: the dataset has no transitions to train or validate on")
         if targets is not None and targets.shape != (len(train.obs), N_ACTIONS):
             raise FlockError(f"bc: targets of shape {targets.shape} for {len(train.obs)} transitions")
         self.cfg, self.device, self.seeds = cfg, device, [bc.seed]
         self.total, self.patience = bc.epochs, bc.patience
-        self.batch_size = max(1, bc.batch_size // t)  # bc.batch_size transitions, in whole episodes
+        self.batch_size = max(1, own.batch_size // t)  # cloning.batch_size transitions, in whole episodes
         torch.manual_seed(bc.seed)
-        self.net = build_recurrent(cfg.drqn, cfg.dqn.negative_slope, train.obs.shape[1])
+        self.net = build_recurrent(cfg.drqn, train.obs.shape[1])
         self.net.set_normalization(train.obs.mean(0), train.obs.std(0))
         self.net.to(device).train()
-        self.lean = LeanAdam(self.net, bc.lr)
+        self.lean = LeanAdam(self.net, own.lr)
         obs = episodes_of(train, t)[:, :-1]
         self.x = torch.as_tensor(obs, dtype=torch.float32, device=device)
         e = len(obs)

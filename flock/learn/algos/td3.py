@@ -23,7 +23,8 @@ away from a*_c there (0.69 against 0.99 for the cloned actor, one seed).
 
 Online, from scratch (``online.steps``) or fine-tuned from a ``td3bc``/``td3``/``ddpg``
 checkpoint (actor and critics; a ``cbc`` one gives the actor only) with the
-``td3.finetune_*`` settings for ``online.finetune_steps``; with ``--data`` fine-tuning
+``td3.finetune_*`` overlay (:func:`flock.config.for_stage`) for ``online.finetune_steps``;
+offline, ``td3.offline_batch_size``; with ``--data`` fine-tuning
 draws half of every minibatch from the dataset (RLPD's symmetric sampling,
 ``td3.symmetric_sampling``). Exploration noise comes from the driver's per-member
 generators, target noise from per-member torch generators kept in the checkpoint, so
@@ -39,7 +40,7 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 
-from flock.config import Config
+from flock.config import Config, config_from_saved, for_stage
 from flock.errors import FlockError
 from flock.learn.actor_critic import Actor, ActorCritic, ContinuousPolicy, Critic, flat_view, parts
 from flock.learn.algorithm import Algorithm
@@ -53,9 +54,9 @@ from flock.world.spaces import append_radii
 
 def actor_from_checkpoint(ckpt: dict[str, Any], path: str | Path) -> Actor:
     """The actor a continuous checkpoint holds, built from its own config."""
-    cfg = Config.from_dict(ckpt["config"])
+    cfg = config_from_saved(ckpt["config"])
     state = parts(ckpt["model"], "actor")
-    actor = Actor(1, cfg.td3.actor_hidden, cfg.dqn.negative_slope, saved_obs_dim(state))
+    actor = Actor(1, cfg.td3.actor_hidden, cfg.td3.negative_slope, saved_obs_dim(state))
     try:
         actor.load_state_dict(state)
     except RuntimeError as exc:
@@ -84,6 +85,7 @@ class TD3(Algorithm):
     """TD3 on the actor-critic ensembles of :mod:`flock.learn.actor_critic`, for the online driver."""
 
     name = "td3"
+    section = "td3"
     action = "continuous"
     stages: ClassVar[tuple[str, ...]] = ("online",)
     loss_names = ("critic_loss", "actor_loss")
@@ -104,36 +106,32 @@ class TD3(Algorithm):
         outcomes: Any = None,
         seeds: list[int] | None = None,
     ) -> None:
-        t = dataclasses.replace(cfg.td3, **self.switches)
-        self.cfg, self.t, self.stage, self.device = cfg, t, stage, torch.device(device)
+        run = cfg.run(stage)
         offline = stage == "offline"
-        self.seeds = list(seeds) if seeds is not None else [cfg.offline.seed if offline else cfg.online.seed]
-        inits = list(init) if isinstance(init, (list, tuple)) else [init] * len(self.seeds)
-        if len(inits) != len(self.seeds):
-            raise FlockError(f"{stage}: {len(inits)} --init checkpoints for {len(self.seeds)} seeds")
-        self.gamma = cfg.dqn.gamma
+        seed_list = list(seeds) if seeds is not None else [run.seed]
+        inits = list(init) if isinstance(init, (list, tuple)) else [init] * len(seed_list)
+        if len(inits) != len(seed_list):
+            raise FlockError(f"{stage}: {len(inits)} --init checkpoints for {len(seed_list)} seeds")
         self.finetune = not offline and inits[0] is not None
-        self.policy_delay = t.policy_delay
+        t = dataclasses.replace(for_stage(cfg.td3, stage, self.finetune), **self.switches)
+        self.cfg, self.t, self.stage, self.device, self.seeds = cfg, t, stage, torch.device(device), seed_list
+        self.gamma, self.policy_delay = t.gamma, t.policy_delay
         self.target_noise, self.noise_clip, self.tau, self.alpha = (
             t.target_noise,
             t.noise_clip,
             t.tau,
             t.alpha,
         )
-        if offline:
-            off = cfg.offline
-            self.total, self.batch_size, self.eval_every = off.steps, off.batch_size, off.eval_every
-            lrs, self.explore, self.random_steps, self.bc_weight = (t.actor_lr, t.critic_lr), 0.0, 0, 1.0
-            self.warmup = t.critic_warmup
-        else:
-            on = cfg.online
-            self.total = on.finetune_steps if self.finetune else on.steps
-            self.batch_size = t.batch_size
-            lrs = (t.finetune_actor_lr, t.finetune_critic_lr) if self.finetune else (t.actor_lr, t.critic_lr)
-            self.explore = t.finetune_explore_noise if self.finetune else t.explore_noise
-            self.random_steps = 0 if self.finetune else t.random_steps
-            self.bc_weight = t.finetune_bc_weight if self.finetune else 0.0
-            self.warmup = 0
+        self.total = run.finetune_steps if self.finetune else run.steps
+        self.batch_size, self.eval_every = t.batch_size, run.eval_every
+        lrs, self.explore, self.random_steps, self.bc_weight = (
+            (t.actor_lr, t.critic_lr),
+            t.explore_noise,
+            t.random_steps,
+            t.bc_weight,
+        )
+        #: Offline, the first updates fit only the critics (the warm-up) and the actor loss keeps its BC term.
+        self.warmup, self.bc_weight = (t.critic_warmup, 1.0) if offline else (0, self.bc_weight)
         #: Fraction of every online minibatch drawn from the dataset (with --data): RLPD.
         self.offline_fraction = 0.5 if self.finetune and t.symmetric_sampling else 0.0
         self.data, self.outcomes = data, outcomes
@@ -141,9 +139,9 @@ class TD3(Algorithm):
         for seed, path in zip(self.seeds, inits):
             torch.manual_seed(seed)  # each member starts as a single-seed run of its seed would
             width = len(obs_mean)  # 13 with env.observe_radii
-            actor = Actor(1, t.actor_hidden, cfg.dqn.negative_slope, width)
+            actor = Actor(1, t.actor_hidden, t.negative_slope, width)
             critic = Critic(
-                1, 2 if t.twin_critics else 1, t.critic_hidden, cfg.dqn.negative_slope, t.layer_norm, width
+                1, 2 if t.twin_critics else 1, t.critic_hidden, t.negative_slope, t.layer_norm, width
             )
             actor.set_normalization(obs_mean, obs_std)
             critic.set_normalization(obs_mean, obs_std)
@@ -354,7 +352,9 @@ class TD3BC(TD3):
                 torch.cat([arrays[1][:, None], f32(o.velocities)], 1),
                 torch.cat([arrays[2][:, None], f32(o.rewards)], 1),
                 torch.cat([arrays[3][:, None], f32(o.next_obs)], 1),
-                torch.cat([arrays[4][:, None], torch.zeros(o.rewards.shape, dtype=torch.bool, device=dev)], 1),
+                torch.cat(
+                    [arrays[4][:, None], torch.zeros(o.rewards.shape, dtype=torch.bool, device=dev)], 1
+                ),
             ]
         if self.t.actor_backups:  # each row's index, to step its stored world with the actor's velocity
             arrays.append(torch.arange(len(d.obs), device=dev))
@@ -385,7 +385,10 @@ class TD3BC(TD3):
             pi = self.actor(obs)
         rows = idx.reshape(-1).cpu().numpy()
         out = self._dynamics.transition_velocities(
-            o.positions[rows], o.world_velocities[rows], pi.reshape(-1, 2).cpu().double().numpy(), o.radii[rows]
+            o.positions[rows],
+            o.world_velocities[rows],
+            pi.reshape(-1, 2).cpu().double().numpy(),
+            o.radii[rows],
         )
         nxt = out.obs if obs.shape[-1] == out.obs.shape[-1] else append_radii(out.obs, o.radii[rows])
         shape = idx.shape

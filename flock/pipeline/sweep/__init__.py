@@ -22,7 +22,7 @@ A sweep folder::
     SWEEP/.ray/                      Ray Tune's experiment state
     SWEEP/ray.log                    what Ray and Tune printed while the sweep ran (appended)
 
-``<group>`` names one combination of the grid's values (``offline.lr=0.001,offline.steps=200``;
+``<group>`` names one combination of the grid's values (``ddqn.offline_lr=0.001,offline.steps=200``;
 ``default`` for an empty grid); a seed ``k`` sets the stage's seed field (``bc.seed``,
 ``offline.seed``, ``online.seed``; all three for the pipeline, whose dataset keeps
 ``generate.seed``). :mod:`flock.pipeline.aggregate` reads the same layout.

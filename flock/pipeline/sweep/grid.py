@@ -37,7 +37,7 @@ def parse_grid(items: list[str] | None) -> list[tuple[str, list[str]]]:
         section, dot, name = key.partition(".")
         if not sep or not dot or not section or not name:
             raise FlockError(
-                f"--grid {item}: expected section.key=value1,value2,... e.g. offline.lr=1e-3,1e-4"
+                f"--grid {item}: expected section.key=value1,value2,... e.g. ddqn.offline_lr=1e-3,1e-4"
             )
         vals = _split_values(values)
         if any(v == "" for v in vals):
