@@ -10,7 +10,7 @@ and returns every per-step array that datasets, metrics and recordings need.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -181,6 +181,37 @@ def _worlds_and_kind(seeds: int | Sequence[int], policy: Policy) -> tuple[list[i
     return seed_list, kind == "continuous"
 
 
+def _empty_rollout(seed_list: list[int], t_max: int, n: int, width: int, space: Any) -> Rollout:
+    """A rollout's arrays for ``t_max`` steps of ``len(seed_list)`` worlds of ``n`` members, to be filled."""
+    e = len(seed_list)
+    return Rollout(
+        seeds=np.array(seed_list, dtype=np.int64),
+        obs=np.empty((t_max + 1, e, width), np.float32),
+        actions=np.empty((t_max, e, *space.shape), space.dtype),
+        expert_actions=np.empty((t_max, e), np.int64),
+        reynolds_velocity=np.empty((t_max, e, 2)),
+        expert_velocity=np.empty((t_max, e, 2)),
+        radii=np.empty((t_max, e, 2)),
+        rewards=np.empty((t_max, e)),
+        eps_f=np.empty((t_max, e)),
+        eps_g=np.empty((t_max, e)),
+        positions=np.empty((t_max + 1, e, n, 2)),
+        velocities=np.empty((t_max + 1, e, n, 2)),
+    )
+
+
+def _explore(
+    actions: np.ndarray, rng: np.random.Generator, epsilon: float, continuous: bool, dtype: Any
+) -> np.ndarray:
+    """Each world's action replaced with probability ``epsilon`` by a uniform one (an index, or a velocity)."""
+    e = len(actions)
+    explore = rng.random(e) < epsilon
+    if continuous:
+        uniform = rng.uniform(-1.0, 1.0, size=(e, 2)).astype(dtype)
+        return np.where(explore[:, None], uniform, actions)
+    return np.where(explore, rng.integers(0, sim.N_ACTIONS, size=e), actions)
+
+
 def rollout(
     policy: Policy,
     seeds: int | Sequence[int],
@@ -222,21 +253,8 @@ def rollout(
     check_obs_width(policy, width, cfg)
     space = env.single_action_space
     rng = np.random.default_rng(seed)
-    t_max, e, n = cfg.episode_steps, len(seed_list), cfg.population
-    out = Rollout(
-        seeds=np.array(seed_list, dtype=np.int64),
-        obs=np.empty((t_max + 1, e, width), np.float32),
-        actions=np.empty((t_max, e, *space.shape), space.dtype),
-        expert_actions=np.empty((t_max, e), np.int64),
-        reynolds_velocity=np.empty((t_max, e, 2)),
-        expert_velocity=np.empty((t_max, e, 2)),
-        radii=np.empty((t_max, e, 2)),
-        rewards=np.empty((t_max, e)),
-        eps_f=np.empty((t_max, e)),
-        eps_g=np.empty((t_max, e)),
-        positions=np.empty((t_max + 1, e, n, 2)),
-        velocities=np.empty((t_max + 1, e, n, 2)),
-    )
+    t_max, e = cfg.episode_steps, len(seed_list)
+    out = _empty_rollout(seed_list, t_max, cfg.population, width, space)
     obs, info = env.reset(seed=seed_list)
     policy.reset(np.ones(e, dtype=bool))
     for t in range(t_max):
@@ -249,12 +267,7 @@ def rollout(
         out.radii[t] = env.radii
         actions = _checked_actions(policy, policy.act(obs, info), continuous, t).astype(space.dtype)
         if epsilon > 0:
-            explore = rng.random(e) < epsilon
-            if continuous:
-                uniform = rng.uniform(-1.0, 1.0, size=(e, 2)).astype(space.dtype)
-                actions = np.where(explore[:, None], uniform, actions)
-            else:
-                actions = np.where(explore, rng.integers(0, sim.N_ACTIONS, size=e), actions)
+            actions = _explore(actions, rng, epsilon, continuous, space.dtype)
         out.actions[t] = actions
         obs, reward, _, _, info = env.step(actions)
         out.rewards[t] = reward

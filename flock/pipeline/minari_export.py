@@ -122,19 +122,12 @@ def export_minari(path: str | Path, dataset_id: str | None = None, *, force: boo
         )
     if dataset_id is None:
         dataset_id = f"{DEFAULT_NAMESPACE}/{infos[0].dataset_id.removeprefix('flock-')}"
-    ds_id = dataset_id
-    namespace = check_dataset_id(ds_id)
+    namespace = check_dataset_id(dataset_id)
     cfg = _dataset_config(infos)
     # The stored observations are the 11 values, whatever env.observe_radii the data was generated with.
     cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, observe_radii=False))
-
     root = Path(get_dataset_path())
-    final = root / ds_id
-    if final.exists() or final.is_symlink():
-        if not force:
-            raise FlockError(f"Minari dataset {ds_id} already exists ({final}); --force replaces it")
-        if not (final / "data").is_dir():
-            raise FlockError(f"{final}: exists and is not a Minari dataset; not replacing it")
+    final = _target(root, dataset_id, force)
 
     episodes = [ep for info in infos for ep in fd.iter_shard(info.path, world=False)]
     buffers = [
@@ -148,7 +141,32 @@ def export_minari(path: str | Path, dataset_id: str | None = None, *, force: boo
         )
         for ep in episodes
     ]
+    stage = Path(tempfile.mkdtemp(prefix=".flock-export-", dir=root))  # hidden: Minari lists skip it
+    try:
+        with _datasets_root(stage), warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # Minari warns of every optional field left empty
+            minari.create_dataset_from_buffers(dataset_id, buffers, **_minari_fields(cfg, infos, episodes))
+        _install(stage / dataset_id, final, stage)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    if namespace is not None and namespace not in list_local_namespaces():
+        create_namespace(namespace)
+    return final
 
+
+def _target(root: Path, dataset_id: str, force: bool) -> Path:
+    """The Minari folder of ``dataset_id``; an existing one only with ``force``, and only a Minari dataset."""
+    final = root / dataset_id
+    if final.exists() or final.is_symlink():
+        if not force:
+            raise FlockError(f"Minari dataset {dataset_id} already exists ({final}); --force replaces it")
+        if not (final / "data").is_dir():
+            raise FlockError(f"{final}: exists and is not a Minari dataset; not replacing it")
+    return final
+
+
+def _minari_fields(cfg: Any, infos: list, episodes: list) -> dict[str, Any]:
+    """What Minari records beside the episodes: the envs, the spaces, the reference scores, a description."""
     import gymnasium as gym
 
     from flock import ENV_ID
@@ -172,40 +190,32 @@ def export_minari(path: str | Path, dataset_id: str | None = None, *, force: boo
         f"reward of the random policy / the Reynolds expert a* on {len(seeds)} evaluation worlds "
         f"(seeds {seeds[0]}..{seeds[-1]})."
     )
+    return dict(
+        env=spec,
+        eval_env=spec,
+        algorithm_name=algorithm,
+        author="flock",
+        action_space=action_space(),
+        observation_space=observation_space(cfg.env),
+        ref_min_score=random_r,
+        ref_max_score=expert_r,
+        num_episodes_average_score=len(seeds),
+        description=description,
+        data_format=DATA_FORMAT,
+        requirements=["flock"],
+    )
 
-    stage = Path(tempfile.mkdtemp(prefix=".flock-export-", dir=root))  # hidden: Minari lists skip it
+
+def _install(made: Path, final: Path, stage: Path) -> None:
+    """Move the finished dataset into place; a replaced one goes back if the move fails."""
+    final.parent.mkdir(parents=True, exist_ok=True)
+    old = None
+    if final.exists():
+        old = stage / ".replaced"
+        final.rename(old)
     try:
-        with _datasets_root(stage), warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # Minari warns of every optional field left empty
-            minari.create_dataset_from_buffers(
-                ds_id,
-                buffers,
-                env=spec,
-                eval_env=spec,
-                algorithm_name=algorithm,
-                author="flock",
-                action_space=action_space(),
-                observation_space=observation_space(cfg.env),
-                ref_min_score=random_r,
-                ref_max_score=expert_r,
-                num_episodes_average_score=len(seeds),
-                description=description,
-                data_format=DATA_FORMAT,
-                requirements=["flock"],
-            )
-        final.parent.mkdir(parents=True, exist_ok=True)
-        old = None
-        if final.exists():
-            old = stage / ".replaced"
-            final.rename(old)
-        try:
-            (stage / ds_id).rename(final)
-        except BaseException:
-            if old is not None:
-                old.rename(final)
-            raise
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
-    if namespace is not None and namespace not in list_local_namespaces():
-        create_namespace(namespace)
-    return final
+        made.rename(final)
+    except BaseException:
+        if old is not None:
+            old.rename(final)
+        raise

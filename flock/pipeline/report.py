@@ -213,24 +213,7 @@ def run_radii_report(root: Path, out: Path) -> Path:
     from flock.files import write_atomic
     from flock.pipeline.plots import plot_radii_grid
 
-    folder = root / "grid"
-    grids, per_episode, seeded = {}, {}, {}
-    for name in RADII_POLICIES:
-        for table, suffix in ((grids, ""), (per_episode, "_per_episode")):
-            path = folder / f"{name}{suffix}.json"
-            if path.is_file():
-                table[name] = _read_grid(path) if not suffix else _read_result(path)
-        files = sorted((folder / name).glob("seed_*.json"), key=lambda p: int(p.stem.split("_")[1]))
-        if files:
-            seeded[name] = [_read_grid(p) for p in files]
-    if not grids and not seeded:
-        raise FlockError(
-            f"{folder}: no radii grids (flock evaluate --radii-grid --json {folder}/NAME.json, or NAME/seed_K.json)"
-        )
-    if grids and seeded:
-        raise FlockError(
-            f"{folder}: holds both one-seed grids (NAME.json) and seed folders (NAME/); keep one layout"
-        )
+    grids, per_episode, seeded = _radii_inputs(root / "grid")
     out.mkdir(parents=True, exist_ok=True)
     figures = []
     for name, g in (grids or {k: _mean_grid(v) for k, v in seeded.items()}).items():
@@ -251,6 +234,40 @@ def run_radii_report(root: Path, out: Path) -> Path:
             "One training seed per row (a single-seed result): differences of a few thousandths are within the",
             "seed-to-seed spread.",
         )
+    text = _radii_text(summary, table, seeds_line)
+    text += figures
+    write_atomic(out / "radii.json", json.dumps(summary, indent=2) + "\n")
+    path = out / "radii.md"
+    write_atomic(path, "\n".join(text) + "\n")
+    return path
+
+
+def _radii_inputs(folder: Path) -> tuple[dict, dict, dict]:
+    """The one-seed grids, their per-episode results and the seeded grids under ``folder``; one layout only."""
+    grids: dict = {}
+    per_episode: dict = {}
+    seeded: dict = {}
+    for name in RADII_POLICIES:
+        for table, suffix in ((grids, ""), (per_episode, "_per_episode")):
+            path = folder / f"{name}{suffix}.json"
+            if path.is_file():
+                table[name] = _read_grid(path) if not suffix else _read_result(path)
+        files = sorted((folder / name).glob("seed_*.json"), key=lambda p: int(p.stem.split("_")[1]))
+        if files:
+            seeded[name] = [_read_grid(p) for p in files]
+    if not grids and not seeded:
+        raise FlockError(
+            f"{folder}: no radii grids (flock evaluate --radii-grid --json {folder}/NAME.json, or NAME/seed_K.json)"
+        )
+    if grids and seeded:
+        raise FlockError(
+            f"{folder}: holds both one-seed grids (NAME.json) and seed folders (NAME/); keep one layout"
+        )
+    return grids, per_episode, seeded
+
+
+def _radii_text(summary: dict, table: str, seeds_line: tuple[str, ...]) -> list[str]:
+    """radii.md's lines before its figures: the heading, the table and the answer on memory."""
     mem = summary["memory"]
     text = [
         "# Variable radii and memory (docs/spec.md, sections 8 and 9)",
@@ -280,11 +297,7 @@ def run_radii_report(root: Path, out: Path) -> Path:
             ),
             "",
         ]
-    text += figures
-    write_atomic(out / "radii.json", json.dumps(summary, indent=2) + "\n")
-    path = out / "radii.md"
-    write_atomic(path, "\n".join(text) + "\n")
-    return path
+    return text
 
 
 def _read_result(path: Path) -> dict:
