@@ -1,0 +1,53 @@
+"""A compiled ``flock train`` killed with SIGKILL and resumed from the command line equals an uninterrupted one.
+
+Three processes share one compile cache (the first compiles, the others load the
+graphs from it), so this also holds a cold-cache run equal to warm-cache runs.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from test_resume import same_outputs
+
+from flock.learn.compile import torch_can_compile
+
+pytestmark = pytest.mark.skipif(not torch_can_compile(), reason="this torch cannot compile a training step")
+
+SETS = [
+    "online.compile=on", "online.eval_episodes=3", "evaluate.episodes=3", "online.steps=4000", "online.num_envs=4",
+    "online.learning_starts=100", "online.checkpoint_every=400", "online.eval_every=500", "ddqn.eps_decay_steps=2000",
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("algo", ["ddqn", "td3"])
+def test_sigkill_of_a_compiled_run_then_resume(tmp_path, algo):
+    sets = [*SETS, f"online.compile_cache={tmp_path / 'cache'}"]
+    if algo == "td3":
+        sets += ["td3.random_steps=200", "td3.batch_size=16"]
+    args = [sys.executable, "-m", "flock.cli", "train", "--stage", "online", "--algo", algo]
+    args += ["--no-progress", "--no-record"]
+    for s in sets:
+        args += ["--set", s]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    straight, killed = tmp_path / "straight", tmp_path / "killed"
+    subprocess.run([*args, "--out", str(straight)], check=True, capture_output=True, env=env, cwd=tmp_path)
+    proc = subprocess.Popen([*args, "--out", str(killed)], env=env, cwd=tmp_path, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 300
+    while not (killed / "checkpoint.pt").exists():
+        assert proc.poll() is None, proc.stderr.read().decode()
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    time.sleep(0.3)  # somewhere between checkpoints
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (killed / "model.pt").exists(), "the run finished before it could be killed"
+    subprocess.run([*args, "--out", str(killed), "--resume"], check=True, capture_output=True, env=env, cwd=tmp_path)
+    same_outputs(straight, killed)
+    assert json.loads((killed / "timing.json").read_text())["compiled"] is True
