@@ -25,12 +25,8 @@ from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
 
 from flock.config import EnvConfig
-from flock.envs.boids import (
-    AutoresetMode,
-    FlockVectorEnv,
-    _observed,
-    action_space,
-)
+from flock.envs.boids import FlockVectorEnv
+from flock.envs.common import AutoresetMode, _observed, action_space
 from flock.world import sim
 from flock.world.dynamics import Backend
 from flock.world.spaces import agent_velocities

@@ -9,7 +9,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from flock.config import EnvConfig
-from flock.envs.boids import AutoresetMode, _possible_radii, action_space, observation_space
+from flock.envs.common import AutoresetMode, _possible_radii, action_space, observation_space
 from flock.envs.learners import LearnersVectorEnv
 from flock.world.dynamics import Backend
 
