@@ -11,6 +11,7 @@ from flock.config import Config, ConfigError, apply_overrides
 from flock.errors import FlockError
 from flock.files import write_atomic
 from flock.pipeline.common import resolve_config
+from flock.pipeline.stages import SWEEP_PIPELINE
 from flock.pipeline.sweep.grid import expand_grid, parse_grid
 
 #: The version of ``sweep.json`` and the layout it describes; another one is refused.
@@ -24,7 +25,7 @@ SEED_FIELDS = {
     "online": ("online.seed",),
     "pipeline": ("bc.seed", "offline.seed", "online.seed"),
 }
-PIPELINE_STAGES = ("bc", "offline", "online")
+PIPELINE_STAGES = SWEEP_PIPELINE  # the plan's chain: bc, offline, online
 
 
 @dataclass(frozen=True)
