@@ -217,12 +217,12 @@ def test_a_wrong_compiled_step_fails_the_comparison():
 
 
 def test_auto_compiles_long_runs_only_and_reads_the_config_alone():
-    cfg = load_config(None).train
+    cfg = load_config(None).offline
     assert cfg.compile == "auto"
     assert not fcompile.wants_compile(cfg, cfg.compile_min_updates - 1)
     assert fcompile.wants_compile(cfg, cfg.compile_min_updates)
-    assert fcompile.wants_compile(load_config(None, ["bc.compile=on", "offline.compile=on", "online.compile=on"]).train, 1)
-    assert not fcompile.wants_compile(load_config(None, ["bc.compile=off", "offline.compile=off", "online.compile=off"]).train, 10**9)
+    assert fcompile.wants_compile(load_config(None, ["bc.compile=on", "offline.compile=on", "online.compile=on"]).offline, 1)
+    assert not fcompile.wants_compile(load_config(None, ["bc.compile=off", "offline.compile=off", "online.compile=off"]).offline, 10**9)
 
 
 def test_a_short_run_stays_eager():
@@ -234,16 +234,16 @@ def test_a_short_run_stays_eager():
 
 @pytest.mark.parametrize("value", ["maybe", "1", "yes please"])
 def test_a_bad_compile_mode_names_the_allowed_values(value):
-    with pytest.raises(FlockError, match="train.compile: must be one of auto, on, off"):
-        load_config(None, [f"bc.compile={value}", "offline.compile={value}", "online.compile={value}"])
+    with pytest.raises(FlockError, match="bc.compile: must be one of auto, on, off"):
+        load_config(None, [f"bc.compile={value}"])
 
 
 def test_yaml_on_and_off_read_as_the_modes(tmp_path):
     p = tmp_path / "params.yaml"
-    p.write_text("train:\n  compile: on\n")
-    assert load_config(p).train.compile == "on"
-    p.write_text("train:\n  compile: off\n")
-    assert load_config(p).train.compile == "off"
+    p.write_text("offline:\n  compile: on\n")
+    assert load_config(p).offline.compile == "on"
+    p.write_text("online:\n  compile: off\n")
+    assert load_config(p).online.compile == "off"
 
 
 def test_no_cxx_compiler_is_one_line(monkeypatch):
@@ -274,9 +274,9 @@ def test_cli_bad_input_is_one_line(tmp_path):
     locked = tmp_path / "locked"
     locked.write_text("a file, not a folder")
     cases = [
-        (["--set", "bc.compile=sometimes", "--set", "offline.compile=sometimes", "--set", "online.compile=sometimes"], {}, "train.compile: must be one of auto, on, off"),
+        (["--set", "bc.compile=sometimes", "--set", "offline.compile=sometimes", "--set", "online.compile=sometimes"], {}, "bc.compile: must be one of auto, on, off"),
         (["--set", "bc.compile=on", "--set", "offline.compile=on", "--set", "online.compile=on"], {"CXX": "no-such-compiler-anywhere"}, "no C++ compiler found"),
-        (["--set", "bc.compile=on", "--set", "offline.compile=on", "--set", "online.compile=on", "--set", f"bc.compile_cache={locked}/cache", "offline.compile_cache={locked}/cache", "online.compile_cache={locked}/cache"], {}, "cannot write the compile cache"),
+        (["--set", "bc.compile=on", "--set", "offline.compile=on", "--set", "online.compile=on", "--set", f"bc.compile_cache={locked}/cache", "--set", f"offline.compile_cache={locked}/cache", "--set", f"online.compile_cache={locked}/cache"], {}, "cannot write the compile cache"),
     ]  # fmt: skip
     for extra, env, text in cases:
         r = _cli([*TINY_ONLINE, "--out", str(tmp_path / "run"), *extra], tmp_path, env)
@@ -408,6 +408,6 @@ def test_a_killed_compiled_run_resumes_to_the_same_bytes(algo, tmp_path, monkeyp
 def test_a_torch_that_cannot_compile_trains_eagerly_under_auto_and_says_so_under_on(monkeypatch):
     monkeypatch.setattr(fcompile, "torch_can_compile", lambda: False)
     algo = get("ddqn")(load_config(None), "online", device=torch.device("cpu"), **NORM)
-    assert not fcompile.compile_steps(algo, load_config(None).train, 10**9, torch.device("cpu"))
+    assert not fcompile.compile_steps(algo, load_config(None).offline, 10**9, torch.device("cpu"))
     with pytest.raises(FlockError, match="cannot compile a training step"):
-        fcompile.compile_steps(algo, load_config(None, ["bc.compile=on", "offline.compile=on", "online.compile=on"]).train, 1, torch.device("cpu"))
+        fcompile.compile_steps(algo, load_config(None, ["bc.compile=on", "offline.compile=on", "online.compile=on"]).offline, 1, torch.device("cpu"))

@@ -33,7 +33,7 @@ StageOpt = Annotated[SweepStage | None, typer.Option("--stage", help=STAGE_HELP)
 GridOpt = Annotated[
     list[str] | None,
     typer.Option(
-        "--grid", help="values to sweep, e.g. --grid offline.lr=1e-3,1e-4 (repeatable: every combination)"
+        "--grid", help="values to sweep, e.g. --grid ddqn.offline_lr=1e-3,1e-4 (repeatable: every combination)"
     ),
 ]
 SeedsOpt = Annotated[

@@ -94,7 +94,7 @@ def register(app: typer.Typer) -> None:
             bool | None,
             typer.Option(
                 "--all-actions/--dataset-actions",
-                help="offline: back up all nine actions of every stored state (default: offline.all_actions)",
+                help="offline: back up all nine actions of every stored state (default: the algorithm's offline_all_actions, ddqn.offline_all_actions)",
             ),
         ] = None,
         device: Annotated[str, typer.Option("--device", help="torch device: cpu, cuda, cuda:1 ...")] = "cpu",

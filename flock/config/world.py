@@ -111,7 +111,7 @@ class EvaluateConfig(Section):
 
     episodes: int = _help(
         "episodes of `flock evaluate` and the results table; 1000 puts the standard error of a "
-        "normalized score near 0.004 (training evaluations use dqn.eval_episodes)",
+        "normalized score near 0.004 (training evaluations use <stage>.eval_episodes)",
         1000,
         low=1,
     )

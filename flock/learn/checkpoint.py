@@ -161,7 +161,7 @@ def init_from(net: QNetwork, path: str | Path) -> dict[str, Any]:
     check_init_width(path, saved_obs_dim(theirs, width), width)
     if set(own) != set(theirs) or any(own[k].shape != theirs[k].shape for k in own):
         raise FlockError(
-            f"{path}: --init checkpoint has another architecture than dqn.hidden={list(net.hidden)}"
+            f"{path}: --init checkpoint has another architecture than ddqn.hidden={list(net.hidden)}"
         )
     net.load_state_dict(theirs)
     return ckpt
