@@ -1,4 +1,4 @@
-"""Continuous-action datasets (SPEC 7): ``flock generate --actions continuous`` and the labels both kinds carry."""
+"""Continuous-action datasets (docs/spec.md, section 7): ``flock generate --actions continuous`` and the labels both kinds carry."""
 
 from __future__ import annotations
 

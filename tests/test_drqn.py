@@ -1,4 +1,4 @@
-"""DRQN and recurrent BC (SPEC 9): the sequence maths by hand, memory per world, episode replay, the commands."""
+"""DRQN and recurrent BC (docs/spec.md, section 9): the sequence maths by hand, memory per world, episode replay, the commands."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The continuous expert a*_c (SPEC 7) against a brute force written here, on both backends."""
+"""The continuous expert a*_c (docs/spec.md, section 7) against a brute force written here, on both backends."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ BACKENDS = ("numba", "numpy")
 
 def brute_force(pos, vel, cfg, radii):
     """Every grid velocity's one-step reward (E, 1089), each world stepped once per grid velocity
-    (as 1089 copies of it), and a*_c's grid index by the SPEC 7 rule, written out with loops."""
+    (as 1089 copies of it), and a*_c's grid index by the rule of docs/spec.md, section 7, written out with loops."""
     e, g = len(pos), len(GRID_VELOCITIES)
     radii = sim.world_radii(cfg, e, radii)
     rewards = np.empty((e, g))

@@ -1,4 +1,4 @@
-"""``env.observe_radii`` (SPEC 8): the world's (inner, outer) radii as the observation's last two values.
+"""``env.observe_radii`` (docs/spec.md, section 8): the world's (inner, outer) radii as the observation's last two values.
 
 The env, rollouts, datasets (which keep the 11 values), training data, networks,
 checkpoints and evaluation all honour it; with it off nothing changes.
@@ -185,7 +185,7 @@ def test_without_observe_radii_the_observations_are_bit_identical() -> None:
     x, _ = single_off.reset(seed=5)
     y, _ = single_on.reset(seed=5)
     assert x.shape == (11,) and x.tobytes() == y[:11].tobytes()
-    box = FlockEnv(EnvConfig()).observation_space  # the 11-value Box of SPEC 2, as it always was
+    box = FlockEnv(EnvConfig()).observation_space  # the 11-value Box of docs/spec.md, section 2, as it always was
     np.testing.assert_array_equal(box.low, np.array([0, 0, -1, -1, -1, -1, -10, -10, -3, -3, 0], np.float32))
     np.testing.assert_array_equal(box.high, np.array([50, 50, 1, 1, 1, 1, 10, 10, 3, 3, 9], np.float32))
     np.testing.assert_array_equal(single_off.observation_space.low[6:10], [-14, -14, -4, -4])

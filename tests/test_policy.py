@@ -32,7 +32,7 @@ def test_expert_agrees_with_itself_and_beats_random():
     rand = rollout(RandomPolicy(1), 100, cfg)
     assert metrics.expert_agreement(expert) == 1.0
     assert metrics.expert_agreement(rand) < 0.3
-    # SPEC 4 calibration: random about -1050, a* about -80 over 20 worlds, standard deviations
+    # docs/spec.md, section 4 calibration: random about -1050, a* about -80 over 20 worlds, standard deviations
     # of 100 to 600 (1000 worlds here: random -900, expert -55)
     assert -1300 < rand.returns.mean() < -600
     assert -120 < expert.returns.mean() < -15

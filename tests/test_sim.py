@@ -118,7 +118,7 @@ def test_initial_state_matches_agentpy_distribution():
 
 
 def direct_observation(pos, vel, cfg):
-    """SPEC section 2, written out member by member."""
+    """docs/spec.md, section 2, written out member by member."""
     p, v = pos[0], vel[0]
     outer = [j for j in range(1, len(pos)) if math.dist(pos[j], p) <= cfg.outer_radius]
     inner = [j for j in range(1, len(pos)) if math.dist(pos[j], p) <= cfg.inner_radius]

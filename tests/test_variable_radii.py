@@ -1,4 +1,4 @@
-"""Variable radii (SPEC 8): each episode draws its own (inner, outer), seeding stays exact, everything follows them."""
+"""Variable radii (docs/spec.md, section 8): each episode draws its own (inner, outer), seeding stays exact, everything follows them."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Generic actions: discrete indices and continuous velocities run through the same world (SPEC 7)."""
+"""Generic actions: discrete indices and continuous velocities run through the same world (docs/spec.md, section 7)."""
 
 import gymnasium as gym
 import numpy as np

@@ -10,12 +10,12 @@ from flock.envs.boids import FlockEnv, FlockVectorEnv
 from flock.world import expert, sim
 from flock.world.dynamics import Dynamics
 
-#: The SPEC 8 evaluation grid, the paper's cell (3, 10) among them.
+#: The evaluation grid of docs/spec.md, section 8, the paper's cell (3, 10) among them.
 GRID = [(ri, ro) for ri in (2.0, 3.0, 4.0) for ro in (6.0, 10.0, 14.0)]
 
 
 def mixed_radii(n_worlds, seed=0):
-    """Radii drawn as SPEC 8's per-episode radii: inner on [2, 4], outer on [6, 14]."""
+    """Radii drawn as the per-episode radii of docs/spec.md, section 8: inner on [2, 4], outer on [6, 14]."""
     rng = np.random.default_rng(seed)
     return np.stack([rng.uniform(2, 4, n_worlds), rng.uniform(6, 14, n_worlds)], axis=1)
 
