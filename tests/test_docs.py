@@ -47,7 +47,8 @@ def process_words(paths: list[Path]) -> list[str]:
 
 
 def test_no_process_words_in_the_readme_docs_code_and_benchmarks() -> None:
-    hits = process_words([ROOT / p for p in CHECKED])
+    tests = [p for p in sorted((ROOT / "tests").rglob("*.py")) if p.name != Path(__file__).name]  # this file plants them
+    hits = process_words([ROOT / p for p in CHECKED] + tests)
     assert not hits, "words about how flock was developed:\n" + "\n".join(hits)
 
 
