@@ -79,6 +79,12 @@ def _scratch(n):
 
 
 @njit(cache=True, error_model="numpy")
+def _candidates(n, k):
+    """Scratch for :func:`_advance` over K candidates: positions and velocities (N, K, 2), sums (K, 2)."""
+    return np.empty((n, k, 2)), np.empty((n, k, 2)), np.empty((k, 2))
+
+
+@njit(cache=True, error_model="numpy")
 def _open_world(p, v, radii, e, prm, nbr, cnt, base, rv):
     """What every kernel does first in world e (positions p, velocities v, radii[e]); returns (ri2, ro2).
 

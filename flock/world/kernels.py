@@ -23,7 +23,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from flock.world.kernel_parts import _advance, _observe, _open_world, _reward, _scratch, pack_params
+from flock.world.kernel_parts import (
+    _advance,
+    _candidates,
+    _observe,
+    _open_world,
+    _reward,
+    _scratch,
+    pack_params,
+)
 from flock.world.label_kernels import continuous_label_kernel, label_kernel
 from flock.world.learner_kernels import learners_continuous_label_kernel, learners_label_kernel
 from flock.world.spaces import OBS_DIM
@@ -53,9 +61,7 @@ def transition_kernel(pos, vel, learner_vel, radii, prm, out_pos, out_vel, out_o
     nbr, cnt, base = _scratch(n)
     rv = np.empty((n_l, 2))
     us = np.empty((n_l, n_cand, 2))
-    cand_pos = np.empty((n, n_cand, 2))
-    cand_vel = np.empty((n, n_cand, 2))
-    acc = np.empty((n_cand, 2))
+    cand_pos, cand_vel, acc = _candidates(n, n_cand)
     ref_obs = np.empty(OBS_DIM)
     for e in range(e_count):
         p = pos[e]

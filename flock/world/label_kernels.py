@@ -25,6 +25,7 @@ from flock.world.kernel_parts import (
     _W_F,
     _W_G,
     _advance,
+    _candidates,
     _div_count,
     _greedy,
     _observe,
@@ -46,9 +47,7 @@ def label_kernel(pos, vel, radii, prm, cand_pos, cand_vel, cand_obs, cand_rew, r
     n_cand = N_ACTIONS + 1  # the nine actions, then the Reynolds velocity
     us = np.empty((1, n_cand, 2))
     us[0, :N_ACTIONS] = _ACTIONS
-    work_pos = np.empty((n, n_cand, 2))
-    work_vel = np.empty((n, n_cand, 2))
-    acc = np.empty((n_cand, 2))
+    work_pos, work_vel, acc = _candidates(n, n_cand)
     ref_obs = np.empty(OBS_DIM)
     dist = np.empty(N_ACTIONS)
     for e in range(e_count):

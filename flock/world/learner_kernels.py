@@ -15,6 +15,7 @@ from flock.world.kernel_parts import (
     _GRID_X,
     _GRID_Y,
     _advance,
+    _candidates,
     _greedy,
     _observe,
     _open_world,
@@ -39,9 +40,7 @@ def learners_label_kernel(pos, vel, radii, prm, rv, rew, cand_obs, astar):
     n_cand = 1 + N_ACTIONS * n_l
     nbr, cnt, base = _scratch(n)
     us = np.empty((n_l, n_cand, 2))
-    work_pos = np.empty((n, n_cand, 2))
-    work_vel = np.empty((n, n_cand, 2))
-    acc = np.empty((n_cand, 2))
+    work_pos, work_vel, acc = _candidates(n, n_cand)
     ref_obs = np.empty(OBS_DIM)
     dist = np.empty(N_ACTIONS)
     for e in range(e_count):
@@ -83,12 +82,8 @@ def learners_continuous_label_kernel(pos, vel, radii, prm, out_vel, out_index, o
     nbr, cnt, base = _scratch(n)
     us = np.empty((n_l, g, 2))
     ref_us = np.empty((n_l, 1, 2))
-    work_pos = np.empty((n, g, 2))
-    work_vel = np.empty((n, g, 2))
-    acc = np.empty((g, 2))
-    ref_pos = np.empty((n, 1, 2))
-    ref_vel = np.empty((n, 1, 2))
-    ref_acc = np.empty((1, 2))
+    work_pos, work_vel, acc = _candidates(n, g)
+    ref_pos, ref_vel, ref_acc = _candidates(n, 1)
     ref_obs = np.empty(OBS_DIM)
     obs = np.empty(OBS_DIM)
     rew = np.empty((g, 3))
