@@ -7,11 +7,12 @@ stages:
     deps:
       - flock/__init__.py
       - flock/cli
-      - flock/config.py
+      - flock/config
       - flock/errors.py
       - flock/files.py
       - flock/world
       - flock/records.py
+      - flock/record_fields.py
       - flock/envs
       - flock/rollout.py
       - flock/metrics.py
@@ -34,11 +35,12 @@ stages:
       - data/dataset
       - flock/__init__.py
       - flock/cli
-      - flock/config.py
+      - flock/config
       - flock/errors.py
       - flock/files.py
       - flock/world
       - flock/records.py
+      - flock/record_fields.py
       - flock/envs
       - flock/rollout.py
       - flock/metrics.py
@@ -77,11 +79,12 @@ stages:
       - data/bc/model.pt
       - flock/__init__.py
       - flock/cli
-      - flock/config.py
+      - flock/config
       - flock/errors.py
       - flock/files.py
       - flock/world
       - flock/records.py
+      - flock/record_fields.py
       - flock/envs
       - flock/rollout.py
       - flock/metrics.py
@@ -119,11 +122,12 @@ stages:
       - data/offline/model.pt
       - flock/__init__.py
       - flock/cli
-      - flock/config.py
+      - flock/config
       - flock/errors.py
       - flock/files.py
       - flock/world
       - flock/records.py
+      - flock/record_fields.py
       - flock/envs
       - flock/rollout.py
       - flock/metrics.py
@@ -169,11 +173,12 @@ stages:
     deps:
       - flock/__init__.py
       - flock/cli
-      - flock/config.py
+      - flock/config
       - flock/errors.py
       - flock/files.py
       - flock/world
       - flock/records.py
+      - flock/record_fields.py
       - flock/envs
       - flock/rollout.py
       - flock/metrics.py
@@ -219,11 +224,12 @@ stages:
     deps:
       - flock/__init__.py
       - flock/cli
-      - flock/config.py
+      - flock/config
       - flock/errors.py
       - flock/files.py
       - flock/world
       - flock/records.py
+      - flock/record_fields.py
       - flock/envs
       - flock/rollout.py
       - flock/metrics.py
@@ -251,11 +257,12 @@ stages:
       - data/dataset_continuous
       - flock/__init__.py
       - flock/cli
-      - flock/config.py
+      - flock/config
       - flock/errors.py
       - flock/files.py
       - flock/world
       - flock/records.py
+      - flock/record_fields.py
       - flock/envs
       - flock/rollout.py
       - flock/metrics.py
@@ -294,11 +301,12 @@ stages:
       - data/cbc/model.pt
       - flock/__init__.py
       - flock/cli
-      - flock/config.py
+      - flock/config
       - flock/errors.py
       - flock/files.py
       - flock/world
       - flock/records.py
+      - flock/record_fields.py
       - flock/envs
       - flock/rollout.py
       - flock/metrics.py
@@ -336,11 +344,12 @@ stages:
       - data/td3bc/model.pt
       - flock/__init__.py
       - flock/cli
-      - flock/config.py
+      - flock/config
       - flock/errors.py
       - flock/files.py
       - flock/world
       - flock/records.py
+      - flock/record_fields.py
       - flock/envs
       - flock/rollout.py
       - flock/metrics.py
@@ -398,11 +407,12 @@ stages:
       - data/td3/model.pt
       - flock/__init__.py
       - flock/cli
-      - flock/config.py
+      - flock/config
       - flock/errors.py
       - flock/files.py
       - flock/world
       - flock/records.py
+      - flock/record_fields.py
       - flock/envs
       - flock/rollout.py
       - flock/metrics.py
@@ -475,11 +485,12 @@ stages:
       - data/online/model.pt
       - flock/__init__.py
       - flock/cli
-      - flock/config.py
+      - flock/config
       - flock/errors.py
       - flock/files.py
       - flock/world
       - flock/records.py
+      - flock/record_fields.py
       - flock/envs
       - flock/rollout.py
       - flock/metrics.py
