@@ -8,9 +8,9 @@ the reward (:func:`_reward`), the greedy choice with its tie-break
 (:func:`_greedy`) and an exact division by a neighbour count without dividing
 (:func:`_div_count`). No ``fastmath``: results match the numpy reference to rounding.
 
-numba's on-disk cache (``cache=True``) checks only the file of the cached kernel: after
-changing this module, clear the cache (``__pycache__`` beside the kernels, or
-``NUMBA_CACHE_DIR``) so that the kernels built from it compile again.
+numba's on-disk cache checks only the file of a cached kernel, so
+:mod:`flock.world.kernel_cache` drops every kernel's cache when this module (or another
+file the kernels are built from) changes.
 This module imports numba; import it lazily.
 """
 
@@ -25,8 +25,11 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from flock.config import EnvConfig
+from flock.world.kernel_cache import drop_stale_cache
 from flock.world.sim import TIE_TOL
 from flock.world.spaces import ACTIONS, GRID_SIDE, GRID_VELOCITIES, N_ACTIONS
+
+drop_stale_cache()  # before any kernel below loads its compiled code from the cache
 
 _ACTIONS = np.ascontiguousarray(ACTIONS)
 _GRID_X = np.ascontiguousarray(GRID_VELOCITIES[:, 0])
