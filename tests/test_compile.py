@@ -78,7 +78,7 @@ def _lr(algo: Any) -> float:
 
 
 def _build(name: str, stage: str, cfg: Any, compiled: bool, **kw: Any) -> Any:
-    algo = get(name)(cfg, stage, device=torch.device("cpu"), **kw)
+    algo = get(name).from_config(cfg, stage, device=torch.device("cpu"), **kw)
     mode = dataclasses.replace(cfg.offline, compile="on" if compiled else "off")
     fcompile.compile_steps(algo, mode, 10**9, torch.device("cpu"))
     assert algo.compiled == compiled
@@ -227,7 +227,7 @@ def test_auto_compiles_long_runs_only_and_reads_the_config_alone():
 
 def test_a_short_run_stays_eager():
     cfg = load_config(None)
-    algo = get("ddqn")(cfg, "online", device=torch.device("cpu"), **NORM)
+    algo = get("ddqn").from_config(cfg, "online", device=torch.device("cpu"), **NORM)
     assert not fcompile.compile_steps(algo, cfg.offline, 1000, torch.device("cpu"))
     assert not algo.compiled and not isinstance(algo._dqn_update, fcompile.CompiledStep)
 
@@ -294,7 +294,7 @@ from flock.learn.algos import get
 from flock.learn.compile import compile_steps, compile_seconds
 import numpy as np
 cfg = load_config(None, ["bc.compile=on", "offline.compile=on", "online.compile=on"])
-algo = get("td3")(cfg, "online", device=torch.device("cpu"), obs_mean=np.zeros(11), obs_std=np.ones(11))
+algo = get("td3").from_config(cfg, "online", device=torch.device("cpu"), obs_mean=np.zeros(11), obs_std=np.ones(11))
 compile_steps(algo, cfg.offline, 1, torch.device("cpu"))
 algo.ready()
 g = torch.Generator().manual_seed(0)
@@ -359,7 +359,7 @@ def test_online_drqn_sequence_step_compiles(short_episodes):
     eager, comp = _pair("drqn", "online", *SHORT, "drqn.batch_episodes=4", **kw)
     # whole episodes as the episode replay gives them: (obs (T + 1), actions, rewards, terminated)
     cfg = _cfg(*SHORT, "ddqn.offline_all_actions=false", "drqn.offline_all_actions=false")
-    source = get("drqn")(cfg, "offline", device=torch.device("cpu"), data=data, **kw)
+    source = get("drqn").from_config(cfg, "offline", device=torch.device("cpu"), data=data, **kw)
     check_equal(eager, comp, _rows(source.offline_arrays(), 1, 4, 60))
 
 
@@ -407,7 +407,7 @@ def test_a_killed_compiled_run_resumes_to_the_same_bytes(algo, tmp_path, monkeyp
 
 def test_a_torch_that_cannot_compile_trains_eagerly_under_auto_and_says_so_under_on(monkeypatch):
     monkeypatch.setattr(fcompile, "torch_can_compile", lambda: False)
-    algo = get("ddqn")(load_config(None), "online", device=torch.device("cpu"), **NORM)
+    algo = get("ddqn").from_config(load_config(None), "online", device=torch.device("cpu"), **NORM)
     assert not fcompile.compile_steps(algo, load_config(None).offline, 10**9, torch.device("cpu"))
     with pytest.raises(FlockError, match="cannot compile a training step"):
         fcompile.compile_steps(algo, load_config(None, ["bc.compile=on", "offline.compile=on", "online.compile=on"]).offline, 1, torch.device("cpu"))

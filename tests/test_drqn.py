@@ -89,7 +89,7 @@ def test_the_memory_changes_the_values():
 
 def test_the_sequence_update_is_the_td_loss_of_every_step():
     cfg = load_config(None, ["online.steps=10"])
-    algo = DRQN(cfg, "online", device=torch.device("cpu"), obs_mean=np.zeros(11), obs_std=np.ones(11))
+    algo = DRQN.from_config(cfg, "online", device=torch.device("cpu"), obs_mean=np.zeros(11), obs_std=np.ones(11))
     torch.manual_seed(1)
     obs = torch.randn(1, 2, 4, 11)  # 2 episodes of T = 3
     actions = torch.tensor([[[0, 4, 8], [1, 1, 2]]])
@@ -140,7 +140,7 @@ def test_a_recurrent_policy_resets_each_world_where_its_episode_starts_in_an_aut
 
 def test_drqn_acting_state_is_zeroed_only_where_episodes_start():
     cfg = load_config(None, ["online.steps=10"])
-    algo = DRQN(cfg, "online", device=torch.device("cpu"), obs_mean=np.zeros(11), obs_std=np.ones(11))
+    algo = DRQN.from_config(cfg, "online", device=torch.device("cpu"), obs_mean=np.zeros(11), obs_std=np.ones(11))
     algo.reset(np.ones(4, bool))
     rngs = [np.random.default_rng(0)]
     algo.act(np.random.default_rng(1).normal(size=(4, 11)).astype(np.float32), 0, rngs, None)

@@ -133,7 +133,7 @@ def offline_drqn(cell: str) -> tuple[DRQN, tuple[torch.Tensor, ...]]:
     rows = _Rows(6, t, rng)
     n = len(rows.obs)
     outcomes = (rng.normal(size=(n, N_ACTIONS)), rng.normal(size=(n, N_ACTIONS, OBS_DIM)).astype(np.float32))
-    algo = DRQN(cfg, "offline", device=torch.device("cpu"), obs_mean=np.zeros(OBS_DIM), obs_std=np.ones(OBS_DIM),
+    algo = DRQN.from_config(cfg, "offline", device=torch.device("cpu"), obs_mean=np.zeros(OBS_DIM), obs_std=np.ones(OBS_DIM),
                 data=rows, outcomes=outcomes)  # fmt: skip
     algo.ready()
     with torch.no_grad():  # a target net other than the online one, as between two syncs

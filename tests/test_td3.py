@@ -105,7 +105,7 @@ def test_td3_bc_actor_loss_is_lambda_q_plus_mse_with_lambda_alpha_over_mean_abs_
 
 def _algo(cls, *extra: str, **kw):
     cfg = small_cfg(*extra)
-    algo = cls(cfg, "online", device=torch.device("cpu"), obs_mean=np.zeros(11), obs_std=np.ones(11), **kw)
+    algo = cls.from_config(cfg, "online", device=torch.device("cpu"), obs_mean=np.zeros(11), obs_std=np.ones(11), **kw)
     algo.ready()
     return algo
 
@@ -154,7 +154,7 @@ def test_policy_delay_moves_the_actor_and_targets_every_second_update_only():
 
 def test_critic_warmup_holds_the_actor_while_the_critics_and_their_targets_learn():
     cfg = small_cfg("td3.critic_warmup=4")
-    algo = TD3(cfg, "offline", device=torch.device("cpu"), obs_mean=np.zeros(11), obs_std=np.ones(11))
+    algo = TD3.from_config(cfg, "offline", device=torch.device("cpu"), obs_mean=np.zeros(11), obs_std=np.ones(11))
     algo.ready()
     actor0, actor_target0 = algo.actor_opt.flat.detach().clone(), algo._actor_target_flat.clone()
     for k in range(1, 5):
@@ -181,8 +181,8 @@ def test_actor_backups_step_the_stored_worlds_with_the_actors_velocity(cdata):
 
     cfg = small_cfg("td3.actor_backups=true")
     rows = datasets.load(cdata)
-    outcomes = velocity_outcomes(cdata, rows, TD3BC.candidates(cfg, rows), cfg.env)
-    algo = TD3BC(cfg, "offline", device=torch.device("cpu"), obs_mean=rows.obs.mean(0),
+    outcomes = velocity_outcomes(cdata, rows, TD3BC.candidates(cfg.td3, rows), cfg.env)
+    algo = TD3BC.from_config(cfg, "offline", device=torch.device("cpu"), obs_mean=rows.obs.mean(0),
                  obs_std=rows.obs.std(0) + 1e-6, data=rows, outcomes=outcomes)  # fmt: skip
     arrays = algo.offline_arrays()
     idx = torch.tensor([[3, 0, 57, 120]])
@@ -296,7 +296,7 @@ def test_every_continuous_command_runs_and_its_policy_evaluates(runs, tmp_path):
 
 def test_fine_tuning_starts_from_the_td3bc_actor_and_critics(runs):
     cfg = small_cfg()
-    algo = TD3(cfg, "online", device=torch.device("cpu"), obs_mean=np.zeros(11), obs_std=np.ones(11),
+    algo = TD3.from_config(cfg, "online", device=torch.device("cpu"), obs_mean=np.zeros(11), obs_std=np.ones(11),
                init=runs["td3bc"] / "model.pt")  # fmt: skip
     saved = torch.load(runs["td3bc"] / "model.pt", weights_only=True)["model"]
     for k, v in algo.member(0).state_dict().items():

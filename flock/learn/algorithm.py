@@ -8,19 +8,92 @@ resume. One algorithm is one file in :mod:`flock.learn.algos` plus one registry 
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Literal
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar, Literal, TypeVar
 
 import numpy as np
 import torch
 
-from flock.config import Config
+from flock.config import Config, EnvConfig, RunConfig, for_stage
+from flock.errors import FlockError
 from flock.rollout import Policy
+
+A = TypeVar("A", bound="Algorithm")
+
+
+@dataclass(frozen=True)
+class Setup:
+    """What an algorithm is built from: its own section, the driver's run settings and the run's facts.
+
+    :func:`setup` reads them from the whole config once, for every algorithm: the seeds,
+    one ``--init`` per seed, and the stage switch (``own`` is the algorithm's section with
+    the overlay of its stage, :func:`flock.config.for_stage`; ``total`` the driver's length).
+    """
+
+    #: ``bc``, ``offline`` or ``online``.
+    stage: str
+    #: The algorithm's section (``ddqn``, ``drqn``, ``td3``, ``cloning``) as this stage uses it.
+    own: Any
+    #: The stage's driver section (``bc``, ``offline`` or ``online``).
+    run: RunConfig
+    #: The world's settings (episode length, the observation box, the stored worlds' dynamics).
+    env: EnvConfig
+    device: torch.device
+    #: The training seeds, one member each.
+    seeds: list[int]
+    #: One ``--init`` checkpoint per seed; None: from scratch.
+    inits: list[str | Path | None]
+    #: Whether the seeds were given as a list (an ensemble, even of one member).
+    ensemble: bool
+    #: Online from ``--init``: the ``finetune_*`` overlay and ``online.finetune_steps``.
+    finetune: bool
+    #: Epochs (bc) or steps of the run.
+    total: int
+    #: Cloning algorithms: the section of the network they clone into (``ddqn``, ``drqn``, ``td3``).
+    network: Any = None
+    #: Input normalisation of the networks (offline and online).
+    obs_mean: np.ndarray | None = None
+    obs_std: np.ndarray | None = None
+    #: The dataset's rows and their recomputed outcomes (offline; online with ``--data``).
+    data: Any = None
+    outcomes: Any = None
+    #: Behaviour cloning: the training and validation rows, and optional soft targets.
+    train: Any = None
+    val: Any = None
+    targets: np.ndarray | None = None
+
+
+def setup(
+    cls: type[Algorithm], cfg: Config, stage: str, *, device: str | torch.device = "cpu",
+    init: str | Path | list[str | Path] | None = None, seeds: list[int] | None = None, **facts: Any,
+) -> Setup:  # fmt: skip
+    """The one place the config becomes an algorithm's inputs: seeds, ``--init`` per seed, the stage switch."""
+    run = cfg.run(stage)
+    seed_list = list(seeds) if seeds is not None else [run.seed]
+    if not cls.batched and len(seed_list) != 1:
+        raise FlockError(f"{cls.name} trains one seed per run; give --seeds one at a time")
+    inits = list(init) if isinstance(init, (list, tuple)) else [init] * len(seed_list)
+    if len(inits) != len(seed_list):
+        raise FlockError(f"{stage}: {len(inits)} --init checkpoints for {len(seed_list)} seeds")
+    finetune = stage == "online" and inits[0] is not None
+    own = for_stage(getattr(cfg, cls.section), stage, finetune)
+    if cls.switches:
+        own = dataclasses.replace(own, **cls.switches)
+    total = run.epochs if stage == "bc" else run.finetune_steps if finetune else run.steps
+    network = getattr(cfg, cls.network_section) if cls.network_section else None
+    return Setup(
+        stage, own, run, cfg.env, torch.device(device), seed_list, inits, seeds is not None, finetune,
+        total, network, **facts,
+    )  # fmt: skip
 
 
 class Algorithm:
     """The interface the drivers call, with defaults for the optional parts.
 
-    Required: :meth:`modules`, :meth:`member`, :meth:`policy` and :meth:`update`.
+    Required: :meth:`new_member` and :meth:`assemble` (the constructor's hooks; :meth:`prepare`
+    is optional), :meth:`modules`, :meth:`member`, :meth:`policy` and :meth:`update`.
     The offline driver also calls :meth:`offline_arrays`; the online driver calls
     :meth:`act`.
 
@@ -35,6 +108,10 @@ class Algorithm:
     name: ClassVar[str] = ""
     #: The config section holding its numbers (``ddqn``, ``drqn``, ``td3``, ``cloning``).
     section: ClassVar[str] = ""
+    #: Settings of its section this algorithm pins (DDPG switches TD3's three off).
+    switches: ClassVar[dict[str, Any]] = {}
+    #: Cloning algorithms: the section of the network they build (``Setup.network``).
+    network_section: ClassVar[str] = ""
     #: Which actions it emits and learns from.
     action: ClassVar[Literal["discrete", "continuous"]] = "discrete"
     #: Whether its policy keeps state per world.
@@ -61,13 +138,42 @@ class Algorithm:
     #: Online: environment steps between updates.
     train_freq: int = 1
 
-    cfg: Config
     #: The training seeds, one member each.
     seeds: list[int]
     #: Minibatch size of one update.
     batch_size: int
     #: Total steps (online), or epochs / steps (offline), of this run.
     total: int
+
+    def __init__(self, setup: Setup) -> None:
+        """Every algorithm starts here: member k is built right after ``torch.manual_seed(seed_k)``,
+        as a single-seed run of that seed would build it, from its ``--init`` checkpoint when given."""
+        self.stage, self.device, self.seeds, self.total = setup.stage, setup.device, setup.seeds, setup.total
+        self.own, self.run = setup.own, setup.run
+        self.eval_every = getattr(setup.run, "eval_every", 1)
+        self.data, self.outcomes = setup.data, setup.outcomes
+        self.prepare(setup)
+        members = []
+        for seed, init in zip(setup.seeds, setup.inits):
+            torch.manual_seed(seed)
+            members.append(self.new_member(init, setup))
+        self.assemble(members, setup)
+
+    @classmethod
+    def from_config(cls: type[A], cfg: Config, stage: str, **facts: Any) -> A:
+        """This algorithm for ``stage`` of ``cfg`` (:func:`setup` reads the config; ``facts``: its keywords)."""
+        return cls(setup(cls, cfg, stage, **facts))
+
+    def prepare(self, setup: Setup) -> None:
+        """Before any network: read the settings of :attr:`own` and check the inputs (one line each)."""
+
+    def new_member(self, init: str | Path | None, setup: Setup) -> Any:
+        """One member's networks, from scratch or from ``init`` (the global torch seed is its seed)."""
+        raise NotImplementedError
+
+    def assemble(self, members: list[Any], setup: Setup) -> None:
+        """The members as one algorithm: stacked networks, targets, optimizers, training tensors."""
+        raise NotImplementedError
 
     def modules(self) -> dict[str, Any]:
         """Everything a checkpoint must hold, by name: objects with ``state_dict``/``load_state_dict``."""
@@ -128,9 +234,10 @@ class Algorithm:
         raise NotImplementedError
 
     @classmethod
-    def candidates(cls, cfg: Config, rows: Any) -> np.ndarray | None:
+    def candidates(cls, own: Any, rows: Any) -> np.ndarray | None:
         """Velocities (M, K, 2) per dataset row whose outcomes, recomputed from the stored worlds, the
-        offline stage should receive as ``outcomes`` (continuous algorithms); None: none needed."""
+        offline stage should receive as ``outcomes`` (continuous algorithms; ``own``: its offline
+        section); None: none needed."""
         return None
 
     def end_round(self, step: int, values: dict[str, float]) -> bool:

@@ -141,7 +141,7 @@ def train_bc(
     on_eval: OnEval | None = None,
     targets: np.ndarray | None = None,
 ) -> dict[str, Any]:
-    """Behaviour cloning of ``cfg.bc.seed``: ``train`` and ``val`` are :class:`flock.data.dataset.Transitions`.
+    """Behaviour cloning of ``cfg.bc.seed``: ``train`` and ``val`` are :class:`flock.data.loader.Transitions`.
 
     ``targets`` (len(train), 9), when given, are soft action probabilities to fit
     instead of the one-hot a* (see :func:`flock.world.expert.soft_targets`). BC is
@@ -152,7 +152,7 @@ def train_bc(
     train, val = observed_rows(cfg, train), observed_rows(cfg, val)
     batch = _batch("bc", cfg, out, None, logger)
     dev = torch.device(device)
-    learner = cls(cfg, "bc", device=dev, train=train, val=val, targets=targets)
+    learner = cls.from_config(cfg, "bc", device=dev, train=train, val=val, targets=targets)
     return run_offline(learner, batch, device=dev, resume=resume, show_progress=progress, on_eval=on_eval)[0]
 
 
@@ -191,7 +191,7 @@ def train_offline(
     data, outcomes = observed_rows(cfg, data), observed_outcomes(cfg, data, outcomes)
     batch = _batch("offline", cfg, out, seeds, logger)
     dev = torch.device(device)
-    learner = cls(
+    learner = cls.from_config(
         cfg, "offline", device=dev, obs_mean=data.obs.mean(0), obs_std=data.obs.std(0), init=init,
         data=data, outcomes=outcomes, seeds=None if seeds is None else [r.seed for r in batch.runs],
     )  # fmt: skip
@@ -232,7 +232,7 @@ def train_online(
         mean, std = dataset.obs.mean(0), dataset.obs.std(0)
     else:
         mean, std = space_normalization(cfg)
-    learner = cls(
+    learner = cls.from_config(
         cfg, "online", device=torch.device(device), obs_mean=mean, obs_std=std, init=init,
         seeds=None if seeds is None else [r.seed for r in batch.runs],
     )  # fmt: skip

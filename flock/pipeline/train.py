@@ -51,7 +51,7 @@ def run_train(
     evaluation worlds into its ``evaluation.json``, and returns their metrics. An
     ``init`` path may name each seed's checkpoint with ``{seed}``.
     """
-    from flock.data import dataset as datasets
+    from flock.data.loader import load as load_rows
     from flock.data.outcomes import outcomes_for_rows, velocity_outcomes
     from flock.learn import algos, train
 
@@ -69,7 +69,7 @@ def run_train(
         soft = cfg.cloning.label_temperature > 0 and cls.action == "discrete"  # soft targets: the nine actions
 
         def clone(cfg_k: Config, folder: Path, labelled: bool) -> dict:
-            tr, val = datasets.load(data, val_fraction=cfg_k.bc.val_fraction, seed=cfg_k.bc.seed)
+            tr, val = load_rows(data, val_fraction=cfg_k.bc.val_fraction, seed=cfg_k.bc.seed)
             check_action_kind(tr, cls, algo, data)
             targets = bc_targets(data, tr, cfg_k) if soft else None
             seed_eval = _labelled(on_eval, cfg_k.bc.seed) if labelled and on_eval is not None else on_eval
@@ -81,10 +81,11 @@ def run_train(
         out_metrics = train.one_by_one(lambda c, f, _: clone(c, f, True), "bc", cfg, out, seeds, None, resume)
         return _score_seeds(out, seeds, out_metrics, cfg, device)
     if stage is Stage.offline:
-        transitions = datasets.load(data)
+        transitions = load_rows(data)
         check_action_kind(transitions, cls, algo, data)
         if cls.action == "continuous":
-            velocities = cls.candidates(cfg, transitions) if len(transitions) else None
+            own = for_stage(getattr(cfg, cls.section), "offline")
+            velocities = cls.candidates(own, transitions) if len(transitions) else None
             outcomes = (
                 None if velocities is None else velocity_outcomes(data, transitions, velocities, cfg.env)
             )
@@ -94,7 +95,7 @@ def run_train(
             outcomes = None
         metrics = train.train_offline(cfg, transitions, out, init=inits, outcomes=outcomes, seeds=seeds, **kw)
     else:
-        dataset = datasets.load(data) if data else None
+        dataset = load_rows(data) if data else None
         if dataset is not None:
             check_action_kind(dataset, cls, algo, data)
         metrics = train.train_online(cfg, out, init=inits, dataset=dataset, seeds=seeds, **kw)

@@ -1,28 +1,36 @@
 """The algorithm registry: one file per algorithm in this folder, one line per algorithm here.
 
-A checkpoint records its algorithm's name; :func:`load_policy` dispatches on it.
+A checkpoint records its algorithm's name; :func:`load_policy` dispatches on it. Importing
+the registry imports every algorithm (and torch): callers that only need ``flock --help``
+import it inside the function that trains or loads.
 """
 
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
 
 from flock.errors import FlockError
 from flock.learn.algorithm import Algorithm
+from flock.learn.algos.bc import BC
+from flock.learn.algos.cbc import ContinuousBC
+from flock.learn.algos.ddqn import DoubleDQN
+from flock.learn.algos.dqn import DQN
+from flock.learn.algos.drqn import DRQN
+from flock.learn.algos.rbc import RecurrentBC
+from flock.learn.algos.td3 import DDPG, TD3, TD3BC
 from flock.rollout import Policy
 
-#: name -> "module:Class", imported only when asked for (torch loads with them).
-ALGORITHMS: dict[str, str] = {
-    "bc": "flock.learn.algos.bc:BC",
-    "ddqn": "flock.learn.algos.ddqn:DoubleDQN",
-    "dqn": "flock.learn.algos.dqn:DQN",
-    "cbc": "flock.learn.algos.cbc:ContinuousBC",
-    "td3bc": "flock.learn.algos.td3:TD3BC",
-    "td3": "flock.learn.algos.td3:TD3",
-    "ddpg": "flock.learn.algos.td3:DDPG",
-    "rbc": "flock.learn.algos.rbc:RecurrentBC",
-    "drqn": "flock.learn.algos.drqn:DRQN",
+#: name -> the class that runs it.
+ALGORITHMS: dict[str, type[Algorithm]] = {
+    "bc": BC,
+    "ddqn": DoubleDQN,
+    "dqn": DQN,
+    "cbc": ContinuousBC,
+    "td3bc": TD3BC,
+    "td3": TD3,
+    "ddpg": DDPG,
+    "rbc": RecurrentBC,
+    "drqn": DRQN,
 }
 #: The algorithm each stage runs unless ``--algo`` says otherwise.
 DEFAULT_ALGOS = {"bc": "bc", "offline": "ddqn", "online": "ddqn"}
@@ -32,8 +40,7 @@ def get(name: str, stage: str | None = None) -> type[Algorithm]:
     """The class registered as ``name``; with ``stage``, one that can run it. Bad names get one line."""
     if name not in ALGORITHMS:
         raise FlockError(f"--algo {name}: choose one of {', '.join(ALGORITHMS)}")
-    module, _, cls_name = ALGORITHMS[name].partition(":")
-    cls = getattr(importlib.import_module(module), cls_name)
+    cls = ALGORITHMS[name]
     if stage is not None and stage not in cls.stages:
         raise FlockError(
             f"--algo {name} runs stage{'s' * (len(cls.stages) > 1)} {', '.join(cls.stages)}, not --stage {stage}"

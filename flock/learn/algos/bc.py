@@ -12,12 +12,10 @@ from __future__ import annotations
 import copy
 from typing import Any
 
-import numpy as np
 import torch
 
-from flock.config import Config
 from flock.errors import FlockError
-from flock.learn.algorithm import Algorithm
+from flock.learn.algorithm import Algorithm, Setup
 from flock.learn.losses import bc_loss
 from flock.learn.nets import QPolicy, build_network
 from flock.learn.optim import LeanAdam, apply_loss
@@ -29,6 +27,7 @@ class BC(Algorithm):
 
     name = "bc"
     section = "cloning"
+    network_section = "ddqn"
     stages = ("bc",)
     schedule = "epochs"
     compiled_steps = ("update",)
@@ -36,32 +35,33 @@ class BC(Algorithm):
     #: so their minibatch schedules differ: each seed is its own run.
     batched = False
 
-    def __init__(
-        self, cfg: Config, stage: str, *, device: torch.device, train: Any, val: Any,
-        targets: np.ndarray | None = None, **_: Any,
-    ) -> None:  # fmt: skip
-        bc, own = cfg.bc, cfg.cloning
-        if len(train.obs) == 0 or len(val.obs) == 0:
+    def prepare(self, setup: Setup) -> None:
+        train, targets = setup.train, setup.targets
+        if len(train.obs) == 0 or len(setup.val.obs) == 0:
             raise FlockError("bc: the dataset has no transitions to train or validate on")
         if targets is not None and targets.shape != (len(train.obs), N_ACTIONS):
             raise FlockError(f"bc: targets of shape {targets.shape} for {len(train.obs)} transitions")
-        self.cfg, self.device, self.seeds = cfg, device, [bc.seed]
-        self.total, self.batch_size, self.patience = bc.epochs, own.batch_size, bc.patience
-        torch.manual_seed(bc.seed)
-        self.net = build_network(cfg.ddqn, train.obs.shape[1])  # 13 inputs with env.observe_radii
-        self.net.set_normalization(train.obs.mean(0), train.obs.std(0))
-        self.net.to(device).train()
-        self.lean = LeanAdam(self.net, own.lr)
-        self.x = torch.as_tensor(train.obs, dtype=torch.float32, device=device)
-        self.y = (
-            torch.as_tensor(train.expert_actions, dtype=torch.int64, device=device)
-            if targets is None
-            else torch.as_tensor(targets, dtype=torch.float32, device=device)
-        )
-        self.xv = torch.as_tensor(val.obs, dtype=torch.float32, device=device)
-        self.yv = torch.as_tensor(val.expert_actions, dtype=torch.int64, device=device)
+        self.batch_size, self.patience = self.own.batch_size, self.run.patience
         self.best_acc, self.best_epoch, self.stale = -1.0, 0, 0
         self.best_state: dict[str, torch.Tensor] | None = None
+
+    def new_member(self, init: None, setup: Setup) -> torch.nn.Module:
+        net = build_network(setup.network, setup.train.obs.shape[1])  # 13 inputs with env.observe_radii
+        net.set_normalization(setup.train.obs.mean(0), setup.train.obs.std(0))
+        return net
+
+    def assemble(self, members: list[torch.nn.Module], setup: Setup) -> None:
+        train, val, targets, dev = setup.train, setup.val, setup.targets, self.device
+        self.net = members[0].to(dev).train()
+        self.lean = LeanAdam(self.net, self.own.lr)
+        self.x = torch.as_tensor(train.obs, dtype=torch.float32, device=dev)
+        self.y = (
+            torch.as_tensor(train.expert_actions, dtype=torch.int64, device=dev)
+            if targets is None
+            else torch.as_tensor(targets, dtype=torch.float32, device=dev)
+        )
+        self.xv = torch.as_tensor(val.obs, dtype=torch.float32, device=dev)
+        self.yv = torch.as_tensor(val.expert_actions, dtype=torch.int64, device=dev)
 
     def modules(self) -> dict[str, Any]:
         return {"net": self.net, "optimizer": self.lean.opt}

@@ -14,25 +14,14 @@ import copy
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 
-from flock.config import Config
 from flock.errors import FlockError
 from flock.learn.actor_critic import Actor, ActorCritic, ContinuousPolicy
-from flock.learn.algorithm import Algorithm
+from flock.learn.algorithm import Algorithm, Setup
+from flock.learn.continuous import continuous_policy_from_checkpoint, expert_velocities
 from flock.learn.losses import regression_loss
 from flock.learn.optim import LeanAdam, apply_loss
-
-
-def expert_velocities(rows: Any, what: str) -> np.ndarray:
-    """The a*_c labels of dataset rows (M, 2), or one clear line when the dataset has none."""
-    labels = getattr(rows, "expert_velocity", None)
-    if labels is None or not np.isfinite(labels).all():
-        raise FlockError(
-            f"{what}: the dataset holds no a*_c labels (expert_velocity); write it again with flock generate"
-        )
-    return np.asarray(labels, np.float32)
 
 
 class ContinuousBC(Algorithm):
@@ -40,6 +29,7 @@ class ContinuousBC(Algorithm):
 
     name = "cbc"
     section = "cloning"
+    network_section = "td3"
     action = "continuous"
     stages = ("bc",)
     schedule = "epochs"
@@ -47,26 +37,27 @@ class ContinuousBC(Algorithm):
     #: As BC: seeds differ in their split and stop at their own epoch.
     batched = False
 
-    def __init__(
-        self, cfg: Config, stage: str, *, device: torch.device, train: Any, val: Any, **_: Any
-    ) -> None:
-        bc, own = cfg.bc, cfg.cloning
-        if len(train.obs) == 0 or len(val.obs) == 0:
+    def prepare(self, setup: Setup) -> None:
+        if len(setup.train.obs) == 0 or len(setup.val.obs) == 0:
             raise FlockError("cbc: the dataset has no transitions to train or validate on")
-        self.cfg, self.device, self.seeds = cfg, torch.device(device), [bc.seed]
-        self.total, self.batch_size, self.patience = bc.epochs, own.batch_size, bc.patience
-        torch.manual_seed(bc.seed)
-        self.actor = Actor(1, cfg.td3.actor_hidden, cfg.td3.negative_slope, train.obs.shape[1])
-        self.actor.set_normalization(train.obs.mean(0), train.obs.std(0))
-        self.actor.to(self.device).train()
-        self.lean = LeanAdam(self.actor, own.lr, pad=True)
-        dev = self.device
+        self.batch_size, self.patience = self.own.batch_size, self.run.patience
+        self.best_mse, self.best_epoch, self.stale = float("inf"), 0, 0
+        self.best_state: dict[str, torch.Tensor] | None = None
+
+    def new_member(self, init: None, setup: Setup) -> Actor:
+        net, train = setup.network, setup.train
+        actor = Actor(1, net.actor_hidden, net.negative_slope, train.obs.shape[1])
+        actor.set_normalization(train.obs.mean(0), train.obs.std(0))
+        return actor
+
+    def assemble(self, members: list[Actor], setup: Setup) -> None:
+        dev, train, val = self.device, setup.train, setup.val
+        self.actor = members[0].to(dev).train()
+        self.lean = LeanAdam(self.actor, self.own.lr, pad=True)
         self.x = torch.as_tensor(train.obs, dtype=torch.float32, device=dev)
         self.y = torch.as_tensor(expert_velocities(train, "cbc"), device=dev)
         self.xv = torch.as_tensor(val.obs, dtype=torch.float32, device=dev)[None]
         self.yv = torch.as_tensor(expert_velocities(val, "cbc"), device=dev)[None]
-        self.best_mse, self.best_epoch, self.stale = float("inf"), 0, 0
-        self.best_state: dict[str, torch.Tensor] | None = None
 
     def modules(self) -> dict[str, Any]:
         return {"actor": self.actor, "optimizer": self.lean.opt}
@@ -79,8 +70,6 @@ class ContinuousBC(Algorithm):
 
     @classmethod
     def policy_from_checkpoint(cls, ckpt: dict[str, Any], path: Any, device: str) -> ContinuousPolicy:
-        from flock.learn.algos.td3 import continuous_policy_from_checkpoint  # td3 imports this module
-
         return continuous_policy_from_checkpoint(ckpt, Path(path), device)
 
     def offline_arrays(self) -> tuple[torch.Tensor, ...]:

@@ -23,9 +23,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from flock.config import Config, DDQNConfig, for_stage
+from flock.config import DDQNConfig
 from flock.errors import FlockError
-from flock.learn.algorithm import Algorithm
+from flock.learn.algorithm import Algorithm, Setup
 from flock.learn.checkpoint import init_from
 from flock.learn.losses import all_actions_loss, all_actions_target, cql_penalty, double_dqn_target, td_loss
 from flock.learn.nets import EnsemblePolicy, QEnsemble, QNetwork, QPolicy, SingleQ, build_network
@@ -59,54 +59,29 @@ class DoubleDQN(Algorithm):
     stages = ("offline", "online")
     compiled_steps = ("_dqn_update", "_all_actions_update")
 
-    def __init__(
-        self,
-        cfg: Config,
-        stage: str,
-        *,
-        device: torch.device,
-        obs_mean: np.ndarray,
-        obs_std: np.ndarray,
-        init: str | Path | list[str | Path] | None = None,
-        data: Any = None,
-        outcomes: tuple[np.ndarray, np.ndarray] | None = None,
-        seeds: list[int] | None = None,
-    ) -> None:
-        """``seeds=None`` trains the stage's seed on a :class:`SingleQ`; a list, one ensemble member each."""
-        run = cfg.run(stage)
-        self.cfg, self.stage, self.device = cfg, stage, device
-        self.ensemble = seeds is not None
-        self.seeds = list(seeds) if seeds is not None else [run.seed]
-        inits = list(init) if isinstance(init, (list, tuple)) else [init] * len(self.seeds)
-        if len(inits) != len(self.seeds):
-            raise FlockError(f"{stage}: {len(inits)} --init checkpoints for {len(self.seeds)} seeds")
-        finetune = inits[0] is not None
-        self.own = own = for_stage(cfg.ddqn, stage, finetune)
-        self.total = run.finetune_steps if stage == "online" and finetune else run.steps
-        self.gamma, lr, self.cql_alpha, self.train_bn = own.gamma, own.lr, own.cql_alpha, not own.freeze_bn
-        self.batch_size, self.target_update, self.eval_every = (
-            own.batch_size,
-            own.target_update,
-            run.eval_every,
-        )
+    def prepare(self, setup: Setup) -> None:
+        own = self.own
+        self.ensemble = setup.ensemble  # a list of seeds: stacked members, even of one
+        self.gamma, self.cql_alpha, self.train_bn = own.gamma, own.cql_alpha, not own.freeze_bn
+        self.batch_size, self.target_update = own.batch_size, own.target_update
         self.all_actions, self.eps_start, self.train_freq = own.all_actions, own.eps_start, own.train_freq
-        if own.all_actions and (outcomes is None or len(outcomes[0]) != len(data.obs)):
+        if own.all_actions and (self.outcomes is None or len(self.outcomes[0]) != len(self.data.obs)):
             raise FlockError(
                 "ddqn.offline_all_actions: needs every stored state's nine outcomes (pass outcomes)"
             )
-        self.data, self.outcomes = data, outcomes
-        members = []
-        for seed, path in zip(self.seeds, inits):
-            torch.manual_seed(seed)  # each member starts as a single-seed run of its seed would
-            members.append(new_q(own, path, obs_mean, obs_std))
-        net = QEnsemble.stack(members) if self.ensemble else SingleQ(members[0])
-        self.net: QEnsemble | SingleQ = net.to(device).train()
-        self.target = copy.deepcopy(self.net)
-        self.lean = LeanAdam(self.net, lr, pad=self.ensemble)
         self.epsilon: float | None = None
         self._online_next: torch.Tensor | None = None
         self._target_next: torch.Tensor | None = None
         self._done = 0
+
+    def new_member(self, init: str | Path | None, setup: Setup) -> QNetwork:
+        return new_q(self.own, init, setup.obs_mean, setup.obs_std)
+
+    def assemble(self, members: list[QNetwork], setup: Setup) -> None:
+        net = QEnsemble.stack(members) if self.ensemble else SingleQ(members[0])
+        self.net: QEnsemble | SingleQ = net.to(self.device).train()
+        self.target = copy.deepcopy(self.net)
+        self.lean = LeanAdam(self.net, self.own.lr, pad=self.ensemble)
 
     def modules(self) -> dict[str, Any]:
         return {"net": self.net, "target": self.target, "optimizer": self.lean.opt}

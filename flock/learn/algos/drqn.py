@@ -23,9 +23,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from flock.config import Config, DRQNConfig, for_stage
+from flock.config import DRQNConfig
 from flock.errors import FlockError
-from flock.learn.algorithm import Algorithm
+from flock.learn.algorithm import Algorithm, Setup
 from flock.learn.algos.ddqn import epsilon_at
 from flock.learn.losses import all_actions_loss, all_actions_target, cql_penalty, double_dqn_target, td_loss
 from flock.learn.optim import LeanAdam, apply_loss
@@ -89,52 +89,33 @@ class DRQN(RecurrentPolicies, Algorithm):
     #: Its unrolled LSTM compiles into a slower step than the eager one (docs/performance.md).
     compile_pays = False
 
-    def __init__(
-        self,
-        cfg: Config,
-        stage: str,
-        *,
-        device: torch.device,
-        obs_mean: np.ndarray,
-        obs_std: np.ndarray,
-        init: str | Path | list[str | Path] | None = None,
-        data: Any = None,
-        outcomes: tuple[np.ndarray, np.ndarray] | None = None,
-        seeds: list[int] | None = None,
-    ) -> None:
-        run = cfg.run(stage)
-        if seeds is not None and len(seeds) != 1:
-            raise FlockError("drqn trains one seed per run; give --seeds one at a time")
-        if isinstance(init, (list, tuple)):
-            init = init[0]
-        self.cfg, self.stage, self.device = cfg, stage, device
-        self.seeds = list(seeds) if seeds is not None else [run.seed]
-        finetune = init is not None
-        self.own = own = for_stage(cfg.drqn, stage, finetune)
-        self.gamma, self.steps = own.gamma, cfg.env.episode_steps
-        self.total = run.finetune_steps if stage == "online" and finetune else run.steps
-        lr, self.cql_alpha, self.eps_start = own.lr, own.cql_alpha, own.eps_start
-        self.batch_size, self.target_update, self.all_actions = (
+    def prepare(self, setup: Setup) -> None:
+        own = self.own
+        self.gamma, self.cql_alpha, self.eps_start = own.gamma, own.cql_alpha, own.eps_start
+        self.batch_size, self.train_freq, self.steps = (
             own.batch_episodes,
-            own.target_update,
-            own.all_actions,
+            own.train_every,
+            setup.env.episode_steps,
         )
-        self.eval_every, self.train_freq = run.eval_every, own.train_every
-        if stage == "offline":
-            if data is None or len(data.obs) == 0:
+        self.target_update, self.all_actions = own.target_update, own.all_actions
+        if setup.stage == "offline":
+            if self.data is None or len(self.data.obs) == 0:
                 raise FlockError("offline: the dataset has no transitions")
-            self.episode_obs = episodes_of(data, self.steps)
-        if own.all_actions and (outcomes is None or len(outcomes[0]) != len(data.obs)):
+            self.episode_obs = episodes_of(self.data, self.steps)
+        if own.all_actions and (self.outcomes is None or len(self.outcomes[0]) != len(self.data.obs)):
             raise FlockError(
                 "drqn.offline_all_actions: needs every stored state's nine outcomes (pass outcomes)"
             )
-        self.data, self.outcomes = data, outcomes
-        torch.manual_seed(self.seeds[0])
-        self.net = new_recurrent(own, init, obs_mean, obs_std).to(device).train()
-        self.target = copy.deepcopy(self.net)
-        self.lean = LeanAdam(self.net, lr)
         self.epsilon: float | None = None
         self.hidden: torch.Tensor | None = None  # the acting state of every training world (online)
+
+    def new_member(self, init: str | Path | None, setup: Setup) -> RecurrentQNetwork:
+        return new_recurrent(self.own, init, setup.obs_mean, setup.obs_std)
+
+    def assemble(self, members: list[RecurrentQNetwork], setup: Setup) -> None:
+        self.net = members[0].to(self.device).train()
+        self.target = copy.deepcopy(self.net)
+        self.lean = LeanAdam(self.net, self.own.lr)
 
     def modules(self) -> dict[str, Any]:
         return {"net": self.net, "target": self.target, "optimizer": self.lean.opt}

@@ -33,52 +33,22 @@ runs resume exactly and a member of a seed batch follows its single-seed run.
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 import torch
 
-from flock.config import Config, config_from_saved, for_stage
+from flock.config import TD3Config
 from flock.errors import FlockError
 from flock.learn.actor_critic import Actor, ActorCritic, ContinuousPolicy, Critic, flat_view, parts
-from flock.learn.algorithm import Algorithm
-from flock.learn.algos.cbc import expert_velocities
-from flock.learn.checkpoint import check_init_width, checkpoint_action, load_checkpoint, saved_obs_dim
+from flock.learn.algorithm import Algorithm, Setup
+from flock.learn.checkpoint import check_init_width, saved_obs_dim
+from flock.learn.continuous import check_continuous_init, continuous_policy_from_checkpoint, expert_velocities
 from flock.learn.losses import actor_loss, critic_loss, smoothed_target_actions, td3_bc_actor_loss, td3_target
 from flock.learn.optim import LeanAdam, apply_loss
 from flock.world.dynamics import Dynamics
 from flock.world.spaces import append_radii
-
-
-def actor_from_checkpoint(ckpt: dict[str, Any], path: str | Path) -> Actor:
-    """The actor a continuous checkpoint holds, built from its own config."""
-    cfg = config_from_saved(ckpt["config"])
-    state = parts(ckpt["model"], "actor")
-    actor = Actor(1, cfg.td3.actor_hidden, cfg.td3.negative_slope, saved_obs_dim(state))
-    try:
-        actor.load_state_dict(state)
-    except RuntimeError as exc:
-        first = str(exc).strip().splitlines()[0]
-        raise FlockError(f"{path}: weights do not fit the actor of its config ({first})") from None
-    return actor
-
-
-def continuous_policy_from_checkpoint(ckpt: dict[str, Any], path: Any, device: str) -> ContinuousPolicy:
-    actor = actor_from_checkpoint(ckpt, path).eval()
-    return ContinuousPolicy(actor, name=f"{ckpt['stage']}:{Path(path).name}", device=device)
-
-
-def check_continuous_init(path: str | Path, algo: str) -> dict[str, Any]:
-    """``--init``'s checkpoint, which must hold a continuous policy: one clear line otherwise."""
-    ckpt = load_checkpoint(path)
-    if checkpoint_action(ckpt) != "continuous":
-        raise FlockError(
-            f"--init {path}: a checkpoint of discrete actions (--algo {ckpt['algo']}); --algo {algo} "
-            "starts from a continuous one (cbc, td3bc, td3, ddpg)"
-        )
-    return ckpt
 
 
 class TD3(Algorithm):
@@ -90,70 +60,38 @@ class TD3(Algorithm):
     stages: ClassVar[tuple[str, ...]] = ("online",)
     loss_names = ("critic_loss", "actor_loss")
     compiled_steps = ("_critic_step", "_actor_step")
-    #: Settings of the ``td3`` section this algorithm pins (DDPG switches TD3's three off).
-    switches: ClassVar[dict[str, Any]] = {}
 
-    def __init__(
-        self,
-        cfg: Config,
-        stage: str,
-        *,
-        device: torch.device,
-        obs_mean: np.ndarray,
-        obs_std: np.ndarray,
-        init: str | Path | list[str | Path] | None = None,
-        data: Any = None,
-        outcomes: Any = None,
-        seeds: list[int] | None = None,
-    ) -> None:
-        run = cfg.run(stage)
-        offline = stage == "offline"
-        seed_list = list(seeds) if seeds is not None else [run.seed]
-        inits = list(init) if isinstance(init, (list, tuple)) else [init] * len(seed_list)
-        if len(inits) != len(seed_list):
-            raise FlockError(f"{stage}: {len(inits)} --init checkpoints for {len(seed_list)} seeds")
-        self.finetune = not offline and inits[0] is not None
-        t = dataclasses.replace(for_stage(cfg.td3, stage, self.finetune), **self.switches)
-        self.cfg, self.t, self.stage, self.device, self.seeds = cfg, t, stage, torch.device(device), seed_list
-        self.gamma, self.policy_delay = t.gamma, t.policy_delay
-        self.target_noise, self.noise_clip, self.tau, self.alpha = (
-            t.target_noise,
-            t.noise_clip,
-            t.tau,
-            t.alpha,
-        )
-        self.total = run.finetune_steps if self.finetune else run.steps
-        self.batch_size, self.eval_every = t.batch_size, run.eval_every
-        lrs, self.explore, self.random_steps, self.bc_weight = (
-            (t.actor_lr, t.critic_lr),
-            t.explore_noise,
-            t.random_steps,
-            t.bc_weight,
-        )
+    def prepare(self, setup: Setup) -> None:
+        #: The ``td3`` section as this stage uses it (its ``offline_``/``finetune_`` overlay applied).
+        self.t: TD3Config = self.own
+        t = self.t
+        self.gamma, self.policy_delay, self.tau, self.alpha = t.gamma, t.policy_delay, t.tau, t.alpha
+        self.target_noise, self.noise_clip, self.batch_size = t.target_noise, t.noise_clip, t.batch_size
+        self.explore, self.random_steps = t.explore_noise, t.random_steps
+        self.finetune = setup.finetune
         #: Offline, the first updates fit only the critics (the warm-up) and the actor loss keeps its BC term.
-        self.warmup, self.bc_weight = (t.critic_warmup, 1.0) if offline else (0, self.bc_weight)
+        self.warmup, self.bc_weight = (t.critic_warmup, 1.0) if setup.stage == "offline" else (0, t.bc_weight)
         #: Fraction of every online minibatch drawn from the dataset (with --data): RLPD.
         self.offline_fraction = 0.5 if self.finetune and t.symmetric_sampling else 0.0
-        self.data, self.outcomes = data, outcomes
-        actors, critics = [], []
-        for seed, path in zip(self.seeds, inits):
-            torch.manual_seed(seed)  # each member starts as a single-seed run of its seed would
-            width = len(obs_mean)  # 13 with env.observe_radii
-            actor = Actor(1, t.actor_hidden, t.negative_slope, width)
-            critic = Critic(
-                1, 2 if t.twin_critics else 1, t.critic_hidden, t.negative_slope, t.layer_norm, width
-            )
-            actor.set_normalization(obs_mean, obs_std)
-            critic.set_normalization(obs_mean, obs_std)
-            if path is not None:
-                self._init_member(path, actor, critic)
-            actors.append(actor)
-            critics.append(critic)
-        dev = self.device
+        self.obs_mean, self.obs_std = setup.obs_mean, setup.obs_std
+
+    def new_member(self, init: str | Path | None, setup: Setup) -> tuple[Actor, Critic]:
+        t, width = self.t, len(self.obs_mean)  # 13 with env.observe_radii
+        actor = Actor(1, t.actor_hidden, t.negative_slope, width)
+        critic = Critic(1, 2 if t.twin_critics else 1, t.critic_hidden, t.negative_slope, t.layer_norm, width)
+        actor.set_normalization(self.obs_mean, self.obs_std)
+        critic.set_normalization(self.obs_mean, self.obs_std)
+        if init is not None:
+            self._init_member(init, actor, critic)
+        return actor, critic
+
+    def assemble(self, members: list[tuple[Actor, Critic]], setup: Setup) -> None:
+        actors, critics = [a for a, _ in members], [c for _, c in members]
+        dev, t = self.device, self.t
         self.actor, self.critic = Actor.cat(actors).to(dev).train(), Critic.cat(critics).to(dev).train()
         self.actor_target, self.critic_target = Actor.cat(actors).to(dev), Critic.cat(critics).to(dev)
-        self.actor_opt = LeanAdam(self.actor, lrs[0], pad=True)
-        self.critic_opt = LeanAdam(self.critic, lrs[1], pad=True)
+        self.actor_opt = LeanAdam(self.actor, t.actor_lr, pad=True)
+        self.critic_opt = LeanAdam(self.critic, t.critic_lr, pad=True)
         self._actor_target_flat = flat_view(self.actor_target)
         self._critic_target_flat = flat_view(self.critic_target)
         self.gens = [torch.Generator(device=dev).manual_seed(seed) for seed in self.seeds]
@@ -301,36 +239,36 @@ class TD3BC(TD3):
     name = "td3bc"
     stages: ClassVar[tuple[str, ...]] = ("offline",)
 
-    def __init__(self, cfg: Config, stage: str, **kw: Any) -> None:
-        data = kw["data"]
-        if not cfg.td3.normalize_states:
+    def prepare(self, setup: Setup) -> None:
+        super().prepare(setup)
+        if not self.t.normalize_states:  # by the observation bounds instead of the dataset's statistics
             from flock.envs import observation_space
 
-            box = observation_space(cfg.env)
-            kw = {**kw, "obs_mean": (box.low + box.high) / 2, "obs_std": (box.high - box.low) / 2}
-        super().__init__(cfg, stage, **kw)
-        if cfg.td3.bc_target == "expert":
-            expert_velocities(data, "td3bc (td3.bc_target=expert)")
-        if (cfg.td3.sampled_actions > 0 or cfg.td3.actor_backups) and self.outcomes is None:
+            box = observation_space(setup.env)
+            self.obs_mean, self.obs_std = (box.low + box.high) / 2, (box.high - box.low) / 2
+        if self.t.bc_target == "expert":
+            expert_velocities(self.data, "td3bc (td3.bc_target=expert)")
+        if (self.t.sampled_actions > 0 or self.t.actor_backups) and self.outcomes is None:
             raise FlockError("td3.sampled_actions, td3.actor_backups: need the stored worlds (pass outcomes)")
-        self._dynamics = Dynamics(cfg.env)
+        self._dynamics = Dynamics(setup.env)
 
     @classmethod
-    def candidates(cls, cfg: Config, rows: Any) -> np.ndarray | None:
+    def candidates(cls, own: Any, rows: Any) -> np.ndarray | None:
         """``td3.sampled_actions`` velocities per stored state (M, K, 2): a*_c itself, then Gaussians around
         the taken action and a*_c in turn, clipped to the box; the last ``td3.sampled_uniform`` of them
-        uniform on the box instead. Part of the data: fixed streams, whatever the seed."""
-        k = cfg.td3.sampled_actions
+        uniform on the box instead. Part of the data: fixed streams, whatever the seed (``own``: the
+        offline ``td3`` section)."""
+        k = own.sampled_actions
         if k == 0:  # actor backups still need the stored worlds
-            return np.zeros((len(rows.obs), 0, 2)) if cfg.td3.actor_backups else None
+            return np.zeros((len(rows.obs), 0, 2)) if own.actor_backups else None
         taken = np.asarray(rows.actions, np.float64)
         expert = getattr(rows, "expert_velocity", None)
         expert = taken if expert is None or not np.isfinite(expert).all() else np.asarray(expert, np.float64)
         centres = np.stack([expert if j % 2 == 0 else taken for j in range(k)], 1)
-        noise = np.random.default_rng(20210612).normal(0.0, cfg.td3.sample_noise, centres.shape)
+        noise = np.random.default_rng(20210612).normal(0.0, own.sample_noise, centres.shape)
         noise[:, 0] = 0.0
         out = np.clip(centres + noise, -1.0, 1.0)
-        u = min(cfg.td3.sampled_uniform, k - 1)
+        u = min(own.sampled_uniform, k - 1)
         if u:  # the last u anywhere in the box: the critics see real outcomes wherever the actor may go
             out[:, k - u :] = np.random.default_rng(20210613).uniform(-1.0, 1.0, (len(out), u, 2))
         return out
