@@ -20,6 +20,7 @@ that never stopped.
 from __future__ import annotations
 
 from collections import deque
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -249,6 +250,116 @@ def _draw(
     )
 
 
+@dataclass
+class _Online:
+    """What the online loop carries between vector steps (and a checkpoint holds) beside the algorithm."""
+
+    obs: np.ndarray
+    step: int = 0
+    meter: LossMeter = field(default_factory=LossMeter)
+    returns: list[deque[float]] = field(default_factory=list)
+    running: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+def _replays(
+    algo: Algorithm, batch: SeedRuns, fields: dict[str, Any], dataset: Any
+) -> tuple[Replay, Replay | None, float]:
+    """The online replay, and the dataset as a replay of its own (RLPD) with its share of every minibatch.
+
+    Without ``offline_fraction`` the dataset's last ``online.buffer_size`` rows seed the replay instead.
+    """
+    on, steps, members = batch.cfg.online, batch.cfg.env.episode_steps, len(algo.seeds)
+
+    def replay(rows: int) -> Replay:
+        """A replay of ``rows`` transitions: whole episodes for a recurrent algorithm."""
+        if algo.recurrent:
+            return EpisodeReplay(max(1, rows // steps), fields, steps, members * on.num_envs, members)
+        return ReplayBuffer(rows, fields, members=members)
+
+    buffer = replay(on.buffer_size)
+    if dataset is None or len(dataset.obs) == 0:
+        return buffer, None, 0.0
+    fraction = algo.offline_fraction
+    keep = slice(None) if fraction > 0 else slice(-on.buffer_size, None)
+    columns = (
+        dataset.obs[keep], dataset.actions[keep], dataset.rewards[keep],
+        dataset.next_obs[keep], dataset.terminated[keep],
+    )  # fmt: skip
+    if fraction == 0:
+        buffer.add_shared(*columns)
+        return buffer, None, 0.0
+    offline = replay(len(columns[0]))
+    offline.add_shared(*columns)
+    return buffer, offline, fraction
+
+
+def _restore_online(
+    ckpt: dict[str, Any], algo: Algorithm, rngs: list[np.random.Generator], batch: SeedRuns,
+    buffer: Replay, env: Any, run: _Online,
+) -> None:  # fmt: skip
+    """The online loop's state from a checkpoint: the algorithm's, the replay, every world, the curves."""
+    state = restore(ckpt, algo, rngs, batch)
+    run.step = int(ckpt["step"])
+    buffer.load(state["buffer"])
+    saved = state["env"]
+    env.set_state({k: v if k == "rngs" else v.numpy() for k, v in saved.items()})
+    run.obs = saved["obs"].numpy()
+    run.meter = LossMeter(state["losses"])
+    for window, saved_returns in zip(run.returns, state["returns"]):
+        window.extend(saved_returns)
+    run.running = state["running"].numpy().copy()
+
+
+def _save_online(
+    batch: SeedRuns, algo: Algorithm, rngs: list[np.random.Generator], buffer: Replay, env: Any, run: _Online
+) -> None:
+    """The resumable checkpoint at the end of a vector step: the worlds and the replay match ``run.step``."""
+    save_state(
+        batch, algo, run.step, rngs, buffer=buffer.state(), losses=run.meter.values,
+        returns=[list(w) for w in run.returns], running=torch.from_numpy(run.running.copy()),
+        env={
+            **{k: v if k == "rngs" else torch.from_numpy(v) for k, v in env.get_state().items()},
+            "obs": torch.from_numpy(run.obs.copy()),
+        },
+    )  # fmt: skip
+
+
+def _env_step(env: Any, algo: Algorithm, buffer: Replay, run: _Online, actions: np.ndarray, per: int) -> None:
+    """One vector step: store its transitions (truncation bootstraps from the final observation)."""
+    next_obs, rewards, terminated, truncated, info = env.step(actions)
+    stored_next = np.where(truncated[:, None], info.get("final_obs", next_obs), next_obs)
+    ended = truncated | terminated
+    buffer.add(run.obs, actions, rewards, stored_next, terminated, ended=ended)
+    run.running += rewards
+    for e in np.flatnonzero(ended):
+        run.returns[e // per].append(float(run.running[e]))
+        run.running[e] = 0.0
+    algo.reset(ended)
+    run.obs = next_obs
+
+
+def _train_chunk(
+    algo: Algorithm, batch: SeedRuns, run: _Online, chunk: range, updates: list[int],
+    batches: tuple[torch.Tensor, ...] | None, on_eval: OnEval | None, bar: Any, task: Any,
+) -> None:  # fmt: skip
+    """The updates a vector step owes (one minibatch slice each), target syncs and evaluations, step by step."""
+    b, members, on, done = algo.batch_size, len(algo.seeds), batch.cfg.online, 0
+    for run.step in chunk:
+        if done < len(updates) and run.step == updates[done]:
+            rows = slice(done * b, (done + 1) * b)
+            losses = algo.update(tuple(t[:, rows] for t in batches))  # type: ignore[union-attr]
+            _add_losses(run.meter, losses, run.step, batch)
+            done += 1
+        algo.on_step(run.step)
+        if run.step % on.eval_every == 0 or run.step == algo.total:
+            shared = algo.log_values()
+            values = [
+                {**own, **shared, "train_return": float(np.mean(w)) if w else float("nan")}
+                for own, w in zip(run.meter.means(algo.loss_names, members), run.returns)
+            ]
+            advance(bar, task, 0, info=_info(_log_evals(batch, algo, run.step, values, on_eval)))
+
+
 def run_online(
     algo: Algorithm,
     batch: SeedRuns,
@@ -272,105 +383,35 @@ def run_online(
     on = batch.cfg.online
     members, per = len(algo.seeds), on.num_envs
     rngs = _rngs(algo)
+    continuous = algo.action == "continuous"
     env = FlockVectorEnv(
-        members * per,
-        batch.cfg.env,
-        autoreset_mode=AutoresetMode.SAME_STEP,
-        continuous=algo.action == "continuous",
+        members * per, batch.cfg.env, autoreset_mode=AutoresetMode.SAME_STEP, continuous=continuous
     )
     fields = transition_fields(algo.action, env.single_observation_space.shape[0])
-    steps = batch.cfg.env.episode_steps
-
-    def replay(rows: int) -> Replay:
-        """A replay of ``rows`` transitions: whole episodes for a recurrent algorithm."""
-        if algo.recurrent:
-            return EpisodeReplay(max(1, rows // steps), fields, steps, members * per, members)
-        return ReplayBuffer(rows, fields, members=members)
-
-    buffer = replay(on.buffer_size)
-    has_data = dataset is not None and len(dataset.obs) > 0
-    fraction = algo.offline_fraction if has_data else 0.0
-    offline: Replay | None = None  # RLPD: the dataset as a replay of its own, a fixed share of each batch
-    if has_data:
-        keep = slice(None) if fraction > 0 else slice(-on.buffer_size, None)
-        columns = (
-            dataset.obs[keep], dataset.actions[keep], dataset.rewards[keep],
-            dataset.next_obs[keep], dataset.terminated[keep],
-        )  # fmt: skip
-        if fraction > 0:
-            offline = replay(len(columns[0]))
-            offline.add_shared(*columns)
-        else:
-            buffer.add_shared(*columns)
+    buffer, offline, fraction = _replays(algo, batch, fields, dataset)
     obs, _ = env.reset(seed=[w for seed in algo.seeds for w in world_seeds(seed, per)])
     algo.reset(np.ones(members * per, dtype=bool))
+    returns = [deque(maxlen=RETURN_WINDOW) for _ in range(members)]
+    run = _Online(obs, returns=returns, running=np.zeros(members * per))
     ckpt = resume_state(batch, algo) if resume else None
-    step = 0
-    meter = LossMeter()
-    returns: list[deque[float]] = [deque(maxlen=RETURN_WINDOW) for _ in range(members)]
-    running = np.zeros(members * per)
     if ckpt is not None:
-        state = restore(ckpt, algo, rngs, batch)
-        step = int(ckpt["step"])
-        buffer.load(state["buffer"])
-        saved = state["env"]
-        env.set_state({k: v if k == "rngs" else v.numpy() for k, v in saved.items()})
-        obs = saved["obs"].numpy()
-        meter = LossMeter(state["losses"])
-        for window, saved_returns in zip(returns, state["returns"]):
-            window.extend(saved_returns)
-        running = state["running"].numpy().copy()
-    total, b = algo.total, algo.batch_size
-    freq = algo.train_freq
+        _restore_online(ckpt, algo, rngs, batch, buffer, env, run)
+    total, b, freq = algo.total, algo.batch_size, algo.train_freq
     compile_steps(algo, on, max(0, total - on.learning_starts) // freq, torch.device(algo.device))
     algo.ready()
-
-    def checkpoint() -> None:
-        save_state(
-            batch, algo, step, rngs, buffer=buffer.state(), losses=meter.values,
-            returns=[list(w) for w in returns], running=torch.from_numpy(running.copy()),
-            env={
-                **{k: v if k == "rngs" else torch.from_numpy(v) for k, v in env.get_state().items()},
-                "obs": torch.from_numpy(obs.copy()),
-            },
-        )  # fmt: skip
-
     with progress(show_progress, total, batch.stage) as bar:
-        task = bar.add_task(batch.stage, total=total, completed=step, info="") if bar else None
-        while step < total:
-            chunk = range(step + 1, min(step + per, total) + 1)
+        task = bar.add_task(batch.stage, total=total, completed=run.step, info="") if bar else None
+        while run.step < total:
+            chunk = range(run.step + 1, min(run.step + per, total) + 1)
             ready = buffer.size > 0  # a recurrent replay holds nothing until the first episodes end
             updates = [s for s in chunk if ready and s > on.learning_starts and s % freq == 0]
             batches = _draw(buffer, offline, fraction, rngs, b, len(updates)) if updates else None
-            actions = algo.act(obs, step, rngs, batches)
-            next_obs, rewards, terminated, truncated, info = env.step(actions)
-            stored_next = np.where(truncated[:, None], info.get("final_obs", next_obs), next_obs)
-            ended = truncated | terminated
-            buffer.add(obs, actions, rewards, stored_next, terminated, ended=ended)
-            running += rewards
-            for e in np.flatnonzero(ended):
-                returns[e // per].append(float(running[e]))
-                running[e] = 0.0
-            algo.reset(ended)
-            obs = next_obs
-            done = 0
-            for step in chunk:
-                if done < len(updates) and step == updates[done]:
-                    rows = slice(done * b, (done + 1) * b)
-                    _add_losses(meter, algo.update(tuple(t[:, rows] for t in batches)), step, batch)  # type: ignore[union-attr]
-                    done += 1
-                algo.on_step(step)
-                if step % on.eval_every == 0 or step == total:
-                    shared = algo.log_values()
-                    values = [
-                        {**own, **shared, "train_return": float(np.mean(w)) if w else float("nan")}
-                        for own, w in zip(meter.means(algo.loss_names, members), returns)
-                    ]
-                    advance(bar, task, 0, info=_info(_log_evals(batch, algo, step, values, on_eval)))
-            if any(s % on.checkpoint_every == 0 for s in chunk) or step == total:
-                checkpoint()
+            _env_step(env, algo, buffer, run, algo.act(run.obs, run.step, rngs, batches), per)
+            _train_chunk(algo, batch, run, chunk, updates, batches, on_eval, bar, task)
+            if any(s % on.checkpoint_every == 0 for s in chunk) or run.step == total:
+                _save_online(batch, algo, rngs, buffer, env, run)
             advance(bar, task, len(chunk))
-    return finish(batch, algo, step, steps=step)
+    return finish(batch, algo, run.step, steps=run.step)
 
 
 def seeded_runs(
