@@ -138,7 +138,7 @@ def online_cases(cfg: Config, g: torch.Generator) -> list[Case]:
     """The feed-forward online update (the reference of the online rows) and DRQN's, LSTM and GRU."""
     dev, t = torch.device("cpu"), cfg.env.episode_steps
     mean, std = np.zeros(OBS_DIM), np.ones(OBS_DIM)
-    ff = DoubleDQN(cfg, "online", device=dev, obs_mean=mean, obs_std=std)
+    ff = DoubleDQN.from_config(cfg, "online", device=dev, obs_mean=mean, obs_std=std)
     ff.ready()
     b = cfg.ddqn.batch_size
     batch = (torch.randn(1, b, OBS_DIM, generator=g), torch.randint(0, N_ACTIONS, (1, b), generator=g),
@@ -152,7 +152,7 @@ def online_cases(cfg: Config, g: torch.Generator) -> list[Case]:
     cases: list[Case] = [("ddqn online", ff_update, b, cfg.ddqn.train_freq)]
     for cell in ("lstm", "gru"):
         c = dataclasses.replace(cfg, drqn=dataclasses.replace(cfg.drqn, cell=cell))
-        rq = DRQN(c, "online", device=dev, obs_mean=mean, obs_std=std)
+        rq = DRQN.from_config(c, "online", device=dev, obs_mean=mean, obs_std=std)
         rq.ready()
         seq = episodes(c.drqn.batch_episodes, t, g)
         cases.append((f"drqn online {cell}", lambda rq=rq, seq=seq: rq.update(seq),
@@ -168,7 +168,7 @@ def offline_cases(cfg: Config) -> list[Case]:
     n = len(rows.obs)
     rng = np.random.default_rng(1)
     outcomes = (rng.normal(size=(n, N_ACTIONS)), rng.normal(size=(n, N_ACTIONS, OBS_DIM)).astype(np.float32))
-    off = DoubleDQN(cfg, "offline", device=dev, obs_mean=mean, obs_std=std, data=rows, outcomes=outcomes)
+    off = DoubleDQN.from_config(cfg, "offline", device=dev, obs_mean=mean, obs_std=std, data=rows, outcomes=outcomes)
     off.ready()
     arrays = off.offline_arrays()
     idx = torch.as_tensor(rng.integers(0, n, (1, cfg.ddqn.offline_batch_size)))
@@ -178,7 +178,7 @@ def offline_cases(cfg: Config) -> list[Case]:
     ]
     for cell in ("lstm", "gru"):
         c = dataclasses.replace(cfg, drqn=dataclasses.replace(cfg.drqn, cell=cell))
-        roff = DRQN(c, "offline", device=dev, obs_mean=mean, obs_std=std, data=rows, outcomes=outcomes)
+        roff = DRQN.from_config(c, "offline", device=dev, obs_mean=mean, obs_std=std, data=rows, outcomes=outcomes)
         roff.ready()
         arrays = roff.offline_arrays()
         idx = torch.as_tensor(rng.integers(0, len(arrays[0]), (1, c.drqn.offline_batch_episodes)))

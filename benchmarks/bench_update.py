@@ -120,7 +120,7 @@ def build(case: Case, cfg: Config, compiled: bool) -> Any:
                     rng.normal(size=(5000, 9)),
                     rng.normal(size=(5000, 9, OBS_DIM)).astype(np.float32),
                 )
-    algo = get(case.algo)(cfg, case.stage, **kw)
+    algo = get(case.algo).from_config(cfg, case.stage, **kw)
     train = dataclasses.replace(cfg.offline, compile="on" if compiled else "off")
     compile_steps(algo, train, 10**9, CPU)
     algo.ready()
@@ -131,7 +131,7 @@ def batches(case: Case, algo: Any, n: int) -> list[tuple[torch.Tensor, ...]]:
     g = torch.Generator().manual_seed(0)
     s = len(algo.seeds)
     if case.stage == "online":
-        return [_transitions(s, algo.batch_size * (algo.cfg.online.num_envs if case.vector_step else 1),
+        return [_transitions(s, algo.batch_size * (algo.run.num_envs if case.vector_step else 1),
                              algo.action == "continuous", g) for _ in range(n)]  # fmt: skip
     arrays = algo.offline_arrays()
     rng = np.random.default_rng(0)
@@ -145,7 +145,7 @@ def stepper(case: Case, algo: Any) -> Callable[[tuple[torch.Tensor, ...]], None]
     """One update, or one vector step's acting and its updates."""
     if not case.vector_step:
         return algo.update
-    per, b = algo.cfg.online.num_envs, algo.batch_size
+    per, b = algo.run.num_envs, algo.batch_size
     rngs = [np.random.default_rng(seed) for seed in algo.seeds]
     obs = np.random.default_rng(1).normal(size=(per * len(algo.seeds), OBS_DIM)).astype(np.float32)
 
