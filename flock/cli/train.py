@@ -394,7 +394,7 @@ def evaluate_cmd(
     params: ParamsOpt = None,
     set_: SetOpt = None,
 ) -> None:
-    """Score a policy on the fixed evaluation worlds: reward, normalized score, flocking metrics."""
+    """Score a policy, or several at once (--each), on the fixed evaluation worlds: reward, normalized score, flocking metrics."""
     cfg = resolve_config(params, set_)
     if each:
         _check_each_alone(policy, json_out, rrd, actions, learners, radii_grid)
