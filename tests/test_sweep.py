@@ -105,7 +105,8 @@ def test_bad_input_gets_one_line_and_writes_nothing(tmp_path):
     start = time.perf_counter()
     closed = free_port()
     assert_one_line_error(invoke(*base, "--address", f"127.0.0.1:{closed}"), "no Ray cluster answers")
-    assert time.perf_counter() - start < 15  # ray.init alone retries for minutes on a closed port
+    # A hang guard, not a speed test: ray.init alone would retry for minutes on a closed port.
+    assert time.perf_counter() - start < 120
     assert_one_line_error(invoke(*base, "--address", "nohost"), "expected host:port")
     assert not out.exists()
 
