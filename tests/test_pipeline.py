@@ -22,12 +22,14 @@ pytestmark = pytest.mark.slow
 
 def tiny_profile(params: dict) -> dict:
     params["generate"].update(episodes=40, shard_episodes=20, batch_worlds=40)
-    params["bc"].update(epochs=2)
-    params["offline"].update(steps=200, eval_every=100, batch_size=64)
-    params["online"].update(steps=400, finetune_steps=300, learning_starts=100, checkpoint_every=200)
-    params["dqn"].update(
-        eval_every=200, eval_episodes=4, target_update=100, eps_decay_steps=300, buffer_size=5000
-    )
+    params["bc"].update(epochs=2, eval_episodes=4)
+    params["offline"].update(steps=200, eval_every=100, eval_episodes=4)
+    params["online"].update(
+        steps=400, finetune_steps=300, learning_starts=100, checkpoint_every=200, eval_every=200,
+        eval_episodes=4, buffer_size=5000,
+    )  # fmt: skip
+    params["ddqn"].update(offline_batch_size=64, target_update=100, eps_decay_steps=300)
+    params["td3"].update(offline_batch_size=64)
     params["evaluate"].update(episodes=4)
     params["td3"].update(random_steps=100)
     return params
