@@ -10,17 +10,14 @@ import typer
 from flock.cli.common import ParamsOpt, SetOpt, guarded
 from flock.errors import FlockError
 from flock.pipeline.common import parse_seeds, resolve_config, write_result
-from flock.pipeline.evaluate import portable
+from flock.pipeline.evaluate import portable, score_and_write
 from flock.pipeline.train import (
     OutputFolders,
     Stage,
     _open_recorder,
     option_overrides,
-    run_evaluate,
     run_train,
 )
-
-_portable = portable
 
 # -- the options of flock train, in the order its help lists them -------------------------------
 
@@ -317,7 +314,7 @@ def _evaluate_learners(
         who = "every member a boid" if policy == "boids" else f"{k} learners"
         record_learners_rollout(
             roll, rrd, cfg, name=f"evaluate-{Path(policy).stem}-learners-{0 if policy == 'boids' else k}",
-            label=f"evaluate {_portable(policy)}, {who}",
+            label=f"evaluate {portable(policy)}, {who}",
         )  # fmt: skip
     boids = policy == "boids"
     keys = FLOCK_METRIC_KEYS if boids else (*LEARNERS_RESULT_KEYS, "random_reward", "expert_reward")
@@ -359,19 +356,9 @@ def _evaluate_one(
     """``flock evaluate`` of one policy as the single learner: results, recording, table."""
     from flock.evaluate import RESULT_KEYS
 
-    result, roll = run_evaluate(policy, cfg, episodes=episodes, seed=seed, device=device, actions=actions)
-    if json_out is not None:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        result = write_result(json_out, policy, result)
-    else:
-        result = {"policy": policy, **result}
-    if rrd is not None:
-        from flock.viz.recorder import record_rollout
-
-        rrd.parent.mkdir(parents=True, exist_ok=True)
-        record_rollout(
-            roll, rrd, cfg, name=f"evaluate-{Path(policy).stem}", label=f"evaluate {_portable(policy)}"
-        )
+    result = score_and_write(
+        policy, cfg, actions=actions, json_out=json_out, rrd=rrd, episodes=episodes, seed=seed, device=device
+    )
     keys = (*RESULT_KEYS, "random_reward", "expert_reward")
     _print_metrics(f"evaluation of {policy} on {result['episodes']} worlds", result, keys)
 

@@ -71,6 +71,36 @@ def check_entries(entries: Sequence[Entry]) -> None:
             raise FlockError(f"--each {e.name}={e.policy}: no such checkpoint")
 
 
+def score_and_write(
+    policy: str,
+    cfg: Config,
+    *,
+    actions: str | None = None,
+    json_out: Path | None = None,
+    rrd: Path | None = None,
+    episodes: int | None = None,
+    seed: int | None = None,
+    device: str = "cpu",
+) -> dict[str, Any]:
+    """Score one policy spec; write its result to ``json_out`` and its rollouts to ``rrd`` where given.
+
+    Returns the result with the policy first, as ``json_out`` holds it.
+    """
+    from flock.pipeline.common import write_result
+    from flock.pipeline.train import run_evaluate
+
+    result, roll = run_evaluate(policy, cfg, episodes=episodes, seed=seed, device=device, actions=actions)
+    if rrd is not None:
+        from flock.viz.recorder import record_rollout
+
+        rrd.parent.mkdir(parents=True, exist_ok=True)
+        record_rollout(roll, rrd, cfg, name=f"evaluate-{Path(policy).stem}", label=f"evaluate {portable(policy)}")
+    if json_out is None:
+        return {"policy": policy, **result}
+    json_out.parent.mkdir(parents=True, exist_ok=True)
+    return write_result(json_out, policy, result)
+
+
 def evaluate_entry(
     entry: Entry,
     cfg: Config,
@@ -82,28 +112,16 @@ def evaluate_entry(
     record: bool,
 ) -> dict[str, Any]:
     """Score one entry and write ``<out>/<name>.json`` (and ``.rrd``); returns the written result."""
-    from flock.pipeline.common import write_result
-    from flock.pipeline.train import run_evaluate
-
-    result, roll = run_evaluate(entry.policy, cfg, episodes=episodes, seed=seed, device=device, actions=entry.actions)
-    if record:
-        from flock.viz.recorder import record_rollout
-
-        record_rollout(
-            roll,
-            out / f"{entry.name}.rrd",
-            cfg,
-            name=f"evaluate-{Path(entry.policy).stem}",
-            label=f"evaluate {portable(entry.policy)}",
-        )
-    return write_result(out / f"{entry.name}.json", entry.policy, result)
-
-
-def _worker_start() -> None:
-    # One thread per worker process: the workers share the cores between them.
-    import torch
-
-    torch.set_num_threads(1)
+    return score_and_write(
+        entry.policy,
+        cfg,
+        actions=entry.actions,
+        json_out=out / f"{entry.name}.json",
+        rrd=out / f"{entry.name}.rrd" if record else None,
+        episodes=episodes,
+        seed=seed,
+        device=device,
+    )
 
 
 def default_workers(n_entries: int) -> int:
@@ -150,7 +168,8 @@ def evaluate_many(
 
     # spawn, not fork: torch and numba hold threads and locks that a forked child must not inherit
     ctx = mp.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_start) as pool:
+    # Each worker runs one torch thread, as every flock command does (flock.pipeline.train._setup_torch).
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
         futures = {pool.submit(evaluate_entry, e, **kwargs): e for e in entries}
         try:
             for fut in as_completed(futures):
