@@ -7,14 +7,10 @@ graphs from it), so this also holds a cold-cache run equal to warm-cache runs.
 from __future__ import annotations
 
 import json
-import os
-import signal
-import subprocess
 import sys
-import time
 
 import pytest
-from test_resume import same_outputs
+from test_resume import run_straight_and_killed, same_outputs
 
 from flock.learn.compile import torch_can_compile
 
@@ -35,19 +31,6 @@ def test_sigkill_of_a_compiled_run_then_resume(tmp_path, algo):
     args += ["--no-progress", "--no-record"]
     for s in sets:
         args += ["--set", s]
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    straight, killed = tmp_path / "straight", tmp_path / "killed"
-    subprocess.run([*args, "--out", str(straight)], check=True, capture_output=True, env=env, cwd=tmp_path)
-    proc = subprocess.Popen([*args, "--out", str(killed)], env=env, cwd=tmp_path, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 300
-    while not (killed / "checkpoint.pt").exists():
-        assert proc.poll() is None, proc.stderr.read().decode()
-        assert time.monotonic() < deadline
-        time.sleep(0.02)
-    time.sleep(0.3)  # somewhere between checkpoints
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    assert not (killed / "model.pt").exists(), "the run finished before it could be killed"
-    subprocess.run([*args, "--out", str(killed), "--resume"], check=True, capture_output=True, env=env, cwd=tmp_path)
+    straight, killed = run_straight_and_killed(args, tmp_path, wait_s=300)
     same_outputs(straight, killed)
     assert json.loads((killed / "timing.json").read_text())["compiled"] is True

@@ -112,6 +112,28 @@ def test_resume_refuses_another_algorithm(tmp_path, tiny_data, tiny_outcomes):
         train.train_offline(c, tiny_data, tmp_path / "o", outcomes=tiny_outcomes, algo="dqn", resume=True)
 
 
+def run_straight_and_killed(args: list[str], folder: Path, wait_s: float) -> tuple[Path, Path]:
+    """``args --out straight`` uninterrupted; ``args --out killed`` SIGKILLed after its first checkpoint, then resumed.
+
+    Both run one thread, in ``folder``; waits up to ``wait_s`` for the checkpoint. Returns both folders.
+    """
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    straight, killed = folder / "straight", folder / "killed"
+    subprocess.run([*args, "--out", str(straight)], check=True, capture_output=True, env=env, cwd=folder)
+    proc = subprocess.Popen([*args, "--out", str(killed)], env=env, cwd=folder, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + wait_s
+    while not (killed / "checkpoint.pt").exists():
+        assert proc.poll() is None, proc.stderr.read().decode()
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    time.sleep(0.3)  # somewhere between checkpoints
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (killed / "model.pt").exists(), "the run finished before it could be killed"
+    subprocess.run([*args, "--out", str(killed), "--resume"], check=True, capture_output=True, env=env, cwd=folder)
+    return straight, killed
+
+
 def test_sigkill_then_resume_from_the_command_line(tmp_path):
     sets = [
         "bc.eval_episodes=3", "offline.eval_episodes=3", "online.eval_episodes=3", "evaluate.episodes=3", "online.steps=4000", "online.num_envs=4",
@@ -121,22 +143,5 @@ def test_sigkill_then_resume_from_the_command_line(tmp_path):
     args = [sys.executable, "-m", "flock.cli", "train", "--stage", "online", "--no-progress", "--no-record"]
     for s in sets:
         args += ["--set", s]
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    straight_out, killed = tmp_path / "straight", tmp_path / "killed"
-    subprocess.run(
-        [*args, "--out", str(straight_out)], check=True, capture_output=True, env=env, cwd=tmp_path
-    )
-    proc = subprocess.Popen([*args, "--out", str(killed)], env=env, cwd=tmp_path, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 120
-    while not (killed / "checkpoint.pt").exists():
-        assert proc.poll() is None, proc.stderr.read().decode()
-        assert time.monotonic() < deadline
-        time.sleep(0.02)
-    time.sleep(0.3)  # somewhere between checkpoints
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    assert not (killed / "model.pt").exists(), "the run finished before it could be killed"
-    subprocess.run(
-        [*args, "--out", str(killed), "--resume"], check=True, capture_output=True, env=env, cwd=tmp_path
-    )
-    same_outputs(straight_out, killed)
+    straight, killed = run_straight_and_killed(args, tmp_path, wait_s=120)
+    same_outputs(straight, killed)
