@@ -8,6 +8,7 @@ from typing import Annotated, Any
 import typer
 
 from flock.cli.common import ParamsOpt, SetOpt, guarded
+from flock.config.seeds import seed_folder
 from flock.errors import FlockError
 from flock.pipeline.common import parse_seeds, resolve_config, write_result
 from flock.pipeline.evaluate import portable, score_and_write
@@ -184,7 +185,7 @@ def _echo_trained(stage: Stage, out: Path, metrics: Any, seeds: list[int] | None
         ev = m["evaluation"]
         typer.echo(
             f"{stage.value} seed {seed}: normalized score {ev['normalized_score']:.3f} on {ev['episodes']} "
-            f"evaluation worlds -> {out / f'seed_{seed}' / 'model.pt'}"
+            f"evaluation worlds -> {seed_folder(out, seed) / 'model.pt'}"
         )
     typer.echo(f"summary over seeds: flock aggregate {out}")
 

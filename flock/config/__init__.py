@@ -11,8 +11,9 @@ that names the offending field.
 The sections: :mod:`flock.config.world` (env, generate, evaluate) and
 :mod:`flock.config.learn` (each driver's run settings, each algorithm's numbers);
 :mod:`flock.config.overlay` applies an algorithm's offline and fine-tuning overlay;
-:mod:`flock.config.load` reads and overrides them; :mod:`flock.config.renames` turns an
-old key into one line naming its new one, and moves an old checkpoint's config.
+:mod:`flock.config.load` reads and overrides them; :mod:`flock.config.seeds` says what a
+training seed's run is; :mod:`flock.config.renames` turns an old key into one line naming
+its new one, and moves an old checkpoint's config.
 """
 
 from flock.config.checks import ConfigError, Section, setting, validate

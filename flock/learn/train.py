@@ -26,7 +26,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from flock.config import Config, apply_overrides
+from flock.config import Config
+from flock.config.seeds import check_seeds, seed_folders, with_seed
 from flock.envs import observation_space
 from flock.errors import FlockError
 from flock.learn import algos
@@ -82,24 +83,11 @@ def space_normalization(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
     return (box.low + box.high) / 2, (box.high - box.low) / 2
 
 
-def seed_folders(out: str | Path, seeds: list[int]) -> list[Path]:
-    """The run folder of each seed of a seed batch: ``out/seed_<k>``."""
-    return [Path(out) / f"seed_{seed}" for seed in seeds]
-
-
-def _check_seeds(seeds: list[int]) -> None:
-    if not seeds:
-        raise FlockError("seeds: give at least one seed")
-    if len(set(seeds)) != len(seeds):
-        raise FlockError(f"seeds: {seeds} repeats a seed")
-
-
 def _batch(stage: str, cfg: Config, out: str | Path, seeds: list[int] | None, logger: Logger | None) -> Any:
     """The seed runs of a stage: the configured seed in ``out``, or each of ``seeds`` in its seed folder."""
     if seeds is None:
         return seeded_runs(stage, [cfg], [out], logger=logger)
-    _check_seeds(seeds)
-    cfgs = [apply_overrides(cfg, [f"{stage}.seed={s}"]) for s in seeds]
+    cfgs = [with_seed(cfg, stage, s) for s in check_seeds(seeds)]
     return seeded_runs(stage, cfgs, seed_folders(out, seeds), Path(out) / "checkpoint.pt", logger)
 
 
@@ -115,7 +103,7 @@ def one_by_one(
     ``init`` is one checkpoint for every seed or a list of one per seed; with ``resume``
     a seed whose folder already holds its metrics is read back, not retrained.
     """
-    _check_seeds(seeds)
+    check_seeds(seeds)
     inits = init if isinstance(init, list) else [init] * len(seeds)
     metrics = []
     for seed, folder, init_k in zip(seeds, seed_folders(out, seeds), inits):
@@ -123,7 +111,7 @@ def one_by_one(
         if resume and done.is_file():
             metrics.append(json.loads(done.read_text()))
             continue
-        metrics.append(run(apply_overrides(cfg, [f"{stage}.seed={seed}"]), folder, init_k))
+        metrics.append(run(with_seed(cfg, stage, seed), folder, init_k))
     return metrics
 
 

@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import json
 import math
-import re
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from flock.config.seeds import folder_seed
 from flock.errors import FlockError
 from flock.files import save_figure, write_atomic
 from flock.pipeline.aggregate_markdown import results_markdown
@@ -44,16 +44,15 @@ HEADLINE_PAIRS: tuple[tuple[str, str], ...] = (
 #: The x axis of each stage's training curve.
 STAGE_AXES = {"bc": "epoch", "offline": "gradient update", "online": "environment steps"}
 
-SEED_FOLDER = re.compile(r"seed_(\d+)")
 SWEEP_FILE = "sweep.json"
 
 
 def _seed_folders(folder: Path) -> dict[int, Path]:
     found = {}
     for p in sorted(folder.iterdir()):
-        m = SEED_FOLDER.fullmatch(p.name)
-        if m and p.is_dir():
-            found[int(m.group(1))] = p
+        seed = folder_seed(p)
+        if seed is not None and p.is_dir():
+            found[seed] = p
     return dict(sorted(found.items()))
 
 

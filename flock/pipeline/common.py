@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from flock.config import Config, ConfigError, load_config
+from flock.config.seeds import check_seeds
 from flock.errors import FlockError
 from flock.rollout import Policy
 
@@ -59,9 +60,7 @@ def parse_seeds(text: str) -> list[int]:
         raise FlockError(f"--seeds {text}: give a count (5), a range (10-14) or a list (0,3,7)") from None
     if not seeds:
         raise FlockError(f"--seeds {text}: no seeds (give at least one)")
-    if min(seeds) < 0 or len(set(seeds)) != len(seeds):
-        raise FlockError(f"--seeds {text}: seeds must be distinct and >= 0")
-    return seeds
+    return check_seeds(seeds, f"--seeds {text}")
 
 
 #: The file a seeded run folder holds its final score in: ``flock evaluate --json`` of its model.pt.

@@ -156,7 +156,7 @@ def _labelled(on_eval: Any, seed: int) -> Any:
 
 def _score_seeds(out: Path, seeds: list[int], metrics: list[dict], cfg: Config, device: str) -> list[dict]:
     """Each seed's final score on the evaluation worlds, into its folder's ``evaluation.json``."""
-    from flock.learn.train import seed_folders
+    from flock.config.seeds import seed_folders
     from flock.pipeline.common import write_evaluation
 
     for folder, m in zip(seed_folders(out, seeds), metrics):

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from flock.config import Config, ConfigError, apply_overrides
+from flock.config.seeds import SEED_FIELDS, check_seeds, seed_folder, with_seed
 from flock.errors import FlockError
 from flock.files import write_atomic
 from flock.pipeline.common import resolve_config
@@ -18,13 +19,6 @@ from flock.pipeline.sweep.grid import expand_grid, parse_grid
 FORMAT = 1
 SWEEP_FILE = "sweep.json"
 STAGES = ("bc", "offline", "online", "pipeline")
-#: The config fields a sweep's seed sets, per stage.
-SEED_FIELDS = {
-    "bc": ("bc.seed",),
-    "offline": ("offline.seed",),
-    "online": ("online.seed",),
-    "pipeline": ("bc.seed", "offline.seed", "online.seed"),
-}
 PIPELINE_STAGES = SWEEP_PIPELINE  # the plan's chain: bc, offline, online
 
 
@@ -54,12 +48,11 @@ class Sweep:
         return [(g, s) for g in self.groups for s in self.seeds]
 
     def run_folder(self, group: str, seed: int) -> Path:
-        return self.root / group / f"seed_{seed}"
+        return seed_folder(self.root / group, seed)
 
     def trial_config(self, group: str, seed: int) -> Config:
         """The config of one trial: the sweep's, the group's overrides, then the seed."""
-        seeds = [f"{f}={seed}" for f in SEED_FIELDS[self.stage]]
-        return apply_overrides(Config.from_dict(self.config), [*self.groups[group], *seeds])
+        return with_seed(apply_overrides(Config.from_dict(self.config), self.groups[group]), self.stage, seed)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -122,10 +115,7 @@ def plan_sweep(
     if isinstance(seeds, int) and seeds < 1:
         raise FlockError(f"--seeds {seeds}: a sweep needs at least one seed")
     seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
-    if not seed_list:
-        raise FlockError("--seeds: a sweep needs at least one seed")
-    if any(s < 0 for s in seed_list) or len(set(seed_list)) != len(seed_list):
-        raise FlockError(f"--seeds {seed_list}: seeds must be distinct and >= 0")
+    check_seeds(seed_list, f"--seeds {seed_list}")
     parsed = parse_grid(grid)
     seed_fields = SEED_FIELDS[stage]
     for key, _ in parsed:

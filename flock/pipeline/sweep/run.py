@@ -16,6 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from flock.config.seeds import seed_folder
 from flock.errors import FlockError
 from flock.pipeline.common import EVALUATION_FILE
 from flock.pipeline.sweep.cluster import ray_output, ray_session
@@ -111,7 +112,7 @@ def _failure_lines(failed: list[Any], watch: Any, command: str) -> list[str]:
     for result in failed:
         cfg = result.config or {}
         if "group" in cfg:
-            name = f"{cfg['group']}/seed_{cfg['seed']}"
+            name = seed_folder(cfg["group"], cfg["seed"]).as_posix()
         else:  # it never reported (its worker could not start it)
             name = watch.names.get(str(result.path), Path(str(result.path)).name)
         tries = watch.retries.get(name, 0) + 1

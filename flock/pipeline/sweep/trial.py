@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from flock.config import Config
+from flock.config.seeds import seed_folder
 from flock.errors import FlockError
 from flock.files import write_atomic
 from flock.pipeline.common import EVALUATION_FILE
@@ -147,7 +148,7 @@ def _total(stage: str, cfg: Config, init: Path | None) -> int:
 
 def trial_name(trial: Any) -> str:
     """Tune's name for a trial: its group and seed."""
-    return f"{trial.config['group']}/seed_{trial.config['seed']}"
+    return seed_folder(trial.config["group"], trial.config["seed"]).as_posix()
 
 
 def trial_dirname(trial: Any) -> str:
