@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
+from support.paths import FIXTURES, ROOT
 
 #: Phrases about the development process, not about what flock does for a user.
 PROCESS_WORDS = {
@@ -229,7 +229,7 @@ def test_the_schema_page_lists_every_stored_field() -> None:
 
 # --- results pages written from the pipeline's outputs ------------------------------------------------
 
-QUICK_REPORT = ROOT / "tests" / "fixtures" / "quick-report"
+QUICK_REPORT = FIXTURES / "quick-report"
 
 
 def _gen():

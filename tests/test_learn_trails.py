@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import ast
 import re
-from pathlib import Path
 
 import pytest
 import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
+from support.paths import ROOT
 
 #: (file, function or Class.method, a name it must call, import or read), hop by hop.
 ONLINE_BATCH = [

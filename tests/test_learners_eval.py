@@ -171,9 +171,9 @@ def test_a_policy_of_another_observation_width_is_refused() -> None:
 
 
 def test_a_learners_recording_draws_every_learner(tmp_path, monkeypatch) -> None:
-    from test_viz import Recording
-
     from flock.viz.recorder import learner_colors, record_learners_rollout
+
+    from support.recording import Recording
 
     monkeypatch.setenv("RERUN", "on")
     cfg = EnvConfig(episode_steps=5)

@@ -6,12 +6,13 @@ from dataclasses import fields
 
 import numpy as np
 import pytest
-from conftest import transitions_from_rollout
 
 from flock import records
 from flock.data import dataset as fd
 from flock.rollout import ExpertPolicy, StatelessPolicy, rollout
 from flock.world import sim
+
+from support.rollouts import transitions_from_rollout
 
 
 class RandomVelocity(StatelessPolicy):

@@ -10,7 +10,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from support.paths import ROOT
+
 MAX_FILE_LINES = 500
 MAX_FUNCTION_LINES = 80
 

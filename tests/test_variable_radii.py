@@ -90,7 +90,7 @@ def test_kernels_equal_the_reference_over_trajectories_across_the_ranges(update:
 
 def test_agentpy_with_the_drawn_radius_parameters_agrees() -> None:
     pytest.importorskip("agentpy", reason="agentpy is a test dependency")
-    from agentpy_ref import AgentPyFlockEnv
+    from support.agentpy_ref import AgentPyFlockEnv
 
     env = FlockVectorEnv(4, config=VARIABLE)
     env.reset(seed=21)
@@ -174,10 +174,10 @@ def test_datasets_store_each_episode_s_radii_and_backups_use_them(variable_datas
 
 
 def test_the_recording_draws_each_world_s_own_circles(tmp_path: Path) -> None:
-    from test_viz import Recording
-
     from flock.rollout import ExpertPolicy, rollout
     from flock.viz.recorder import record_rollout
+
+    from support.recording import Recording
 
     r = rollout(ExpertPolicy(), [4, 9], VARIABLE)
     path = tmp_path / "radii.rrd"
