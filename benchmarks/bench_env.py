@@ -22,7 +22,7 @@ import sys as _sys
 
 _sys.path.insert(
     0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests")
-)  # agentpy_ref: the test oracle
+)  # support.agentpy_ref: the test oracle
 
 import argparse  # noqa: E402
 import json  # noqa: E402
@@ -34,13 +34,14 @@ from collections.abc import Callable  # noqa: E402
 
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
-from agentpy_ref import AgentPyFlockEnv, make_model  # noqa: E402
 
 import flock  # noqa: E402
 from flock.config import EnvConfig  # noqa: E402
 from flock.envs.boids import FlockVectorEnv  # noqa: E402
 from flock.world import sim  # noqa: E402
 from flock.world.dynamics import Dynamics  # noqa: E402
+
+from support.agentpy_ref import AgentPyFlockEnv, make_model  # noqa: E402
 
 TARGETS = {"vector_e1024": 1000.0, "flockenv": 50.0, "label_e1024": 1000.0}
 

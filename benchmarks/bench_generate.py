@@ -30,7 +30,7 @@ import sys as _sys
 
 _sys.path.insert(
     0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests")
-)  # agentpy_ref: the test oracle
+)  # support.agentpy_ref: the test oracle
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
@@ -57,11 +57,12 @@ def pin(cpu: int | None) -> str:
 
 def baseline_rate(steps: int, episode_steps: int) -> float:
     """Expert-labelled steps/s of the AgentPy env with a one-step look-ahead expert."""
-    from agentpy_ref import AgentPyFlockEnv
     from gymnasium.utils import seeding
 
     from flock.config import EnvConfig
     from flock.world import sim
+
+    from support.agentpy_ref import AgentPyFlockEnv
 
     cfg = EnvConfig()
     envs = []

@@ -44,3 +44,23 @@ def test_a_rewired_stage_fails_the_check():
     assert plan.check_seed_study(study) == [
         "studies/dvc.yaml:seeds_offline: does not depend on data/seeds/bc/seed_{seed}/model.pt"
     ]
+
+
+def test_the_radii_study_follows_the_plan():
+    assert plan.check_radii_study(load("studies/dvc.yaml")) == []
+
+
+def test_a_radii_stage_that_leaves_the_plan_fails_the_check():
+    study = load("studies/dvc.yaml")
+    study["radii_gru_offline"]["cmd"] = study["radii_gru_offline"]["cmd"].replace("--set drqn.cell=gru", "")
+    study["radii_seeds_drqn_online"]["cmd"] = study["radii_seeds_drqn_online"]["cmd"].replace("0-2", "0-4")
+    study["radii_grid"]["cmd"] = study["radii_grid"]["cmd"][1:]  # bc is no longer scored on the grid
+    study["radii_seeds_grid"]["deps"].remove("data/radii_seeds/online")
+    del study["radii_observe_online"]
+    assert plan.check_radii_study(study) == [
+        "studies/dvc.yaml:radii_seeds_drqn_online: --seeds 0-4, the plan says 0-2",
+        "studies/dvc.yaml:radii_gru_offline: no --set drqn.cell=gru",
+        "studies/dvc.yaml: no stage radii_observe_online",
+        "studies/dvc.yaml:radii_grid: does not score bc on the radii grid",
+        "studies/dvc.yaml:radii_seeds_grid: does not depend on data/radii_seeds/online",
+    ]
