@@ -7,7 +7,7 @@ numpy). Those methods, run as they are, are the eager reference. With
 ``<stage>.compile`` the driver wraps each in ``torch.compile(fullgraph=True)``: the
 forward passes, the loss, the gradients (traced with :func:`torch.autograd.grad`),
 Adam (:meth:`flock.learn.optim.LeanAdam.traced_step`) and BatchNorm's running
-statistics become one compiled call. The same maths, two speeds; ``tests/test_compile.py``
+statistics become one compiled call. The same maths, two speeds; ``tests/learn/test_compile.py``
 holds them equal to float tolerance.
 
 When it compiles (docs/performance.md, "The compiled update step"):

@@ -317,7 +317,7 @@ class GRUSequence(torch.autograd.Function):
     for the input and the previous output), so that only the gradient's recurrence
     ``dh_{t-1} = dout_{t-1} + z_t dh_t + (dh_t * C_t) W_hh`` runs step by step, and the weights'
     gradients are one product each over all steps. ``apply(x, layer)``; the reference is
-    autograd through the layer (``tests/test_recurrent_step.py`` holds them equal).
+    autograd through the layer (``tests/learn/test_recurrent_step.py`` holds them equal).
     """
 
     @staticmethod

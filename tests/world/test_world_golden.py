@@ -1,6 +1,6 @@
 """Bit-identity with the world as it was before per-world radii and generic actions.
 
-The hashes were computed with the code of commit 89105fd (discrete actions, one
+The hashes were computed with the world as it was before that change (discrete actions, one
 shared parameter vector): a seeded 50-step trajectory of a 16-world
 FlockVectorEnv, with and without expert labels, on both backends. Any change in
 any produced number (positions, velocities, observations, rewards, reward terms,
