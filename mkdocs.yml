@@ -42,6 +42,7 @@ nav:
   - Results: results.md
   - Continuous actions: continuous.md
   - Memory and radii: radii.md
+  - DAgger: dagger.md
   - Seeds and sweeps: seeds_sweeps.md
   - Datasets: datasets.md
   - Performance: performance.md

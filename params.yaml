@@ -73,6 +73,17 @@ online:
   compile: auto
   compile_min_updates: 50000
   compile_cache: ""
+# flock train --stage dagger (docs/dagger.md): round 0 clones a* on `episodes` expert episodes; round r rolls
+# out a* with probability beta_r = max(0, beta_start * (1 - r / beta_rounds)), else the last policy, labels every
+# visited state with a*, and clones on all rounds so far with the bc driver's settings
+dagger:
+  rounds: 20
+  episodes: 50
+  beta_start: 1.0
+  beta_rounds: 15
+  warm_start: false
+  world_seed: 2000000
+  eval_episodes: 100
 # each algorithm's numbers; offline_<key> and finetune_<key> replace <key> in the offline stage and when
 # fine-tuning from --init
 cloning:

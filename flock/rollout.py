@@ -119,6 +119,40 @@ class ReynoldsPolicy(StatelessPolicy):
         return np.asarray(info["reynolds_velocity"], dtype=np.float64)
 
 
+class MixturePolicy(StatelessPolicy):
+    """DAgger's behaviour policy (docs/spec.md, section 12): per world and step, the expert with
+    probability ``beta``, the learned ``policy`` otherwise.
+
+    The learned policy acts on every step, even where the expert's action is taken, so a recurrent
+    one keeps its memory of the whole episode. The draws come from its own seeded generator.
+    """
+
+    def __init__(self, policy: Policy, beta: float, seed: int | None = None) -> None:
+        if not 0.0 <= beta <= 1.0:
+            raise ValueError(f"beta {beta}: a probability lies in [0, 1]")
+        self.policy, self.beta = policy, float(beta)
+        self.action_kind = getattr(policy, "action_kind", "discrete")
+        self.expert = builtin_policy("expert", self.action_kind)
+        self.name = f"mixture of a* ({self.beta:g}) and {getattr(policy, 'name', 'a policy')}"
+        self.rng = np.random.default_rng(seed)
+        obs_dim = getattr(policy, "obs_dim", None)
+        if obs_dim is not None:
+            self.obs_dim = obs_dim
+
+    def reseed(self, seed: int | None) -> None:
+        """Start the draws again from ``seed`` (``flock generate`` does so per batch of worlds)."""
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self, mask: np.ndarray) -> None:
+        self.policy.reset(mask)
+
+    def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
+        own = np.asarray(self.policy.act(obs, info))
+        expert = self.expert.act(obs, info)
+        take = self.rng.random(len(obs)) < self.beta
+        return np.where(take.reshape(-1, *([1] * (own.ndim - 1))), expert, own).astype(own.dtype)
+
+
 def builtin_policy(name: str, action_kind: str = "discrete", seed: int | None = None) -> Policy:
     """``expert`` (a* or a*_c) or ``random`` (uniform indices or velocities) for an action kind."""
     table = {

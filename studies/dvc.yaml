@@ -641,3 +641,40 @@ stages:
       - flock
     outs:
       - data/radii_seeds/report
+
+  # -- DAgger with the expert on demand (docs/spec.md, section 12; docs/dagger.md): 20 rounds of 50 episodes each,
+  # the last policy scored on the 1000 evaluation worlds. Run it with   dvc repro studies/dvc.yaml:dagger_cbc
+
+  dagger:
+    desc: discrete DAgger, Table 2's network cloned on the states it visits, labelled with a*
+    wdir: ..
+    cmd: flock train --stage dagger --out data/dagger/bc --no-progress
+    deps:
+      - flock
+    params:
+      - env
+      - generate
+      - evaluate
+      - bc
+      - cloning
+      - ddqn
+      - dagger
+    outs:
+      - data/dagger/bc
+
+  dagger_cbc:
+    desc: continuous DAgger, the TD3 actor cloned on the states it visits, labelled with a*_c
+    wdir: ..
+    cmd: flock train --stage dagger --algo cbc --out data/dagger/cbc --no-progress
+    deps:
+      - flock
+    params:
+      - env
+      - generate
+      - evaluate
+      - bc
+      - cloning
+      - td3
+      - dagger
+    outs:
+      - data/dagger/cbc

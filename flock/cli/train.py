@@ -26,7 +26,8 @@ StageOpt = Annotated[
     Stage,
     typer.Option(
         "--stage",
-        help="bc: clone a* from a dataset (cbc: a*_c; rbc: recurrent); offline: RL on a dataset (Double DQN backing up all nine actions, or +CQL; drqn; td3bc: TD3+BC); online: RL in the env, from scratch or fine-tuning --init (Double DQN; dqn, drqn; td3, ddpg: continuous velocities)",
+        help="bc: clone a* from a dataset (cbc: a*_c; rbc: recurrent); dagger: DAgger, rounds of cloning on "
+        "the states the policy visits, labelled by a* (--algo bc, cbc or rbc; the dagger section); offline: RL on a dataset (Double DQN backing up all nine actions, or +CQL; drqn; td3bc: TD3+BC); online: RL in the env, from scratch or fine-tuning --init (Double DQN; dqn, drqn; td3, ddpg: continuous velocities)",
     ),
 ]
 TrainOutOpt = Annotated[
@@ -211,6 +212,10 @@ def train_cmd(
 ) -> None:
     """Train a policy, one seed or several at once: behaviour cloning, offline RL on a dataset, or online RL (from scratch or fine-tuning a checkpoint); discrete, continuous or recurrent (--algo)."""
     seed_list = parse_seeds(seeds) if seeds is not None else None
+    if stage is Stage.dagger:
+        if rrd is not None:
+            raise FlockError("--rrd: --stage dagger keeps each round's episodes as a dataset; view one with flock view")
+        record = False
     overrides = [*(set_ or []), *option_overrides(stage, algo, init, steps, cql_alpha, all_actions)]
     cfg = resolve_config(params, overrides)
     metrics = _train_recorded(

@@ -21,6 +21,7 @@ from flock.config.learn import (
     COMPILE_MODES,
     BCConfig,
     CloningConfig,
+    DaggerConfig,
     DDQNConfig,
     DQNConfig,
     DRQNConfig,
@@ -36,7 +37,7 @@ from flock.config.world import RADII_MODES, UPDATE_ORDERS, EnvConfig, EvaluateCo
 
 __all__ = [
     "COMPILE_MODES", "RADII_MODES", "RENAMED", "UPDATE_ORDERS", "BCConfig", "CloningConfig", "Config",
-    "ConfigError", "DDQNConfig", "DQNConfig", "DRQNConfig", "EnvConfig", "EvaluateConfig", "GenerateConfig",
+    "ConfigError", "DaggerConfig", "DDQNConfig", "DQNConfig", "DRQNConfig", "EnvConfig", "EvaluateConfig", "GenerateConfig",
     "OfflineConfig", "OnlineConfig", "RunConfig", "Section", "TD3Config", "apply_overrides",
     "config_from_saved", "for_stage", "load_config", "old_key_message", "setting", "validate",
 ]  # fmt: skip

@@ -96,6 +96,36 @@ class OnlineConfig(RunConfig):
 
 
 @dataclass(frozen=True)
+class DaggerConfig(Section):
+    """``flock train --stage dagger``: rounds of rollouts labelled by the expert (docs/spec.md, section 12).
+
+    Round 0 clones a* on ``episodes`` expert episodes; round r rolls out the mixture that acts
+    with a* with probability ``beta_r = max(0, beta_start * (1 - r / beta_rounds))`` and with the
+    last policy otherwise, labels every visited state with a* (a*_c), and clones on all rounds so far
+    with the ``bc`` driver's settings.
+    """
+
+    section = "dagger"
+
+    rounds: int = _help("rounds, round 0 (behaviour cloning on a*) included", 20, low=1)
+    episodes: int = _help("episodes each round rolls out (50 x 50 steps = 2,500 expert labels)", 50, low=1)
+    beta_start: float = _help("beta of round 0: the probability that a* acts", 1.0, low=0, high=1)
+    beta_rounds: int = _help("rounds over which beta falls linearly to 0 (the imitation library's 15)", 15, low=1)
+    warm_start: bool = _help("each round starts from the last round's weights (false: from scratch)", False)
+    world_seed: int = _help(
+        "episode i of round r starts from world seed world_seed + r * episodes + i: worlds no other round, "
+        "no default dataset and no evaluation uses",
+        2_000_000,
+        low=0,
+    )
+    eval_episodes: int = _help("episodes of the score after each round, for the curve of score against labels", 100, low=1)
+
+    def beta(self, r: int) -> float:
+        """The probability that a* acts in round ``r``."""
+        return max(0.0, self.beta_start * (1.0 - r / self.beta_rounds))
+
+
+@dataclass(frozen=True)
 class CloningConfig(Section):
     """The supervised step of behaviour cloning (bc, cbc, rbc); each clones into its algorithm's network."""
 

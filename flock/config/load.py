@@ -11,6 +11,7 @@ from flock.config.checks import ConfigError
 from flock.config.learn import (
     BCConfig,
     CloningConfig,
+    DaggerConfig,
     DDQNConfig,
     DRQNConfig,
     OfflineConfig,
@@ -36,6 +37,7 @@ class Config:
     bc: BCConfig = field(default_factory=BCConfig)
     offline: OfflineConfig = field(default_factory=OfflineConfig)
     online: OnlineConfig = field(default_factory=OnlineConfig)
+    dagger: DaggerConfig = field(default_factory=DaggerConfig)
     cloning: CloningConfig = field(default_factory=CloningConfig)
     ddqn: DDQNConfig = field(default_factory=DDQNConfig)
     drqn: DRQNConfig = field(default_factory=DRQNConfig)

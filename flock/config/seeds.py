@@ -21,6 +21,7 @@ SEED_FIELDS: dict[str, tuple[str, ...]] = {
     "offline": ("offline.seed",),
     "online": ("online.seed",),
     "pipeline": ("bc.seed", "offline.seed", "online.seed"),
+    "dagger": ("bc.seed",),  # its rounds clone with the bc driver
 }
 
 _FOLDER = re.compile(r"seed_(\d+)")

@@ -142,6 +142,14 @@ def load_weights(net: torch.nn.Module, ckpt: dict[str, Any], path: str | Path) -
     return net
 
 
+def warm_start(net: Any, init: str | Path | None) -> Any:
+    """``net`` holding the weights of ``init``, a checkpoint of the same algorithm and network (None: as it is).
+
+    Behaviour cloning starts from its last weights this way when DAgger warm-starts its rounds.
+    """
+    return net if init is None else load_weights(net, load_checkpoint(init), init)
+
+
 def init_from(net: QNetwork, path: str | Path) -> dict[str, Any]:
     """Copy a checkpoint's weights (and input normalisation) into ``net``; input width and shapes must match."""
     ckpt = load_checkpoint(path)

@@ -128,6 +128,7 @@ def train_bc(
     logger: Logger | None = None,
     on_eval: OnEval | None = None,
     targets: np.ndarray | None = None,
+    init: str | Path | None = None,
 ) -> dict[str, Any]:
     """Behaviour cloning of ``cfg.bc.seed``: ``train`` and ``val`` are :class:`flock.data.loader.Transitions`.
 
@@ -135,12 +136,13 @@ def train_bc(
     instead of the one-hot a* (see :func:`flock.world.expert.soft_targets`). BC is
     not seed-batched (:class:`flock.learn.algos.bc.BC`): train seeds one by one.
     With ``env.observe_radii`` the rows' radii join their observations (:func:`observed_rows`).
+    ``init``: a checkpoint of the same algorithm to start from (DAgger's warm start).
     """
     cls = algos.get(algo, "bc")
     train, val = observed_rows(cfg, train), observed_rows(cfg, val)
     batch = _batch("bc", cfg, out, None, logger)
     dev = torch.device(device)
-    learner = cls.from_config(cfg, "bc", device=dev, train=train, val=val, targets=targets)
+    learner = cls.from_config(cfg, "bc", device=dev, train=train, val=val, targets=targets, init=init)
     return run_offline(learner, batch, device=dev, resume=resume, show_progress=progress, on_eval=on_eval)[0]
 
 

@@ -65,22 +65,30 @@ def plan(cfg: Config) -> list[tuple[int, int, int]]:
     return [(s, s * k, min(k, g.episodes - s * k)) for s in range(math.ceil(g.episodes / k))]
 
 
-def dataset_metadata(cfg: Config, dataset_id: str) -> dict[str, Any]:
-    """The dataset-level metadata keys of :data:`flock.data.dataset.DATASET_KEYS`, as written into each shard."""
+def dataset_metadata(cfg: Config, dataset_id: str, behaviour: Behaviour | None = None) -> dict[str, Any]:
+    """The dataset-level metadata keys of :data:`flock.data.dataset.DATASET_KEYS`, as written into each shard.
+
+    ``behaviour`` describes a behaviour policy that ``generate.policy`` cannot name (a DAgger round's mixture).
+    """
     from flock import __version__
     from flock.data import dataset as fd
 
     g = cfg.generate
-    sha = "" if g.policy in BUILTIN_POLICIES else fd.file_sha256(g.policy)
     full = cfg.to_dict()
+    depends = {"env": full["env"], "generate": full["generate"]}
+    if behaviour is not None:
+        name, sha = behaviour.name, behaviour.sha256
+        depends.update(behaviour.config)
+    else:
+        name, sha = g.policy, "" if g.policy in BUILTIN_POLICIES else fd.file_sha256(g.policy)
     meta = {
         "schema_version": fd.SCHEMA_VERSION,
         "dataset_id": fd.check_dataset_id(dataset_id),
         "flock_version": __version__,
         "git_commit": git_commit(),
         # What the data depends on: the world and the generation settings (not the learning sections).
-        "config": {"env": full["env"], "generate": full["generate"]},
-        "behaviour_policy": g.policy,
+        "config": depends,
+        "behaviour_policy": name,
         "behaviour_policy_sha256": sha,
         "epsilon": float(g.epsilon),
         "seed": g.seed,
@@ -94,6 +102,16 @@ def dataset_metadata(cfg: Config, dataset_id: str) -> dict[str, Any]:
         "log_time": fd.LOG_TIME_DOC,
     }
     return {k: meta[k] for k in fd.DATASET_KEYS}
+
+
+@dataclasses.dataclass(frozen=True)
+class Behaviour:
+    """A behaviour policy given as an object rather than by ``generate.policy``, and how its dataset names it."""
+
+    policy: Any  # a flock.rollout.Policy
+    name: str  # the metadata's behaviour_policy
+    sha256: str = ""  # of the checkpoint behind it, if any
+    config: dict[str, Any] = dataclasses.field(default_factory=dict)  # more of what the data depends on, beside env and generate
 
 
 def _rollout_shard(
@@ -115,7 +133,9 @@ def _rollout_shard(
     batches = []
     for b, lo in enumerate(range(0, count, g.batch_worlds)):
         policy_seed, eps_seed = (int(x) for x in np.random.SeedSequence([g.seed, shard, b]).generate_state(2))
-        pol = make_policy("random", seed=policy_seed, actions=g.actions) if g.policy == "random" else policy
+        pol = make_policy("random", seed=policy_seed, actions=g.actions) if policy is None else policy
+        if hasattr(pol, "reseed"):  # its own draws, seeded per batch as the random policy's
+            pol.reseed(policy_seed)
         part = seeds[lo : lo + g.batch_worlds]
         roll = rollout(pol, part, cfg.env, epsilon=g.epsilon, seed=eps_seed, label_continuous=True)
         batches.append((first + lo, roll))
@@ -173,10 +193,12 @@ def generate(
     dataset_id: str | None = None,
     log: Callable[[str], None] | None = None,
     on_rollout: Callable[[int, Any], None] | None = None,
+    behaviour: Behaviour | None = None,
 ) -> list[Path]:
     """Roll out ``cfg.generate.policy`` and write the dataset's shards into folder ``out``; returns their paths.
 
     ``on_rollout(first_episode, rollout)`` sees every generated batch (the recorder uses it).
+    ``behaviour``, when given, acts instead of ``generate.policy``.
 
     Without ``resume`` the folder must be empty or absent (``force`` deletes the
     shards already there first). With ``resume``, complete valid shards of the same
@@ -195,8 +217,11 @@ def generate(
         raise FlockError("--resume and --force exclude each other")
     if out.exists() and not out.is_dir():
         raise FlockError(f"{out}: exists and is not a folder")
-    policy = None if g.policy == "random" else make_policy(g.policy, actions=g.actions)
-    expected = dataset_metadata(cfg, dataset_id)
+    if behaviour is not None:
+        policy = behaviour.policy
+    else:
+        policy = None if g.policy == "random" else make_policy(g.policy, actions=g.actions)
+    expected = dataset_metadata(cfg, dataset_id, behaviour)
     shards = plan(cfg)
     out.mkdir(parents=True, exist_ok=True)
     present = sorted(out.iterdir())
@@ -209,39 +234,46 @@ def generate(
         for p in present:
             if p.is_file() and _is_ours(p):
                 p.unlink()
-    todo = []
-    if resume:
-        for tmp in out.glob(f"*{fd.SHARD_SUFFIX}{fd.TMP_SUFFIX}"):
-            note(f"removed {tmp.name}, left by an interrupted run")
-            tmp.unlink()
-        names = {fd.shard_name(s[0]) for s in shards}
-        strays = [p for p in out.glob(f"{fd.SHARD_PREFIX}*{fd.SHARD_SUFFIX}") if p.name not in names]
-        if strays:
-            raise FlockError(
-                f"{strays[0]}: not a shard of this dataset ({len(shards)} shards); "
-                "use --force to overwrite or another --out"
-            )
-        for s in shards:
-            path = out / fd.shard_name(s[0])
-            if not path.exists():
-                todo.append(s)
-                continue
-            why = _verify_existing(path, expected, s)
-            if why is not None:
-                note(f"regenerating {path.name}: {why}")
-                path.unlink()
-                todo.append(s)
-        kept = len(shards) - len(todo)
-        if kept:
-            note(f"kept {kept} complete shard{'s' * (kept != 1)}")
-    else:
-        todo = shards
+    todo = _shards_to_redo(out, shards, expected, note) if resume else shards
     with _progress(progress, g.episodes, dataset_id) as advance:
         advance(sum(c for _, _, c in shards) - sum(c for _, _, c in todo))
         for index, first, count in todo:
             batches = _rollout_shard(cfg, index, first, count, policy, advance, on_rollout)
             fd.write_shard(out / fd.shard_name(index), batches, {**expected, "shard_index": index})
     return [out / fd.shard_name(s[0]) for s in shards]
+
+
+def _shards_to_redo(
+    out: Path, shards: list[tuple[int, int, int]], expected: dict[str, Any], note: Callable[[str], None]
+) -> list[tuple[int, int, int]]:
+    """Resuming: the shards to write again (missing or damaged), after removing an interrupted run's leftovers."""
+    from flock.data import dataset as fd
+
+    for tmp in out.glob(f"*{fd.SHARD_SUFFIX}{fd.TMP_SUFFIX}"):
+        note(f"removed {tmp.name}, left by an interrupted run")
+        tmp.unlink()
+    names = {fd.shard_name(s[0]) for s in shards}
+    strays = [p for p in out.glob(f"{fd.SHARD_PREFIX}*{fd.SHARD_SUFFIX}") if p.name not in names]
+    if strays:
+        raise FlockError(
+            f"{strays[0]}: not a shard of this dataset ({len(shards)} shards); "
+            "use --force to overwrite or another --out"
+        )
+    todo = []
+    for s in shards:
+        path = out / fd.shard_name(s[0])
+        if not path.exists():
+            todo.append(s)
+            continue
+        why = _verify_existing(path, expected, s)
+        if why is not None:
+            note(f"regenerating {path.name}: {why}")
+            path.unlink()
+            todo.append(s)
+    kept = len(shards) - len(todo)
+    if kept:
+        note(f"kept {kept} complete shard{'s' * (kept != 1)}")
+    return todo
 
 
 @contextlib.contextmanager

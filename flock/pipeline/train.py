@@ -18,6 +18,7 @@ class Stage(str, Enum):
     bc = "bc"
     offline = "offline"
     online = "online"
+    dagger = "dagger"
 
 
 def _setup_torch(device: str) -> None:
@@ -56,6 +57,8 @@ def run_train(
     from flock.learn import algos, train
 
     stage = Stage(stage)
+    if stage is Stage.dagger:
+        return _run_dagger(cfg, out, data, init, algo, device, resume, progress, seeds)
     algo = algo or algos.DEFAULT_ALGOS[stage.value]
     cls = algos.get(algo, stage.value)  # a bad name or stage fails before any work
     _setup_torch(device)
@@ -66,19 +69,15 @@ def run_train(
     if stage is Stage.bc:
         if init is not None:
             raise FlockError("--stage bc trains from scratch; --init is for offline and online")
-        soft = cfg.cloning.label_temperature > 0 and cls.action == "discrete"  # soft targets: the nine actions
-
-        def clone(cfg_k: Config, folder: Path, labelled: bool) -> dict:
-            tr, val = load_rows(data, val_fraction=cfg_k.bc.val_fraction, seed=cfg_k.bc.seed)
-            check_action_kind(tr, cls, algo, data)
-            targets = bc_targets(data, tr, cfg_k) if soft else None
-            seed_eval = _labelled(on_eval, cfg_k.bc.seed) if labelled and on_eval is not None else on_eval
-            return train.train_bc(cfg_k, tr, val, folder, targets=targets, **{**kw, "on_eval": seed_eval})
-
         if seeds is None:
-            return clone(cfg, Path(out), labelled=False)
+            return clone(cfg, data, Path(out), **kw)
+
+        def seed_k(cfg_k: Config, folder: Path, _init: None) -> dict:
+            seed_eval = _labelled(on_eval, cfg_k.bc.seed) if on_eval is not None else None
+            return clone(cfg_k, data, folder, **{**kw, "on_eval": seed_eval})
+
         # BC is not seed-batched: one seed after the other, each on its own validation split
-        out_metrics = train.one_by_one(lambda c, f, _: clone(c, f, True), "bc", cfg, out, seeds, None, resume)
+        out_metrics = train.one_by_one(seed_k, "bc", cfg, out, seeds, None, resume)
         return _score_seeds(out, seeds, out_metrics, cfg, device)
     if stage is Stage.offline:
         transitions = load_rows(data)
@@ -102,6 +101,46 @@ def run_train(
     return metrics if seeds is None else _score_seeds(out, seeds, metrics, cfg, device)
 
 
+def _run_dagger(
+    cfg: Config, out: Path, data: list[Path] | None, init: Path | None, algo: str | None, device: str,
+    resume: bool, progress: bool, seeds: list[int] | None,
+) -> Any:  # fmt: skip
+    """DAgger's rounds (:mod:`flock.pipeline.dagger`), for one seed or one seed after another."""
+    from flock.learn import train
+    from flock.pipeline.dagger import run_dagger
+
+    if data:
+        raise FlockError("--stage dagger rolls out and labels its own datasets; drop --data")
+    if init is not None:
+        raise FlockError("--stage dagger starts with behaviour cloning on a*; drop --init")
+    _setup_torch(device)
+    import sys
+
+    log = (lambda line: print(line, file=sys.stderr)) if progress else None
+    kw = dict(algo=algo or "bc", device=device, progress=progress, log=log)
+    if seeds is None:
+        return run_dagger(cfg, out, resume=resume, **kw)
+    run = lambda c, f, _: run_dagger(c, f, resume=resume and f.exists(), **kw)  # noqa: E731
+    return train.one_by_one(run, "dagger", cfg, out, seeds, None, resume)
+
+
+def clone(cfg: Config, data: list[Path], out: Path, *, algo: str, init: Path | None = None, **kw: Any) -> dict:
+    """Behaviour cloning with ``algo`` (bc, cbc, rbc) on the datasets ``data`` into ``out``; its metrics.
+
+    The rows are split by episode with ``bc.seed``; discrete cloning fits the soft targets of
+    ``cloning.label_temperature``. ``init`` starts from a checkpoint of the same algorithm (DAgger's warm start).
+    """
+    from flock.data.loader import load as load_rows
+    from flock.learn import algos, train
+
+    cls = algos.get(algo, "bc")
+    tr, val = load_rows(data, val_fraction=cfg.bc.val_fraction, seed=cfg.bc.seed)
+    check_action_kind(tr, cls, algo, data)
+    soft = cfg.cloning.label_temperature > 0 and cls.action == "discrete"  # soft targets: the nine actions
+    targets = bc_targets(data, tr, cfg) if soft else None
+    return train.train_bc(cfg, tr, val, out, algo=algo, targets=targets, init=init, **kw)
+
+
 def option_overrides(
     stage: Stage, algo: str | None, init: Path | None, steps: int | None, cql_alpha: float | None,
     all_actions: bool | None,
@@ -113,8 +152,8 @@ def option_overrides(
     """
     out = []
     if steps is not None:
-        if stage is Stage.bc:
-            raise FlockError("--steps is for offline and online; bc runs for bc.epochs")
+        if stage in (Stage.bc, Stage.dagger):
+            raise FlockError(f"--steps is for offline and online; {stage.value} runs for bc.epochs (and dagger.rounds)")
         key = "finetune_steps" if stage is Stage.online and init is not None else "steps"
         out.append(f"{stage.value}.{key}={steps}")
     if cql_alpha is not None or all_actions is not None:

@@ -16,6 +16,7 @@ import torch
 
 from flock.errors import FlockError
 from flock.learn.algorithm import Algorithm, Setup
+from flock.learn.checkpoint import warm_start
 from flock.learn.losses import bc_loss
 from flock.learn.nets import QPolicy, build_network
 from flock.learn.optim import LeanAdam, apply_loss
@@ -45,10 +46,10 @@ class BC(Algorithm):
         self.best_acc, self.best_epoch, self.stale = -1.0, 0, 0
         self.best_state: dict[str, torch.Tensor] | None = None
 
-    def new_member(self, init: None, setup: Setup) -> torch.nn.Module:
+    def new_member(self, init: str | None, setup: Setup) -> torch.nn.Module:
         net = build_network(setup.network, setup.train.obs.shape[1])  # 13 inputs with env.observe_radii
         net.set_normalization(setup.train.obs.mean(0), setup.train.obs.std(0))
-        return net
+        return warm_start(net, init)
 
     def assemble(self, members: list[torch.nn.Module], setup: Setup) -> None:
         train, val, targets, dev = setup.train, setup.val, setup.targets, self.device

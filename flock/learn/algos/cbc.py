@@ -19,6 +19,7 @@ import torch
 from flock.errors import FlockError
 from flock.learn.actor_critic import Actor, ActorCritic, ContinuousPolicy
 from flock.learn.algorithm import Algorithm, Setup
+from flock.learn.checkpoint import warm_start
 from flock.learn.continuous import continuous_policy_from_checkpoint, expert_velocities
 from flock.learn.losses import regression_loss
 from flock.learn.optim import LeanAdam, apply_loss
@@ -44,10 +45,11 @@ class ContinuousBC(Algorithm):
         self.best_mse, self.best_epoch, self.stale = float("inf"), 0, 0
         self.best_state: dict[str, torch.Tensor] | None = None
 
-    def new_member(self, init: None, setup: Setup) -> Actor:
+    def new_member(self, init: str | None, setup: Setup) -> Actor:
         net, train = setup.network, setup.train
         actor = Actor(1, net.actor_hidden, net.negative_slope, train.obs.shape[1])
         actor.set_normalization(train.obs.mean(0), train.obs.std(0))
+        warm_start(ActorCritic(actor), init)  # its model file holds the actor as ActorCritic's
         return actor
 
     def assemble(self, members: list[Actor], setup: Setup) -> None:

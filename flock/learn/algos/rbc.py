@@ -13,6 +13,7 @@ import torch
 from flock.learn.algorithm import Setup
 from flock.learn.algos.bc import BC
 from flock.learn.algos.drqn import episodes_of
+from flock.learn.checkpoint import warm_start
 from flock.learn.losses import bc_loss
 from flock.learn.optim import LeanAdam, apply_loss
 from flock.learn.recurrent import RecurrentPolicies, RecurrentQNetwork, build_recurrent
@@ -33,10 +34,10 @@ class RecurrentBC(RecurrentPolicies, BC):
         # cloning.batch_size transitions, in whole episodes
         self.batch_size = max(1, self.own.batch_size // self.steps)
 
-    def new_member(self, init: None, setup: Setup) -> RecurrentQNetwork:
+    def new_member(self, init: str | None, setup: Setup) -> RecurrentQNetwork:
         net = build_recurrent(setup.network, setup.train.obs.shape[1])
         net.set_normalization(setup.train.obs.mean(0), setup.train.obs.std(0))
-        return net
+        return warm_start(net, init)
 
     def assemble(self, members: list[RecurrentQNetwork], setup: Setup) -> None:
         train, val, targets, dev, t = setup.train, setup.val, setup.targets, self.device, self.steps
