@@ -127,21 +127,22 @@ class MixturePolicy(StatelessPolicy):
     one keeps its memory of the whole episode. The draws come from its own seeded generator.
     """
 
-    def __init__(self, policy: Policy, beta: float, seed: int | None = None) -> None:
+    def __init__(self, policy: Policy, beta: float, seed: int | None = None, salt: int = 0) -> None:
         if not 0.0 <= beta <= 1.0:
             raise ValueError(f"beta {beta}: a probability lies in [0, 1]")
         self.policy, self.beta = policy, float(beta)
         self.action_kind = getattr(policy, "action_kind", "discrete")
         self.expert = builtin_policy("expert", self.action_kind)
         self.name = f"mixture of a* ({self.beta:g}) and {getattr(policy, 'name', 'a policy')}"
-        self.rng = np.random.default_rng(seed)
+        self.salt = salt  # mixed into every seed: two mixtures (two DAgger rounds) draw apart
+        self.reseed(seed)
         obs_dim = getattr(policy, "obs_dim", None)
         if obs_dim is not None:
             self.obs_dim = obs_dim
 
     def reseed(self, seed: int | None) -> None:
         """Start the draws again from ``seed`` (``flock generate`` does so per batch of worlds)."""
-        self.rng = np.random.default_rng(seed)
+        self.rng = np.random.default_rng(None if seed is None else [seed, self.salt])
 
     def reset(self, mask: np.ndarray) -> None:
         self.policy.reset(mask)

@@ -48,16 +48,26 @@ def round_folder(out: str | Path, r: int) -> Path:
 
 
 def round_config(cfg: Config, r: int, actions: str) -> Config:
-    """The generation settings of round ``r``: ``dagger.episodes`` fresh worlds, one shard, no epsilon."""
+    """The generation settings of round ``r``: ``dagger.episodes`` episodes in one shard, no epsilon.
+
+    Round r holds episodes ``r * episodes`` to ``(r + 1) * episodes - 1`` of the worlds seeded from
+    ``world_seed`` (:func:`first_episode`): fresh worlds, and episode numbers no other round has, so
+    the stored worlds of all rounds together match their rows.
+    """
     d = cfg.dagger
     return apply_overrides(
         cfg,
         [
-            f"generate.seed={d.world_seed + r * d.episodes}", f"generate.episodes={d.episodes}",
+            f"generate.seed={d.world_seed}", f"generate.episodes={d.episodes}",
             f"generate.shard_episodes={d.episodes}", "generate.epsilon=0.0", "generate.policy=expert",
             f"generate.actions={actions}",
         ],
     )  # fmt: skip
+
+
+def first_episode(cfg: Config, r: int) -> int:
+    """The number of round ``r``'s first episode (and its world seed, less ``dagger.world_seed``)."""
+    return r * cfg.dagger.episodes
 
 
 def _plan(cfg: Config, algo: str) -> dict[str, Any]:
@@ -104,7 +114,7 @@ def _behaviour(r: int, beta: float, out: Path, previous: Path | None, action: st
     record = {"dagger": {"round": r, "beta": beta, "policy": name}}
     if previous is None:
         return Behaviour(builtin_policy("expert", action), "expert", "", record)
-    policy = MixturePolicy(load_policy(previous, device), beta)
+    policy = MixturePolicy(load_policy(previous, device), beta, salt=r)
     return Behaviour(policy, f"dagger round {r}: a* with probability {beta:g}, else {name}",
                      file_sha256(previous), record)  # fmt: skip
 
@@ -156,7 +166,8 @@ def run_dagger(
         behaviour = _behaviour(r, beta, out, previous, action, device)
         data.append(folder / "dataset")
         generate(round_config(cfg, r, action), data[-1], resume=True, progress=False,
-                 dataset_id=f"flock-dagger-round{r:02d}-v0", behaviour=behaviour)  # fmt: skip
+                 dataset_id=f"flock-dagger-round{r:02d}-v0", behaviour=behaviour,
+                 first_episode=first_episode(cfg, r))  # fmt: skip
         bc = folder / "bc"
         if not (bc / "metrics.json").is_file():
             init = previous if d.warm_start else None

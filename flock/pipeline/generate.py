@@ -58,11 +58,11 @@ def default_dataset_id(policy: str, epsilon: float, actions: str = "discrete") -
     return f"flock-{name}-v0"
 
 
-def plan(cfg: Config) -> list[tuple[int, int, int]]:
-    """The shards of a dataset: ``(index, first episode, episodes)``."""
+def plan(cfg: Config, first_episode: int = 0) -> list[tuple[int, int, int]]:
+    """The shards of a dataset: ``(index, first episode, episodes)``, its episodes numbered from ``first_episode``."""
     g = cfg.generate
     k = g.shard_episodes
-    return [(s, s * k, min(k, g.episodes - s * k)) for s in range(math.ceil(g.episodes / k))]
+    return [(s, first_episode + s * k, min(k, g.episodes - s * k)) for s in range(math.ceil(g.episodes / k))]
 
 
 def dataset_metadata(cfg: Config, dataset_id: str, behaviour: Behaviour | None = None) -> dict[str, Any]:
@@ -194,11 +194,14 @@ def generate(
     log: Callable[[str], None] | None = None,
     on_rollout: Callable[[int, Any], None] | None = None,
     behaviour: Behaviour | None = None,
+    first_episode: int = 0,
 ) -> list[Path]:
     """Roll out ``cfg.generate.policy`` and write the dataset's shards into folder ``out``; returns their paths.
 
     ``on_rollout(first_episode, rollout)`` sees every generated batch (the recorder uses it).
-    ``behaviour``, when given, acts instead of ``generate.policy``.
+    ``behaviour``, when given, acts instead of ``generate.policy``. ``first_episode`` numbers the
+    episodes from there (episode i still starts from world seed ``generate.seed + i``), so that
+    datasets trained on together do not share episode numbers.
 
     Without ``resume`` the folder must be empty or absent (``force`` deletes the
     shards already there first). With ``resume``, complete valid shards of the same
@@ -222,7 +225,7 @@ def generate(
     else:
         policy = None if g.policy == "random" else make_policy(g.policy, actions=g.actions)
     expected = dataset_metadata(cfg, dataset_id, behaviour)
-    shards = plan(cfg)
+    shards = plan(cfg, first_episode)
     out.mkdir(parents=True, exist_ok=True)
     present = sorted(out.iterdir())
     if not resume and present:

@@ -15,7 +15,7 @@ import torch
 
 from flock.config import Config, apply_overrides
 from flock.data.loader import load
-from flock.data.reader import scan
+from flock.data.reader import iter_episodes, scan
 from flock.errors import FlockError
 from flock.pipeline.dagger import round_folder, run_dagger
 from flock.rollout import MixturePolicy, StatelessPolicy
@@ -63,11 +63,12 @@ def test_rounds_label_the_visited_states_on_fresh_worlds(tmp_path):
     cfg = apply_overrides(Config(), TINY)
     metrics = run_dagger(cfg, tmp_path / "run", progress=False)
     out = tmp_path / "run"
-    seeds, behaviours = [], []
+    firsts, behaviours = [], []
     for r in range(3):
         info = scan(round_folder(out, r) / "dataset")[0]
         meta = info.metadata
-        seeds.append(int(meta["seed"]))
+        assert int(meta["seed"]) == cfg.dagger.world_seed
+        firsts.append(info.first_episode)
         behaviours.append(meta["behaviour_policy"])
         assert json.loads(meta["config"])["dagger"]["round"] == r
         assert json.loads(meta["config"])["dagger"]["beta"] == pytest.approx(cfg.dagger.beta(r))
@@ -77,7 +78,9 @@ def test_rounds_label_the_visited_states_on_fresh_worlds(tmp_path):
             assert (rows.actions == rows.expert_actions).all()  # round 0: a* alone
         else:
             assert (rows.actions != rows.expert_actions).any()  # the policy acted, and is not a*
-    assert seeds == [cfg.dagger.world_seed + 10 * r for r in range(3)]  # no world is used twice
+    assert firsts == [0, 10, 20]  # episode i starts from world world_seed + i: no world, no number twice
+    seeds = [ep.seed for r in range(3) for ep in iter_episodes(round_folder(out, r) / "dataset", world=False)]
+    assert seeds == list(range(cfg.dagger.world_seed, cfg.dagger.world_seed + 30))
     assert behaviours[0] == "expert" and "round_01" in behaviours[2] and "0.866667" in behaviours[2]
     assert metrics["labels"] == 3 * 10 * cfg.env.episode_steps
     assert [row["labels"] for row in metrics["rounds"]] == [500, 1000, 1500]
@@ -168,3 +171,18 @@ def test_resume_refuses_a_run_of_another_configuration(tmp_path, monkeypatch):
     line = one_line(invoke("train", "--stage", "dagger", "--out", tmp_path / "d", "--resume", "--no-progress",
                            *[a for s in [*TINY, "dagger.rounds=1", "dagger.episodes=12"] for a in ("--set", s)]))  # fmt: skip
     assert "another configuration (dagger.episodes differ)" in line
+
+
+def test_datasets_that_share_episode_numbers_cannot_be_matched_to_their_worlds(tmp_path):
+    from flock.data.outcomes import outcomes_for_rows
+    from flock.pipeline.generate import generate
+
+    cfg = apply_overrides(Config(), ["generate.episodes=3", "generate.shard_episodes=3"])
+    a, b = tmp_path / "a", tmp_path / "b"
+    generate(cfg, a, progress=False)
+    generate(apply_overrides(cfg, ["generate.seed=100"]), b, progress=False)
+    with pytest.raises(FlockError, match=r"^episode 0 is in more than one of the given datasets"):
+        outcomes_for_rows([a, b], load([a, b]), cfg.env)
+    generate(apply_overrides(cfg, ["generate.seed=100"]), tmp_path / "c", progress=False, first_episode=3)
+    rewards, _ = outcomes_for_rows([a, tmp_path / "c"], load([a, tmp_path / "c"]), cfg.env)
+    assert rewards.shape == (6 * cfg.env.episode_steps, 9)
