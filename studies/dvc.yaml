@@ -678,3 +678,155 @@ stages:
       - dagger
     outs:
       - data/dagger/cbc
+
+  # -- DAgger against behaviour cloning at the same number of expert labels (docs/dagger.md), 5 seeds each:
+  # one 40-round DAgger run per seed scored after rounds 3, 9, 19 and 39 (10k, 25k, 50k, 100k labels), and BC
+  # on datasets of the main job's kind with as many labels. Run it with   dvc repro studies/dvc.yaml:dagger_report
+
+  dagger_seeds:
+    desc: discrete DAgger, 40 rounds (100,000 labels), seeds 0-4, each round's policy kept
+    wdir: ..
+    cmd: flock train --stage dagger --seeds 0-4 --out data/dagger/seeds --set dagger.rounds=40 --no-progress
+    deps:
+      - flock
+    params:
+      - env
+      - evaluate
+      - bc
+      - cloning
+      - ddqn
+      - dagger
+    outs:
+      - data/dagger/seeds
+
+  dagger_bc_data:
+    desc: datasets of the main job's kind (30% random actions) with 10k, 25k and 100k labels (50k is data/dataset)
+    wdir: ..
+    cmd:
+      - flock generate --episodes 200 --out data/dagger/bc_data/labels_10k --no-progress --no-record
+      - flock generate --episodes 500 --out data/dagger/bc_data/labels_25k --no-progress --no-record
+      - flock generate --episodes 2000 --out data/dagger/bc_data/labels_100k --no-progress --no-record
+    deps:
+      - flock
+    params:
+      - env
+      - generate
+    outs:
+      - data/dagger/bc_data
+
+  dagger_bc_10k:
+    desc: behaviour cloning on 10,000 labels of the main job's kind, seeds 0-4
+    wdir: ..
+    cmd: flock train --stage bc --seeds 0-4 --data data/dagger/bc_data/labels_10k --out data/dagger/study/bc_10k --no-progress --no-record
+    deps:
+      - data/dagger/bc_data
+      - flock
+    params:
+      - env
+      - cloning
+      - ddqn
+      - bc
+      - evaluate
+    outs:
+      - data/dagger/study/bc_10k
+
+  dagger_bc_25k:
+    desc: behaviour cloning on 25,000 labels of the main job's kind, seeds 0-4
+    wdir: ..
+    cmd: flock train --stage bc --seeds 0-4 --data data/dagger/bc_data/labels_25k --out data/dagger/study/bc_25k --no-progress --no-record
+    deps:
+      - data/dagger/bc_data
+      - flock
+    params:
+      - env
+      - cloning
+      - ddqn
+      - bc
+      - evaluate
+    outs:
+      - data/dagger/study/bc_25k
+
+  dagger_bc_50k:
+    desc: behaviour cloning on 50,000 labels of the main job's kind, seeds 0-4
+    wdir: ..
+    cmd: flock train --stage bc --seeds 0-4 --data data/dataset --out data/dagger/study/bc_50k --no-progress --no-record
+    deps:
+      - data/dataset
+      - flock
+    params:
+      - env
+      - cloning
+      - ddqn
+      - bc
+      - evaluate
+    outs:
+      - data/dagger/study/bc_50k
+
+  dagger_bc_100k:
+    desc: behaviour cloning on 100,000 labels of the main job's kind, seeds 0-4
+    wdir: ..
+    cmd: flock train --stage bc --seeds 0-4 --data data/dagger/bc_data/labels_100k --out data/dagger/study/bc_100k --no-progress --no-record
+    deps:
+      - data/dagger/bc_data
+      - flock
+    params:
+      - env
+      - cloning
+      - ddqn
+      - bc
+      - evaluate
+    outs:
+      - data/dagger/study/bc_100k
+
+  dagger_scores:
+    desc: each DAgger seed's policy after 10k, 25k, 50k and 100k labels on the 1000 evaluation worlds
+    wdir: ..
+    cmd:
+      - flock evaluate --policy data/dagger/seeds/seed_0/round_03/bc/model.pt --json data/dagger/study/dagger_10k/seed_0/evaluation.json
+      - flock evaluate --policy data/dagger/seeds/seed_1/round_03/bc/model.pt --json data/dagger/study/dagger_10k/seed_1/evaluation.json
+      - flock evaluate --policy data/dagger/seeds/seed_2/round_03/bc/model.pt --json data/dagger/study/dagger_10k/seed_2/evaluation.json
+      - flock evaluate --policy data/dagger/seeds/seed_3/round_03/bc/model.pt --json data/dagger/study/dagger_10k/seed_3/evaluation.json
+      - flock evaluate --policy data/dagger/seeds/seed_4/round_03/bc/model.pt --json data/dagger/study/dagger_10k/seed_4/evaluation.json
+      - flock evaluate --policy data/dagger/seeds/seed_0/round_09/bc/model.pt --json data/dagger/study/dagger_25k/seed_0/evaluation.json
+      - flock evaluate --policy data/dagger/seeds/seed_1/round_09/bc/model.pt --json data/dagger/study/dagger_25k/seed_1/evaluation.json
+      - flock evaluate --policy data/dagger/seeds/seed_2/round_09/bc/model.pt --json data/dagger/study/dagger_25k/seed_2/evaluation.json
+      - flock evaluate --policy data/dagger/seeds/seed_3/round_09/bc/model.pt --json data/dagger/study/dagger_25k/seed_3/evaluation.json
+      - flock evaluate --policy data/dagger/seeds/seed_4/round_09/bc/model.pt --json data/dagger/study/dagger_25k/seed_4/evaluation.json
+      - flock evaluate --policy data/dagger/seeds/seed_0/round_19/bc/model.pt --json data/dagger/study/dagger_50k/seed_0/evaluation.json
+      - flock evaluate --policy data/dagger/seeds/seed_1/round_19/bc/model.pt --json data/dagger/study/dagger_50k/seed_1/evaluation.json
+      - flock evaluate --policy data/dagger/seeds/seed_2/round_19/bc/model.pt --json data/dagger/study/dagger_50k/seed_2/evaluation.json
+      - flock evaluate --policy data/dagger/seeds/seed_3/round_19/bc/model.pt --json data/dagger/study/dagger_50k/seed_3/evaluation.json
+      - flock evaluate --policy data/dagger/seeds/seed_4/round_19/bc/model.pt --json data/dagger/study/dagger_50k/seed_4/evaluation.json
+      - flock evaluate --policy data/dagger/seeds/seed_0/round_39/bc/model.pt --json data/dagger/study/dagger_100k/seed_0/evaluation.json
+      - flock evaluate --policy data/dagger/seeds/seed_1/round_39/bc/model.pt --json data/dagger/study/dagger_100k/seed_1/evaluation.json
+      - flock evaluate --policy data/dagger/seeds/seed_2/round_39/bc/model.pt --json data/dagger/study/dagger_100k/seed_2/evaluation.json
+      - flock evaluate --policy data/dagger/seeds/seed_3/round_39/bc/model.pt --json data/dagger/study/dagger_100k/seed_3/evaluation.json
+      - flock evaluate --policy data/dagger/seeds/seed_4/round_39/bc/model.pt --json data/dagger/study/dagger_100k/seed_4/evaluation.json
+    deps:
+      - data/dagger/seeds
+      - flock
+    params:
+      - env
+      - evaluate
+    outs:
+      - data/dagger/study/dagger_10k
+      - data/dagger/study/dagger_25k
+      - data/dagger/study/dagger_50k
+      - data/dagger/study/dagger_100k
+
+  dagger_report:
+    desc: DAgger against BC at the same labels, IQM with 95% intervals and the probability of improvement
+    wdir: ..
+    cmd: flock aggregate data/dagger/study --out data/dagger/report --compare dagger_10k:bc_10k --compare dagger_25k:bc_25k --compare dagger_50k:bc_50k --compare dagger_100k:bc_100k
+    deps:
+      - data/dagger/study/bc_10k
+      - data/dagger/study/bc_25k
+      - data/dagger/study/bc_50k
+      - data/dagger/study/bc_100k
+      - data/dagger/study/dagger_10k
+      - data/dagger/study/dagger_25k
+      - data/dagger/study/dagger_50k
+      - data/dagger/study/dagger_100k
+      - flock
+    outs:
+      - data/dagger/report
