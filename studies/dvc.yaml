@@ -643,7 +643,7 @@ stages:
       - data/radii_seeds/report
 
   # -- DAgger with the expert on demand (docs/spec.md, section 12; docs/dagger.md): 20 rounds of 50 episodes each,
-  # the last policy scored on the 1000 evaluation worlds. Run it with   dvc repro studies/dvc.yaml:dagger_cbc
+  # the last policy scored on the 1000 evaluation worlds. Run it with   dvc repro studies/dvc.yaml:dagger_cbc_report
 
   dagger:
     desc: discrete DAgger, Table 2's network cloned on the states it visits, labelled with a*
@@ -663,21 +663,49 @@ stages:
       - data/dagger/bc
 
   dagger_cbc:
-    desc: continuous DAgger, the TD3 actor cloned on the states it visits, labelled with a*_c
+    desc: continuous DAgger, the TD3 actor cloned on the states it visits, labelled with a*_c, 20 rounds, seeds 0-4
     wdir: ..
-    cmd: flock train --stage dagger --algo cbc --out data/dagger/cbc --no-progress
+    cmd: flock train --stage dagger --algo cbc --seeds 0-4 --out data/dagger/study_c/dagger_cbc_50k --no-progress
     deps:
       - flock
     params:
       - env
-      - generate
       - evaluate
       - bc
       - cloning
       - td3
       - dagger
     outs:
-      - data/dagger/cbc
+      - data/dagger/study_c/dagger_cbc_50k
+
+  dagger_cbc_bc:
+    desc: continuous BC on the main job's continuous dataset (50,000 labels), seeds 0-4
+    wdir: ..
+    cmd: >-
+      flock train --stage bc --algo cbc --seeds 0-4 --data data/dataset_continuous --out data/dagger/study_c/cbc_50k
+      --no-progress --no-record
+    deps:
+      - data/dataset_continuous
+      - flock
+    params:
+      - env
+      - cloning
+      - td3
+      - bc
+      - evaluate
+    outs:
+      - data/dagger/study_c/cbc_50k
+
+  dagger_cbc_report:
+    desc: continuous DAgger against continuous BC at 50,000 labels, over seeds
+    wdir: ..
+    cmd: flock aggregate data/dagger/study_c --out data/dagger/report_c --compare dagger_cbc_50k:cbc_50k
+    deps:
+      - data/dagger/study_c/dagger_cbc_50k
+      - data/dagger/study_c/cbc_50k
+      - flock
+    outs:
+      - data/dagger/report_c
 
   # -- DAgger against behaviour cloning at the same number of expert labels (docs/dagger.md), 5 seeds each:
   # one 40-round DAgger run per seed scored after rounds 3, 9, 19 and 39 (10k, 25k, 50k, 100k labels), and BC
