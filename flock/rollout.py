@@ -62,6 +62,10 @@ class RandomPolicy(StatelessPolicy):
     name = "random"
 
     def __init__(self, seed: int | None = None) -> None:
+        self.reseed(seed)
+
+    def reseed(self, seed: int | None) -> None:
+        """Start the draws again from ``seed`` (``flock generate`` does so per batch of worlds)."""
         self.rng = np.random.default_rng(seed)
 
     def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
@@ -79,14 +83,10 @@ class ExpertPolicy(StatelessPolicy):
         return np.asarray(info["expert_action"], dtype=np.int64)
 
 
-class RandomContinuousPolicy(StatelessPolicy):
+class RandomContinuousPolicy(RandomPolicy):
     """Uniform random velocities on ``[-1, 1]^2`` from its own seeded generator (the random row of docs/spec.md, section 7)."""
 
-    name = "random"
     action_kind = "continuous"
-
-    def __init__(self, seed: int | None = None) -> None:
-        self.rng = np.random.default_rng(seed)
 
     def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
         return self.rng.uniform(-1.0, 1.0, size=(len(obs), 2))
@@ -119,7 +119,7 @@ class ReynoldsPolicy(StatelessPolicy):
         return np.asarray(info["reynolds_velocity"], dtype=np.float64)
 
 
-class MixturePolicy(StatelessPolicy):
+class MixturePolicy:
     """DAgger's behaviour policy (docs/spec.md, section 12): per world and step, the expert with
     probability ``beta``, the learned ``policy`` otherwise.
 

@@ -41,34 +41,24 @@ def outcomes_for_rows(
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`action_outcomes` of these loaded rows (any split or order), matched by (episode, step)."""
     episode, step, rewards, next_obs = dataset_action_outcomes(paths, cfg)
-    span = int(step.max(initial=0)) + 1
-    keys = episode * span + step
-    order = _sorted_keys(keys, span)
-    want = rows.episode * span + rows.step
-    at = np.searchsorted(keys[order], want)
-    if at.max(initial=0) >= len(keys) or not np.array_equal(keys[order][at], want):
-        raise FlockError("the dataset's world states do not cover its transitions")
-    return rewards[order][at], next_obs[order][at]
-
-
-def _sorted_keys(keys: np.ndarray, span: int) -> np.ndarray:
-    """The order of ``keys`` (episode * span + step); FlockError when two stored states share one."""
-    order = np.argsort(keys, kind="stable")
-    same = np.flatnonzero(keys[order][1:] == keys[order][:-1])
-    if len(same):
-        episode = int(keys[order][same[0]] // span)
-        raise FlockError(
-            f"episode {episode} is in more than one of the given datasets, so their stored worlds cannot "
-            "be matched to their rows; give datasets whose episode numbers do not overlap"
-        )
-    return order
+    at = _match(episode, step, rows)
+    return rewards[at], next_obs[at]
 
 
 def _match(episode: np.ndarray, step: np.ndarray, rows: Transitions) -> np.ndarray:
-    """For each of ``rows``, its index among stored states keyed by (episode, step); FlockError if one is missing."""
+    """For each of ``rows``, its index among stored states keyed by (episode, step).
+
+    FlockError if one is missing, or if two stored states share a key (datasets whose episode numbers overlap).
+    """
     span = int(max(step.max(initial=0), rows.step.max(initial=0))) + 1
     keys = episode * span + step
-    order = _sorted_keys(keys, span)
+    order = np.argsort(keys, kind="stable")
+    same = np.flatnonzero(keys[order][1:] == keys[order][:-1])
+    if len(same):
+        raise FlockError(
+            f"episode {int(keys[order][same[0]] // span)} is in more than one of the given datasets, so their "
+            "stored worlds cannot be matched to their rows; give datasets whose episode numbers do not overlap"
+        )
     want = rows.episode * span + rows.step
     at = np.searchsorted(keys[order], want)
     at = np.minimum(at, max(len(keys) - 1, 0))

@@ -34,12 +34,11 @@ from typing import Any
 
 from flock.config import Config, apply_overrides
 from flock.errors import FlockError
-from flock.files import save_figure, write_atomic
+from flock.files import replacing, save_figure, write_atomic
 
 #: The format of ``dagger.json``; another one is refused by ``--resume``.
 FORMAT = 1
 PLAN_FILE = "dagger.json"
-CLONING_ALGOS = ("bc", "cbc", "rbc")
 
 
 def round_folder(out: str | Path, r: int) -> Path:
@@ -71,7 +70,7 @@ def first_episode(cfg: Config, r: int) -> int:
 
 
 def _plan(cfg: Config, algo: str) -> dict[str, Any]:
-    # What the rounds depend on; the report sections (evaluate aside) do not change them.
+    # What the rounds depend on: every section but the offline and online drivers'.
     keep = ("env", "generate", "evaluate", "bc", "cloning", "dagger", "ddqn", "drqn", "td3")
     return {"format": FORMAT, "algo": algo, "config": {k: v for k, v in cfg.to_dict().items() if k in keep}}
 
@@ -147,13 +146,13 @@ def run_dagger(
 ) -> dict[str, Any]:
     """Run DAgger's ``dagger.rounds`` rounds into ``out`` (module docstring); returns its metrics."""
     from flock.learn import algos
-    from flock.pipeline.common import write_evaluation
     from flock.pipeline.generate import generate
     from flock.pipeline.train import clone
 
-    if algo not in CLONING_ALGOS:
-        raise FlockError(f"--stage dagger --algo {algo}: DAgger clones with {', '.join(CLONING_ALGOS)}")
-    action = algos.get(algo, "bc").action
+    cloning = [name for name, cls in algos.ALGORITHMS.items() if "bc" in cls.stages]
+    if algo not in cloning:
+        raise FlockError(f"--stage dagger --algo {algo}: DAgger clones with {', '.join(cloning)}")
+    action = algos.ALGORITHMS[algo].action
     out = Path(out)
     plan = _plan(cfg, algo)
     _check_folder(out, plan, resume)
@@ -177,13 +176,15 @@ def run_dagger(
         note(f"dagger round {r}: beta {beta:g}, {rows[-1]['labels']} labels, "
              f"normalized score {rows[-1]['normalized_score']:.3f} on {d.eval_episodes} episodes")  # fmt: skip
         previous = bc / "model.pt"
-    return _finish(cfg, out, rows, previous, device, write_evaluation)
+    return _finish(cfg, out, rows, previous, device)
 
 
-def _finish(cfg: Config, out: Path, rows: list[dict], last: Path, device: str, write_evaluation: Any) -> dict:
-    tmp = out / "model.pt.tmp"
-    shutil.copyfile(last, tmp)
-    tmp.replace(out / "model.pt")
+def _finish(cfg: Config, out: Path, rows: list[dict], last: Path, device: str) -> dict:
+    """The last round's policy as the run's model, its score, the curve over rounds and the metrics."""
+    from flock.pipeline.common import write_evaluation
+
+    with replacing(out / "model.pt") as tmp:
+        shutil.copyfile(last, tmp)
     evaluation = write_evaluation(out, cfg, device)
     header = list(rows[0])
     lines = [",".join(header)] + [",".join(str(row[k]) for k in header) for row in rows]

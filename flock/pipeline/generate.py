@@ -125,7 +125,6 @@ def _rollout_shard(
 ) -> list:
     import numpy as np
 
-    from flock.pipeline.common import make_policy
     from flock.rollout import rollout
 
     g = cfg.generate
@@ -133,11 +132,10 @@ def _rollout_shard(
     batches = []
     for b, lo in enumerate(range(0, count, g.batch_worlds)):
         policy_seed, eps_seed = (int(x) for x in np.random.SeedSequence([g.seed, shard, b]).generate_state(2))
-        pol = make_policy("random", seed=policy_seed, actions=g.actions) if policy is None else policy
-        if hasattr(pol, "reseed"):  # its own draws, seeded per batch as the random policy's
-            pol.reseed(policy_seed)
+        if hasattr(policy, "reseed"):  # a policy with draws of its own (random, a mixture): seeded per batch
+            policy.reseed(policy_seed)
         part = seeds[lo : lo + g.batch_worlds]
-        roll = rollout(pol, part, cfg.env, epsilon=g.epsilon, seed=eps_seed, label_continuous=True)
+        roll = rollout(policy, part, cfg.env, epsilon=g.epsilon, seed=eps_seed, label_continuous=True)
         batches.append((first + lo, roll))
         if on_rollout is not None:
             on_rollout(*batches[-1])
@@ -220,10 +218,7 @@ def generate(
         raise FlockError("--resume and --force exclude each other")
     if out.exists() and not out.is_dir():
         raise FlockError(f"{out}: exists and is not a folder")
-    if behaviour is not None:
-        policy = behaviour.policy
-    else:
-        policy = None if g.policy == "random" else make_policy(g.policy, actions=g.actions)
+    policy = behaviour.policy if behaviour is not None else make_policy(g.policy, actions=g.actions)
     expected = dataset_metadata(cfg, dataset_id, behaviour)
     shards = plan(cfg, first_episode)
     out.mkdir(parents=True, exist_ok=True)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
 from enum import Enum
 from pathlib import Path
 from typing import Any
@@ -114,14 +115,11 @@ def _run_dagger(
     if init is not None:
         raise FlockError("--stage dagger starts with behaviour cloning on a*; drop --init")
     _setup_torch(device)
-    import sys
-
     log = (lambda line: print(line, file=sys.stderr)) if progress else None
-    kw = dict(algo=algo or "bc", device=device, progress=progress, log=log)
+    kw = dict(algo=algo or "bc", device=device, progress=progress, log=log, resume=resume)
     if seeds is None:
-        return run_dagger(cfg, out, resume=resume, **kw)
-    run = lambda c, f, _: run_dagger(c, f, resume=resume and f.exists(), **kw)  # noqa: E731
-    return train.one_by_one(run, "dagger", cfg, out, seeds, None, resume)
+        return run_dagger(cfg, out, **kw)
+    return train.one_by_one(lambda c, f, _: run_dagger(c, f, **kw), "dagger", cfg, out, seeds, None, resume)
 
 
 def clone(cfg: Config, data: list[Path], out: Path, *, algo: str, init: Path | None = None, **kw: Any) -> dict:
@@ -153,7 +151,8 @@ def option_overrides(
     out = []
     if steps is not None:
         if stage in (Stage.bc, Stage.dagger):
-            raise FlockError(f"--steps is for offline and online; {stage.value} runs for bc.epochs (and dagger.rounds)")
+            runs = "bc.epochs" if stage is Stage.bc else "bc.epochs (and dagger.rounds)"
+            raise FlockError(f"--steps is for offline and online; {stage.value} runs for {runs}")
         key = "finetune_steps" if stage is Stage.online and init is not None else "steps"
         out.append(f"{stage.value}.{key}={steps}")
     if cql_alpha is not None or all_actions is not None:
