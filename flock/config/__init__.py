@@ -8,7 +8,7 @@ Every section checks its fields on construction (:func:`~flock.config.checks.val
 from the checks each field declares) and raises :class:`ConfigError` with a message
 that names the offending field.
 
-The sections: :mod:`flock.config.world` (env, generate, evaluate) and
+The sections: :mod:`flock.config.world` (env, reward, generate, evaluate) and
 :mod:`flock.config.learn` (each driver's run settings, each algorithm's numbers);
 :mod:`flock.config.overlay` applies an algorithm's offline and fine-tuning overlay;
 :mod:`flock.config.load` reads and overrides them; :mod:`flock.config.seeds` says what a
@@ -33,11 +33,19 @@ from flock.config.learn import (
 from flock.config.load import Config, apply_overrides, config_from_saved, load_config
 from flock.config.overlay import for_stage
 from flock.config.renames import RENAMED, old_key_message
-from flock.config.world import RADII_MODES, UPDATE_ORDERS, EnvConfig, EvaluateConfig, GenerateConfig
+from flock.config.world import (
+    RADII_MODES,
+    REWARD_KINDS,
+    UPDATE_ORDERS,
+    EnvConfig,
+    EvaluateConfig,
+    GenerateConfig,
+    RewardConfig,
+)
 
 __all__ = [
-    "COMPILE_MODES", "RADII_MODES", "RENAMED", "UPDATE_ORDERS", "BCConfig", "CloningConfig", "Config",
+    "COMPILE_MODES", "RADII_MODES", "RENAMED", "REWARD_KINDS", "UPDATE_ORDERS", "BCConfig", "CloningConfig", "Config",
     "ConfigError", "DaggerConfig", "DDQNConfig", "DQNConfig", "DRQNConfig", "EnvConfig", "EvaluateConfig", "GenerateConfig",
-    "OfflineConfig", "OnlineConfig", "RunConfig", "Section", "TD3Config", "apply_overrides",
+    "OfflineConfig", "OnlineConfig", "RewardConfig", "RunConfig", "Section", "TD3Config", "apply_overrides",
     "config_from_saved", "for_stage", "load_config", "old_key_message", "setting", "validate",
 ]  # fmt: skip

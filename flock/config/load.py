@@ -19,19 +19,21 @@ from flock.config.learn import (
     TD3Config,
 )
 from flock.config.renames import OLD_SECTIONS, check_old_key, is_old, upgrade
-from flock.config.world import EnvConfig, EvaluateConfig, GenerateConfig
+from flock.config.world import EnvConfig, EvaluateConfig, GenerateConfig, RewardConfig
 
 
 @dataclass(frozen=True)
 class Config:
     """Everything flock reads: one section per concern, as in ``params.yaml``.
 
-    The world and the commands around it (``env``, ``generate``, ``evaluate``), each
+    The world, the reward the learners train on and the commands around them (``env``,
+    ``reward``, ``generate``, ``evaluate``), each
     driver's run settings (``bc``, ``offline``, ``online``) and each algorithm's numbers
     (``cloning``, ``ddqn``, ``drqn``, ``td3``).
     """
 
     env: EnvConfig = field(default_factory=EnvConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
     generate: GenerateConfig = field(default_factory=GenerateConfig)
     evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
     bc: BCConfig = field(default_factory=BCConfig)

@@ -10,6 +10,7 @@ from flock.config.checks import setting as _help
 
 UPDATE_ORDERS = ("sequential", "synchronous")
 RADII_MODES = ("fixed", "per_episode")
+REWARD_KINDS = ("paper", "flocking")
 
 
 @dataclass(frozen=True)
@@ -78,6 +79,44 @@ class EnvConfig(Section):
             f"must lie below env.outer_radius_range (inner high {self.inner_radius_range[1]} >= "
             f"outer low {self.outer_radius_range[0]})",
         )
+
+
+@dataclass(frozen=True)
+class RewardConfig(Section):
+    """The reward a learner trains on (docs/rewards.md): the paper's, reweighted, or ``flocking``.
+
+    The world's own reward (``env.w_f``, ``env.w_g``) is what a* maximises, what datasets
+    store and what every score is measured on; this section changes only what the
+    learning stages optimise, so every variant is scored on the same scale.
+    """
+
+    section = "reward"
+
+    kind: Literal["paper", "flocking"] = _help(
+        "paper: w_f * eps_f + w_g * eps_g (equations 1-3); flocking: alignment, cohesion, separation and "
+        "isolation terms of the agent's next observation alone, no look-ahead at the Reynolds velocity",
+        "paper",
+        choices=REWARD_KINDS,
+        either=True,
+    )
+    w_f: float = _help("paper: weight of the flocking error eps_f", 1.0, low=0)
+    w_g: float = _help("paper: weight of the grouping error eps_g", 1.0, low=0)
+    alignment: float = _help(
+        "flocking: weight of cos(v', a') - 1, the agent's heading against its neighbours' mean velocity", 1.0, low=0
+    )
+    cohesion: float = _help(
+        "flocking: weight of -|c'| / R_o, the distance to the neighbours' centre of mass", 1.0, low=0
+    )
+    separation: float = _help(
+        "flocking: weight of -(1 - |s'| / R_i), how far inside the separation radius the close neighbours are",
+        1.0,
+        low=0,
+    )
+    isolation: float = _help(
+        "flocking: weight of the paper's eps_g = -(grouping_offset + distance to the centre) with no neighbour",
+        1.0,
+        low=0,
+    )
 
 
 @dataclass(frozen=True)

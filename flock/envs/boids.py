@@ -23,7 +23,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from flock.config import EnvConfig
+from flock.config import EnvConfig, RewardConfig
 from flock.envs.common import (
     AutoresetMode,
     _action_kind,
@@ -36,9 +36,11 @@ from flock.envs.common import (
     action_space,
     observation_dim,
     observation_space,
+    trained_reward,
 )
 from flock.world import sim
 from flock.world.dynamics import Backend, Dynamics
+from flock.world.reward import training_reward
 from flock.world.spaces import ActionKind, agent_velocities
 
 __all__ = ["FlockEnv", "FlockVectorEnv", "action_space", "observation_dim", "observation_space"]
@@ -70,6 +72,13 @@ class FlockEnv(gym.Env):
     minus the mean squared difference of (a, s, c) between the next observation and
     the one the Reynolds velocity would have given; ``eps_g = -(10 + distance to
     the centre)`` when the agent has no neighbour. ``info`` holds both terms.
+    ``reward=`` (a :class:`~flock.config.RewardConfig`, docs/rewards.md) returns another
+    reward instead, computed from the same step: the paper's with its own ``w_f`` and
+    ``w_g``, or ``flocking``, the sum of four terms of the next observation alone, each
+    with its weight: ``alignment * (cos(v', a') - 1)`` and ``cohesion * -|c'| / R_o``
+    with a neighbour, ``separation * -(1 - |s'| / R_i)`` with one inside ``R_i``, and
+    ``isolation * eps_g``. ``info["world_reward"]`` then holds the world's reward, the
+    one scores are measured on.
 
     **Starting state**: positions uniform on ``[0, size)^2``, velocities
     ``normalize(u)``, ``u`` uniform on ``[-0.5, 0.5)^2``; or the world given by
@@ -99,6 +108,7 @@ class FlockEnv(gym.Env):
         *,
         continuous: bool = False,
         radii: tuple[float, float] | np.ndarray | None = None,
+        reward: RewardConfig | None = None,
         **overrides: Any,
     ) -> None:
         if isinstance(radii, str):  # env.radii, the mode ("fixed", "per_episode"), as a config keyword
@@ -106,6 +116,7 @@ class FlockEnv(gym.Env):
         cfg = _config(config, max_episode_steps, overrides)
         _one_learner(cfg, type(self).__name__)
         self.config = cfg
+        self.reward = trained_reward(reward, cfg)
         self.dynamics = Dynamics(cfg, backend)
         self.action_kind: ActionKind = _action_kind(continuous)
         self.continuous = self.action_kind == "continuous"
@@ -166,8 +177,12 @@ class FlockEnv(gym.Env):
         self.positions, self.velocities = tr.positions[0], tr.velocities[0]
         self.steps += 1
         info = {"eps_f": float(tr.eps_f[0]), "eps_g": float(tr.eps_g[0]), "radii": self._radii[0].copy()}
+        reward = tr.reward
+        if self.reward is not None:
+            info["world_reward"] = float(tr.reward[0])
+            reward = training_reward(self.reward, self.config, tr.reward, tr.eps_f, tr.eps_g, tr.obs)
         truncated = self.steps >= self.config.episode_steps
-        return _observed(self.config, tr.obs, self._radii)[0], float(tr.reward[0]), False, truncated, info
+        return _observed(self.config, tr.obs, self._radii)[0], float(reward[0]), False, truncated, info
 
 
 class FlockVectorEnv(VectorEnv):
@@ -190,7 +205,8 @@ class FlockVectorEnv(VectorEnv):
     (E, 9) and next observation ``action_obs`` (E, 9, 11; 13 with ``env.observe_radii``); the step then reuses the
     nine candidate worlds computed for the label, so labelling costs one expert
     evaluation a step.
-    ``info`` always carries ``eps_f`` and ``eps_g`` (E,).
+    ``info`` always carries ``eps_f`` and ``eps_g`` (E,). ``reward=`` returns another reward,
+    as in :class:`FlockEnv`, with the world's in ``info["world_reward"]`` (E,).
 
     Actions: ``Discrete(9)`` per world (an int array (E,)), or with
     ``continuous=True`` the agent's velocity ``Box(-1, 1, (2,), float32)`` per world
@@ -223,6 +239,7 @@ class FlockVectorEnv(VectorEnv):
         continuous: bool = False,
         radii: np.ndarray | None = None,
         label_continuous: bool | None = None,
+        reward: RewardConfig | None = None,
         **overrides: Any,
     ) -> None:
         if not isinstance(num_envs, int) or num_envs < 1:
@@ -237,6 +254,7 @@ class FlockVectorEnv(VectorEnv):
             raise ValueError(f"autoreset_mode: NEXT_STEP or SAME_STEP, got {mode}")
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.config = cfg
+        self.reward = trained_reward(reward, cfg)
         self.num_envs = num_envs
         self.dynamics = Dynamics(cfg, backend)
         self.label_expert = label_expert
@@ -401,10 +419,13 @@ class FlockVectorEnv(VectorEnv):
         further axes (the learners of :class:`~flock.envs.learners.LearnersVectorEnv`) share
         their world's reset.
         """
+        info: dict[str, Any] = {}
+        if self.reward is not None:
+            info["world_reward"] = reward
+            reward = training_reward(self.reward, self.config, reward, eps_f, eps_g, obs)
         self.steps += 1
         truncated = self.steps >= self.config.episode_steps
         terminated = np.zeros(self.num_envs, dtype=bool)
-        info: dict[str, Any] = {}
 
         restart = (
             self._needs_reset if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP else truncated
@@ -415,6 +436,8 @@ class FlockVectorEnv(VectorEnv):
                 # These worlds ended last step: this step only resets them.
                 held = restart.reshape(-1, *(1,) * (np.ndim(reward) - 1))
                 reward = np.where(held, 0.0, reward)
+                if "world_reward" in info:
+                    info["world_reward"] = np.where(held, 0.0, info["world_reward"])
                 eps_f = np.where(held, 0.0, eps_f)
                 eps_g = np.where(held, 0.0, eps_g)
                 truncated = truncated & ~restart

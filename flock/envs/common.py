@@ -16,8 +16,9 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from flock.config import ConfigError, EnvConfig
+from flock.config import ConfigError, EnvConfig, RewardConfig
 from flock.world import sim
+from flock.world.reward import describe, is_world_reward
 from flock.world.spaces import ACTION_HIGH, ACTION_LOW, OBS_DIM, OBS_DIM_WITH_RADII, ActionKind, append_radii
 
 # gymnasium 1.0 (which d3rlpy 2.8 pins) has no AutoresetMode: its vector envs always reset on the next step.
@@ -119,6 +120,21 @@ def _one_learner(cfg: EnvConfig, env: str) -> None:
             f"{cfg.learners}; several learners: flock evaluate --learners, flock.envs.LearnersVectorEnv "
             "and FlockParallelEnv (docs/many_learners.md)"
         )
+
+
+def trained_reward(reward: RewardConfig | None, cfg: EnvConfig) -> RewardConfig | None:
+    """The reward an env returns instead of the world's, or None for the world's own (docs/rewards.md).
+
+    Other rewards are built for one learner: with ``env.learners > 1`` they are refused in one line.
+    """
+    if reward is None or is_world_reward(reward, cfg):
+        return None
+    if cfg.learners != 1:
+        raise ConfigError(
+            f"reward.kind: {describe(reward)} is built for one learner, got env.learners {cfg.learners}; "
+            "several learners train on the world's reward (reward.kind paper with env.w_f and env.w_g)"
+        )
+    return reward
 
 
 def _config(config: EnvConfig | None, max_episode_steps: int | None, overrides: dict[str, Any]) -> EnvConfig:

@@ -24,7 +24,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
 
-from flock.config import EnvConfig
+from flock.config import EnvConfig, RewardConfig
 from flock.envs.boids import FlockVectorEnv
 from flock.envs.common import AutoresetMode, _observed, action_space
 from flock.world import sim
@@ -47,6 +47,7 @@ class LearnersVectorEnv(FlockVectorEnv):
     with ``env.observe_radii``). **Reward** ``(E, k)``: learner i's next observation
     against the one it would have had had it alone taken its Reynolds velocity, every
     other learner keeping its action. ``info["eps_f"]``, ``info["eps_g"]``: ``(E, k)``.
+    ``reward=`` other than the world's is built for one learner only (docs/rewards.md).
 
     **Actions**: ``(E, k)`` integer indices (``MultiDiscrete`` per world), or with
     ``continuous=True`` velocities ``(E, k, 2)`` clipped to ``[-1, 1]`` (non-finite is a
@@ -82,13 +83,14 @@ class LearnersVectorEnv(FlockVectorEnv):
         continuous: bool = False,
         radii: np.ndarray | None = None,
         label_continuous: bool | None = None,
+        reward: RewardConfig | None = None,
         **overrides: Any,
     ) -> None:
         if learners is not None:
             overrides = {**overrides, "learners": learners}
         super().__init__(
             num_envs, config, backend, label_expert, autoreset_mode, max_episode_steps,
-            continuous=continuous, radii=radii, label_continuous=label_continuous, **overrides,
+            continuous=continuous, radii=radii, label_continuous=label_continuous, reward=reward, **overrides,
         )  # fmt: skip
         k = self.learners = self.config.learners
         self.single_observation_space = _per_learner(self.single_observation_space, k)

@@ -373,7 +373,8 @@ def run_online(
 
     Member k steps worlds ``world_seeds(seed_k, num_envs)``, the k-th block of one
     vector env. Truncation bootstraps: the final observation is stored and
-    ``terminated`` stays False. ``dataset`` (Transitions) optionally seeds every
+    ``terminated`` stays False. The worlds return ``reward``'s reward (docs/rewards.md); the
+    evaluations score the world's. ``dataset`` (Transitions) optionally seeds every
     member's replay buffer or, when the algorithm sets ``offline_fraction`` (RLPD's
     symmetric sampling), stays a replay of its own that fills that share of every minibatch. Checkpoints are written at the end of a vector step,
     where the worlds and the buffer match the step count.
@@ -385,8 +386,9 @@ def run_online(
     rngs = _rngs(algo)
     continuous = algo.action == "continuous"
     env = FlockVectorEnv(
-        members * per, batch.cfg.env, autoreset_mode=AutoresetMode.SAME_STEP, continuous=continuous
-    )
+        members * per, batch.cfg.env, autoreset_mode=AutoresetMode.SAME_STEP, continuous=continuous,
+        reward=batch.cfg.reward,
+    )  # fmt: skip
     fields = transition_fields(algo.action, env.single_observation_space.shape[0])
     buffer, offline, fraction = _replays(algo, batch, fields, dataset)
     obs, _ = env.reset(seed=[w for seed in algo.seeds for w in world_seeds(seed, per)])

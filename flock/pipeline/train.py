@@ -55,9 +55,12 @@ def run_train(
     """
     from flock.data.loader import load as load_rows
     from flock.data.outcomes import outcomes_for_rows, velocity_outcomes
+    from flock.envs.common import trained_reward
     from flock.learn import algos, train
+    from flock.pipeline.rewards import outcomes_reward, with_training_reward
 
     stage = Stage(stage)
+    trained_reward(cfg.reward, cfg.env)  # a reward the stage cannot train on: one line before any work
     if stage is Stage.dagger:
         return _run_dagger(cfg, out, data, init, algo, device, resume, progress, seeds)
     algo = algo or algos.DEFAULT_ALGOS[stage.value]
@@ -83,6 +86,7 @@ def run_train(
     if stage is Stage.offline:
         transitions = load_rows(data)
         check_action_kind(transitions, cls, algo, data)
+        transitions = with_training_reward(transitions, data, cfg)
         if cls.action == "continuous":
             own = for_stage(getattr(cfg, cls.section), "offline")
             velocities = cls.candidates(own, transitions) if len(transitions) else None
@@ -93,11 +97,13 @@ def run_train(
             outcomes = outcomes_for_rows(data, transitions, cfg.env)
         else:
             outcomes = None
+        outcomes = outcomes_reward(outcomes, cfg, "offline")
         metrics = train.train_offline(cfg, transitions, out, init=inits, outcomes=outcomes, seeds=seeds, **kw)
     else:
         dataset = load_rows(data) if data else None
         if dataset is not None:
             check_action_kind(dataset, cls, algo, data)
+            dataset = with_training_reward(dataset, data, cfg)
         metrics = train.train_online(cfg, out, init=inits, dataset=dataset, seeds=seeds, **kw)
     return metrics if seeds is None else _score_seeds(out, seeds, metrics, cfg, device)
 
