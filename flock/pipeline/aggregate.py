@@ -46,6 +46,9 @@ STAGE_AXES = {"bc": "epoch", "offline": "gradient update", "online": "environmen
 
 SWEEP_FILE = "sweep.json"
 
+#: The flock metrics of an evaluation (docs/spec.md, section 6) summarized beside the score, where every seed has them.
+FLOCK_METRICS = ("neighbour_fraction", "alignment", "polarization", "separation_violations", "expert_agreement")
+
 
 def _seed_folders(folder: Path) -> dict[int, Path]:
     found = {}
@@ -192,7 +195,8 @@ def aggregate(
     Each entry: ``label``, ``stage``, ``n_seeds``, ``seeds`` (the seed numbers), ``scores`` (the
     final normalized score of each, same order), ``runs`` (the folders), ``episodes`` (evaluation
     episodes of each run), ``summary`` (:func:`flock.stats.summarize` of the scores: mean, IQM and
-    the IQM's percentile-bootstrap interval) and ``curve`` (:func:`flock.stats.curve_band` of the
+    the IQM's percentile-bootstrap interval), ``metrics`` (the same summary of each flock metric of
+    :data:`FLOCK_METRICS` that every seed's evaluation holds) and ``curve`` (:func:`flock.stats.curve_band` of the
     training curves' ``eval_score`` per step, or None when no run has a curve).
     """
     kw = {"confidence": confidence, "n_resamples": n_resamples, "seed": seed}
@@ -215,9 +219,23 @@ def aggregate(
                 [data.get("random_reward"), data.get("expert_reward")] for _, data in read.values()
             ],
             "summary": summarize(scores, **kw),
+            "metrics": _metrics([data for _, data in read.values()], **kw),
             "curve": _band({k: _curve(run) for k, run in runs.items()}, **kw),
         }
     return out
+
+
+def _metrics(evaluations: list[dict[str, Any]], **kw: Any) -> dict[str, dict[str, Any]]:
+    """:func:`flock.stats.summarize` of each of :data:`FLOCK_METRICS` that every seed's evaluation has, finite."""
+
+    def finite(v: Any) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+    return {
+        name: summarize([e[name] for e in evaluations], **kw)
+        for name in FLOCK_METRICS
+        if evaluations and all(finite(e.get(name)) for e in evaluations)
+    }
 
 
 def _verdict(significant: bool | None, confidence: float) -> str:

@@ -1,4 +1,4 @@
-"""``results.md`` of ``flock aggregate``: the table over seeds, the probability of improvement, the figures.
+"""``results.md`` of ``flock aggregate``: the table over seeds, the flock metrics, the probability of improvement, the figures.
 
 It only formats what :func:`flock.pipeline.aggregate.aggregate` and
 :func:`flock.pipeline.aggregate.compare` computed; nothing here reads a run folder.
@@ -46,6 +46,38 @@ def _scores_table(agg: dict[str, dict[str, Any]], ci: str, n_resamples: int, see
         )
     if few:
         parts += ["", "n/a: with fewer than 2 seeds the interval is undefined."]
+    return parts
+
+
+#: How ``results.md`` names the flock metrics of an evaluation.
+METRIC_NAMES = {
+    "neighbour_fraction": "neighbour fraction",
+    "alignment": "alignment",
+    "polarization": "polarization",
+    "separation_violations": "separation violations",
+    "expert_agreement": "agreement with a*",
+}
+
+
+def _metrics_section(agg: dict[str, dict[str, Any]], ci: str) -> list[str]:
+    """One row per group: the IQM and interval over seeds of each flock metric every group has."""
+    names = [m for m in METRIC_NAMES if agg and all(m in g.get("metrics", {}) for g in agg.values())]
+    if not names:
+        return []
+    parts = [
+        "", "## Flock metrics", "",
+        "The same evaluations' flock metrics (docs/spec.md, section 6): the IQM over seeds and its "
+        f"{ci} in brackets. Separation violations: the fraction of steps with a neighbour closer than R_i / 3.",
+        "",
+        "| policy | " + " | ".join(METRIC_NAMES[m] for m in names) + " |",
+        "|---|" + "---:|" * len(names),
+    ]  # fmt: skip
+    for entry in agg.values():
+        cells = [
+            f"{_num(entry['metrics'][m]['iqm'])} {_interval(entry['metrics'][m]['ci_low'], entry['metrics'][m]['ci_high'])}"
+            for m in names
+        ]
+        parts.append(f"| {entry['label']} | " + " | ".join(cells) + " |")
     return parts
 
 
@@ -114,11 +146,12 @@ def results_markdown(
     seed: int = SEED,
     warnings: list[str] | None = None,
 ) -> str:
-    """``results.md``: the table of groups, the probability-of-improvement table and the figures."""
+    """``results.md``: the table of groups, their flock metrics, the probability-of-improvement table and the figures."""
     ci = f"{confidence:.0%} CI"
     parts = _scores_table(agg, ci, n_resamples, seed)
     for w in warnings or []:
         parts += ["", f"Warning: {w}."]
+    parts += _metrics_section(agg, ci)
     parts += _improvement_section(agg, comparisons, ci, confidence)
     parts += _figures_section(agg, ci)
     return "\n".join(parts)

@@ -293,3 +293,19 @@ def test_a_curve_on_other_steps_is_left_out_of_the_band(tmp_path):
     assert c["seeds"] == [0, 1] and c["n"] == [2, 2]
     assert "differ" in c["left_out"]["seed_2"]
     np.testing.assert_allclose(c["iqm"], [0.6, 0.8])
+
+
+def test_flock_metrics_are_summarized_where_every_seed_has_them(tmp_path):
+    root = tmp_path / "metrics"
+    for k, (polar, align) in enumerate([(0.5, 0.7), (0.6, 0.8), (0.7, 0.9)]):
+        run = make_run(root / "a" / f"seed_{k}", 0.9 + k / 100)
+        data = json.loads((run / "evaluation.json").read_text())
+        data.update(polarization=polar, alignment=align if k else float("nan"))
+        (run / "evaluation.json").write_text(json.dumps(data))
+    result = run_aggregate(root, tmp_path / "out", n_resamples=200)
+    metrics = result["groups"]["a"]["metrics"]
+    assert set(metrics) == {"polarization"}  # alignment is NaN for one seed: left out
+    assert metrics["polarization"]["iqm"] == pytest.approx(0.6)
+    assert metrics["polarization"]["values"] == [0.5, 0.6, 0.7]
+    text = (tmp_path / "out" / "results.md").read_text()
+    assert "## Flock metrics" in text and "| policy | polarization |" in text and "| a | 0.600 [" in text
