@@ -119,6 +119,12 @@ class DaggerConfig(Section):
         low=0,
     )
     eval_episodes: int = _help("episodes of the score after each round, for the curve of score against labels", 100, low=1)
+    record_episodes: int = _help(
+        "episodes of each round recorded for Rerun (round_<rr>/rollouts.rrd), the states where the learner's "
+        "own action is not a*'s marked; 0: none",
+        5,
+        low=0,
+    )
 
     def beta(self, r: int) -> float:
         """The probability that a* acts in round ``r``."""

@@ -17,6 +17,8 @@ The run folder::
     OUT/round_<rr>/dataset/  the round's episodes, a flock dataset (its metadata names the round,
                              beta and the policy that rolled it out)
     OUT/round_<rr>/bc/       the policy trained on rounds 0..r (model.pt, metrics.json, ...)
+    OUT/round_<rr>/rollouts.rrd  the round's first ``dagger.record_episodes`` episodes for Rerun, the
+                             states where round r-1's policy would not act as a* marked
     OUT/curve.csv, curve.png score against expert labels, round by round
     OUT/model.pt             the last round's policy; OUT/evaluation.json its score on the
                              evaluation worlds; OUT/metrics.json every round's figures
@@ -31,6 +33,8 @@ import json
 import shutil
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from flock.config import Config, apply_overrides
 from flock.errors import FlockError
@@ -70,9 +74,11 @@ def first_episode(cfg: Config, r: int) -> int:
 
 
 def _plan(cfg: Config, algo: str) -> dict[str, Any]:
-    # What the rounds depend on: every section but the offline and online drivers'.
+    # What the rounds depend on: every section but the offline and online drivers' (and the recordings).
     keep = ("env", "generate", "evaluate", "bc", "cloning", "dagger", "ddqn", "drqn", "td3")
-    return {"format": FORMAT, "algo": algo, "config": {k: v for k, v in cfg.to_dict().items() if k in keep}}
+    config = {k: v for k, v in cfg.to_dict().items() if k in keep}
+    config["dagger"].pop("record_episodes")
+    return {"format": FORMAT, "algo": algo, "config": config}
 
 
 def _check_folder(out: Path, plan: dict[str, Any], resume: bool) -> None:
@@ -116,6 +122,44 @@ def _behaviour(r: int, beta: float, out: Path, previous: Path | None, action: st
     policy = MixturePolicy(load_policy(previous, device), beta, salt=r)
     return Behaviour(policy, f"dagger round {r}: a* with probability {beta:g}, else {name}",
                      file_sha256(previous), record)  # fmt: skip
+
+
+def learner_actions(policy: Any, rollout: Any) -> np.ndarray:
+    """The discrete action (T, E) ``policy`` itself would take at every state of ``rollout``, episode by episode.
+
+    A continuous policy's velocity counts as its nearest discrete action, the one a* is compared with.
+    """
+    from flock.records import nearest_discrete
+
+    obs = np.asarray(rollout.obs)
+    steps, worlds = obs.shape[0] - 1, obs.shape[1]
+    policy.reset(np.ones(worlds, dtype=bool))  # a recurrent learner starts each episode afresh
+    own = [np.asarray(policy.act(obs[t], {})) for t in range(steps)]
+    return np.stack([nearest_discrete(a) if a.ndim == 2 else a for a in own]).astype(np.int64)
+
+
+def record_round(cfg: Config, folder: Path, r: int, beta: float, previous: Path | None, device: str) -> None:
+    """Round ``r``'s first ``dagger.record_episodes`` episodes as ``folder/rollouts.rrd`` (kept when there).
+
+    From round 1 on, the states where the learner that rolled the round out (round r-1's policy)
+    would itself take another action than a* are marked, whether or not the mixture let it act.
+    """
+    from flock.data.loader import load_rollout
+    from flock.learn.algos import load_policy
+    from flock.viz.recorder import Recorder
+
+    n = min(cfg.dagger.record_episodes, cfg.dagger.episodes)
+    path = folder / "rollouts.rrd"
+    if n == 0 or path.is_file():
+        return
+    first = first_episode(cfg, r)
+    rollout = load_rollout(folder / "dataset", episodes=range(first, first + n))
+    marks = None
+    if previous is not None:
+        marks = learner_actions(load_policy(previous, device), rollout) != np.asarray(rollout.expert_actions)
+    with Recorder(path, cfg, name=f"dagger round {r}") as rec:  # written under a temporary name, then renamed
+        rec.add_rollout(rollout, label=f"dagger round {r}, beta {beta:g}", episode_ids=np.arange(first, first + n),
+                        marks=marks, mark_label="learner's action is not a*")  # fmt: skip
 
 
 def _round_row(cfg: Config, r: int, beta: float, folder: Path, device: str) -> dict[str, Any]:
@@ -167,6 +211,7 @@ def run_dagger(
         generate(round_config(cfg, r, action), data[-1], resume=True, progress=False,
                  dataset_id=f"flock-dagger-round{r:02d}-v0", behaviour=behaviour,
                  first_episode=first_episode(cfg, r))  # fmt: skip
+        record_round(cfg, folder, r, beta, previous, device)
         bc = folder / "bc"
         if not (bc / "metrics.json").is_file():
             init = previous if d.warm_start else None

@@ -28,6 +28,8 @@ from flock.viz.style import (
     GREEN,
     GREY,
     LEARNER_RADIUS,
+    MARK_COLOR,
+    MARK_RADIUS,
     PURPLE,
     RED,
     SERIES,
@@ -43,6 +45,8 @@ if TYPE_CHECKING:
 Chunk = tuple[str, list[rr.TimeColumn], list[rr.ComponentColumn]]
 #: One static entity: its path below the stream's root and the archetypes that hold at every time.
 Static = tuple[str, tuple[Any, ...]]
+#: Where :func:`mark_columns` draws: beside the agent, in the world view.
+MARK_ENTITY = "/world/agent/marked"
 
 _ACTIONS32 = sim.ACTIONS.astype(np.float32)
 
@@ -209,6 +213,25 @@ def episode_lines(
     return [line for pair in zip(begin, end) for line in pair]
 
 
+def mark_columns(positions: np.ndarray, marks: np.ndarray) -> list[rr.ComponentColumn]:
+    """A disc around the agent on each frame whose state is marked, none on the others (``marks`` (T, E) bool).
+
+    ``positions`` (E, T+1, 2) are the agent's; frame T has no action, so it is never marked.
+    """
+    e, frames = positions.shape[:2]
+    on = np.zeros((e, frames), dtype=bool)
+    on[:, :-1] = np.asarray(marks, dtype=bool).T
+    offsets = np.zeros(e * frames + 1, dtype=np.int32)
+    np.cumsum(on.reshape(-1), out=offsets[1:])
+    return [column(rr.Points2D.descriptor_positions(), vec2(positions.reshape(-1, 2)[on.reshape(-1)]), offsets)]
+
+
+def mark_static(label: str) -> Static:
+    """The marks' entity with its colour, size and label (the legend of what is marked)."""
+    points = rr.Points2D.from_fields(colors=[MARK_COLOR], radii=MARK_RADIUS, labels=[label], show_labels=False)
+    return MARK_ENTITY, (points,)
+
+
 def rollout_chunks(
     rollout: Rollout,
     sel: Any,
@@ -219,17 +242,20 @@ def rollout_chunks(
     env: EnvConfig,
     arrow_scale: float,
     trail: int | None,
+    marks: np.ndarray | None = None,
 ) -> Iterator[Chunk]:
     """Every chunk of the worlds ``sel`` of ``rollout`` (``obs``: their observations), in sending order.
 
     The per-frame scalars sit on frames 1..T: all of them describe the observation o' a
-    step led to (:mod:`flock.viz.recorder`).
+    step led to (:mod:`flock.viz.recorder`). ``marks`` (T, E) bool puts a disc on the marked states.
     """
     every = grid.every()
     path = agent_path(rollout, sel, obs)
     if has_boids(rollout):  # the largest chunk: sent first
         yield "/world/boids", every, boid_columns(rollout, sel, arrow_scale)
     yield "/world/agent", every, agent_columns(rollout, sel, path, env, arrow_scale, trail)
+    if marks is not None:
+        yield MARK_ENTITY, every, mark_columns(path[0], np.asarray(marks)[:, sel])
     after = grid.after_first()
     obs_next = obs[1:].swapaxes(0, 1)  # (E, T, 11)
     yield "/metrics", after, [series_column(rollout, sel, obs_next)]

@@ -81,11 +81,13 @@ from flock.errors import FlockError
 from flock.viz.blueprint import recording_blueprint
 from flock.viz.columns import Frames, extra_times, selection, static_columns
 from flock.viz.entities import (
+    MARK_ENTITY,
     alignment_of,
     first_learner,
     has_boids,
     learner_chunks,
     learner_static,
+    mark_static,
     rollout_chunks,
     static_entities,
 )
@@ -262,6 +264,8 @@ class Recorder:
         worlds: Sequence[int] | np.ndarray | slice | None = None,
         stream: str | None = None,
         times: Mapping[str, int] | None = None,
+        marks: np.ndarray | None = None,
+        mark_label: str = "marked",
     ) -> range:
         """Record every world of ``rollout`` (or those in ``worlds``) as consecutive episodes.
 
@@ -274,6 +278,9 @@ class Recorder:
         entities under ``/<stream>/`` (one view each in the blueprint). ``times``
         adds timelines that hold one value for the whole rollout, e.g.
         ``{"train_step": 10000}`` places an evaluation beside the training curves.
+        ``marks`` (T, E) bool, over the rollout's steps and worlds, draws a translucent disc
+        around the agent on the marked states (``/world/agent/marked``, labelled ``mark_label``),
+        e.g. where a learner's own action differs from a*.
         Returns the range of ``step`` values used.
         """
         self._check_open()
@@ -285,6 +292,9 @@ class Recorder:
             return range(self.next_step, self.next_step)
         if frames < 2:
             raise ValueError("add_rollout: a rollout needs at least one step")
+        want = np.shape(rollout.actions)[:2]
+        if marks is not None and np.shape(marks) != want:
+            raise ValueError(f"marks: expected (steps, worlds) {want}, got {np.shape(marks)}")
         ep_ids = self._episode_ids(episode_ids, n_ep)
         extra = extra_times(times)
         start = self.next_step if step_offset is None else int(step_offset)
@@ -294,10 +304,13 @@ class Recorder:
             self._streams.append(root)
             for entity, archetypes in static_entities(self.env, has_boids(rollout)):
                 self._static(root + entity, *archetypes)
+        if marks is not None:
+            self._static(root + MARK_ENTITY, *mark_static(mark_label)[1])
         grid = Frames.of(start, ep_ids, frames, extra)
         chunks = rollout_chunks(
-            rollout, sel, obs, grid, label, env=self.env, arrow_scale=self.arrow_scale, trail=self.trail
-        )
+            rollout, sel, obs, grid, label, env=self.env, arrow_scale=self.arrow_scale, trail=self.trail,
+            marks=marks,
+        )  # fmt: skip
         for entity, index, columns in chunks:
             self._rec.send_columns(root + entity, index, columns)
         end = start + n_ep * frames

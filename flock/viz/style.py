@@ -30,6 +30,8 @@ ACTION_COLOR = (30, 90, 230)  # blue: the action taken
 EXPERT_COLOR = (255, 150, 0)  # orange: a*
 PURPLE = (150, 60, 200)
 TRAIL_COLOR = (220, 20, 20, 110)  # the agent's red, translucent
+MARK_COLOR = (255, 0, 200, 120)  # magenta, translucent: a marked state (the learner's action is not a*'s)
+MARK_RADIUS = 1.2  # around the agent's point
 SERIES_COLORS = ((225, 225, 225), ACTION_COLOR, EXPERT_COLOR, GREEN)  # plots have a dark background
 
 
