@@ -43,6 +43,7 @@ nav:
   - Continuous actions: continuous.md
   - Memory and radii: radii.md
   - DAgger: dagger.md
+  - The reward: rewards.md
   - Seeds and sweeps: seeds_sweeps.md
   - Datasets: datasets.md
   - Performance: performance.md

@@ -22,6 +22,18 @@ env:
   outer_radius_range: [6.0, 14.0]
   # docs/spec.md, section 8: append (inner, outer) to the observation (13 values), the reference for memory
   observe_radii: false
+reward:
+  # docs/rewards.md: the reward the learning stages train on. The world's reward above (env.w_f, env.w_g)
+  # defines a*, is what datasets store and is what every score measures; paper with the world's weights
+  # trains on exactly that. flocking: the next observation's alignment, cohesion, separation and
+  # isolation, each weighted, with no look-ahead at the Reynolds velocity.
+  kind: paper
+  w_f: 1.0
+  w_g: 1.0
+  alignment: 1.0
+  cohesion: 1.0
+  separation: 1.0
+  isolation: 1.0
 generate:
   # 1000 episodes = the 50,000 expert transitions of the results table. epsilon: the pipeline's
   # dataset takes a uniformly random action 30% of the time (every step still labelled with a*),
@@ -84,6 +96,8 @@ dagger:
   warm_start: false
   world_seed: 2000000
   eval_episodes: 100
+  # each round's first episodes in round_<rr>/rollouts.rrd, where the learner's own action is not a*'s marked
+  record_episodes: 5
 # each algorithm's numbers; offline_<key> and finetune_<key> replace <key> in the offline stage and when
 # fine-tuning from --init
 cloning:

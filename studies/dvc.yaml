@@ -858,3 +858,159 @@ stages:
       - flock
     outs:
       - data/dagger/report
+
+  # The reward study (docs/rewards.md): each training reward from scratch, 150,000 steps, seeds 0-4,
+  # scored on the world's reward and flock metrics. Double DQN decays epsilon over half the run, as the paper's
+  # 250,000 of 500,000.
+  reward_ddqn_paper:
+    desc: Double DQN from scratch on the paper's reward (w_f 1, w_g 1), 150,000 steps, seeds 0-4
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo ddqn --seeds 0-4 --out data/rewards/study/ddqn_paper --no-progress
+      --set online.steps=150000 --set ddqn.eps_decay_steps=75000
+    deps:
+      - flock
+    params:
+      - env
+      - reward
+      - evaluate
+      - online
+      - ddqn
+    outs:
+      - data/rewards/study/ddqn_paper
+
+  reward_ddqn_wf:
+    desc: Double DQN from scratch on eps_f only (reward.w_g 0), 150,000 steps, seeds 0-4
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo ddqn --seeds 0-4 --out data/rewards/study/ddqn_wf --no-progress
+      --set online.steps=150000 --set ddqn.eps_decay_steps=75000 --set reward.w_g=0
+    deps:
+      - flock
+    params:
+      - env
+      - reward
+      - evaluate
+      - online
+      - ddqn
+    outs:
+      - data/rewards/study/ddqn_wf
+
+  reward_ddqn_wg:
+    desc: Double DQN from scratch on eps_g only (reward.w_f 0), 150,000 steps, seeds 0-4
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo ddqn --seeds 0-4 --out data/rewards/study/ddqn_wg --no-progress
+      --set online.steps=150000 --set ddqn.eps_decay_steps=75000 --set reward.w_f=0
+    deps:
+      - flock
+    params:
+      - env
+      - reward
+      - evaluate
+      - online
+      - ddqn
+    outs:
+      - data/rewards/study/ddqn_wg
+
+  reward_ddqn_flocking:
+    desc: Double DQN from scratch on the expert-free flocking reward, 150,000 steps, seeds 0-4
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo ddqn --seeds 0-4 --out data/rewards/study/ddqn_flocking --no-progress
+      --set online.steps=150000 --set ddqn.eps_decay_steps=75000 --set reward.kind=flocking
+    deps:
+      - flock
+    params:
+      - env
+      - reward
+      - evaluate
+      - online
+      - ddqn
+    outs:
+      - data/rewards/study/ddqn_flocking
+
+  reward_ddpg_paper:
+    desc: DDPG from scratch on the paper's reward (w_f 1, w_g 1), 150,000 steps, seeds 0-4
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo ddpg --seeds 0-4 --out data/rewards/study/ddpg_paper --no-progress
+      --set online.steps=150000
+    deps:
+      - flock
+    params:
+      - env
+      - reward
+      - evaluate
+      - online
+      - td3
+    outs:
+      - data/rewards/study/ddpg_paper
+
+  reward_ddpg_wf:
+    desc: DDPG from scratch on eps_f only (reward.w_g 0), 150,000 steps, seeds 0-4
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo ddpg --seeds 0-4 --out data/rewards/study/ddpg_wf --no-progress
+      --set online.steps=150000 --set reward.w_g=0
+    deps:
+      - flock
+    params:
+      - env
+      - reward
+      - evaluate
+      - online
+      - td3
+    outs:
+      - data/rewards/study/ddpg_wf
+
+  reward_ddpg_wg:
+    desc: DDPG from scratch on eps_g only (reward.w_f 0), 150,000 steps, seeds 0-4
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo ddpg --seeds 0-4 --out data/rewards/study/ddpg_wg --no-progress
+      --set online.steps=150000 --set reward.w_f=0
+    deps:
+      - flock
+    params:
+      - env
+      - reward
+      - evaluate
+      - online
+      - td3
+    outs:
+      - data/rewards/study/ddpg_wg
+
+  reward_ddpg_flocking:
+    desc: DDPG from scratch on the expert-free flocking reward, 150,000 steps, seeds 0-4
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo ddpg --seeds 0-4 --out data/rewards/study/ddpg_flocking --no-progress
+      --set online.steps=150000 --set reward.kind=flocking
+    deps:
+      - flock
+    params:
+      - env
+      - reward
+      - evaluate
+      - online
+      - td3
+    outs:
+      - data/rewards/study/ddpg_flocking
+
+  reward_report:
+    desc: every training reward's score and flock metrics over seeds, each against the paper's reward
+    wdir: ..
+    cmd: flock aggregate data/rewards/study --out data/rewards/report --compare ddqn_wf:ddqn_paper --compare ddqn_wg:ddqn_paper --compare ddqn_flocking:ddqn_paper --compare ddpg_wf:ddpg_paper --compare ddpg_wg:ddpg_paper --compare ddpg_flocking:ddpg_paper --compare ddqn_wg:ddqn_wf --compare ddpg_wg:ddpg_wf --compare ddqn_flocking:ddqn_wg --compare ddpg_flocking:ddpg_wg
+    deps:
+      - data/rewards/study/ddqn_paper
+      - data/rewards/study/ddqn_wf
+      - data/rewards/study/ddqn_wg
+      - data/rewards/study/ddqn_flocking
+      - data/rewards/study/ddpg_paper
+      - data/rewards/study/ddpg_wf
+      - data/rewards/study/ddpg_wg
+      - data/rewards/study/ddpg_flocking
+      - flock
+    outs:
+      - data/rewards/report
