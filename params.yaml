@@ -148,6 +148,8 @@ drqn:
   eps_start: 0.9
   eps_end: 0.01
   eps_decay_steps: 250000
+  # evaluations during training in place of the driver's <stage>.eval_episodes (0: the driver's)
+  eval_episodes: 0
   cql_alpha: 0.0
   all_actions: false
   offline_lr: 0.0001
@@ -175,6 +177,9 @@ td3:
   critic_lr: 0.001
   batch_size: 34
   offline_batch_size: 256
+  # evaluations during training in place of the driver's <stage>.eval_episodes: 600 put the standard
+  # error of a score near 0.005 (20 leave it near 0.03), so "best" and "last five" mean something
+  eval_episodes: 600
   explore_noise: 0.1
   random_steps: 10000
   # the pipeline's TD3+BC weighs the Q term at alpha 0.5 (Fujimoto & Gu's 2.5 is the default outside
@@ -190,6 +195,7 @@ td3:
   sample_noise: 0.3
   actor_backups: false
   critic_warmup: 5000
+  finetune_critic_warmup: 0
   bc_weight: 0.0
   finetune_random_steps: 0
   finetune_actor_lr: 0.0001

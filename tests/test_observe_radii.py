@@ -32,7 +32,7 @@ torch.set_num_threads(1)
 runner = CliRunner()
 ON = EnvConfig(observe_radii=True)
 PER_EPISODE = EnvConfig(observe_radii=True, radii="per_episode", episode_steps=5)
-TINY = ["--no-progress", "--no-record", "--set", "bc.eval_episodes=2", "--set", "offline.eval_episodes=2", "--set", "online.eval_episodes=2", "--set", "evaluate.episodes=2"]
+TINY = ["--no-progress", "--no-record", "--set", "bc.eval_episodes=2", "--set", "offline.eval_episodes=2", "--set", "online.eval_episodes=2", "--set", "td3.eval_episodes=2", "--set", "evaluate.episodes=2"]
 SMALL = [
     "bc.epochs=2", "offline.steps=20", "offline.eval_every=10", "ddqn.offline_batch_size=16", "td3.offline_batch_size=16",
     "online.steps=80", "online.num_envs=4", "online.learning_starts=20", "online.checkpoint_every=40",

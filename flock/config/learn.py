@@ -226,6 +226,12 @@ class DRQNConfig(Section):
     eps_start: float = _help("initial exploration epsilon", 0.9, low=0, high=1)
     eps_end: float = _help("final exploration epsilon", 0.01, low=0, high=1)
     eps_decay_steps: int = _help("steps of linear epsilon decay", 250_000, low=1)
+    eval_episodes: int = _help(
+        "episodes of each evaluation during training, offline and online, in place of the driver's "
+        "<stage>.eval_episodes (0); 600 put the standard error of a score near 0.005, where 20 leave it near 0.03",
+        0,
+        low=0,
+    )
     cql_alpha: float = _help("weight of the discrete CQL penalty; 0 = plain Double DQN", 0.0, low=0)
     all_actions: bool = _help("back up all nine actions of every stored step (a dataset's only)", False)
     offline_lr: float = _help("lr offline", 1e-4, above=0)
@@ -275,6 +281,13 @@ class TD3Config(Section):
     critic_lr: float = _help("Adam learning rate of the critics", 1e-3, above=0)
     batch_size: int = _help("minibatch size online (Table 2's 34)", 34, low=1)
     offline_batch_size: int = _help("minibatch size offline (TD3+BC)", 256, low=1)
+    eval_episodes: int = _help(
+        "episodes of each evaluation during training, offline and online, in place of the driver's "
+        "<stage>.eval_episodes (0); 600 put the standard error of a score near 0.005, where 20 leave it near "
+        "0.03 (params.yaml gives the continuous learners 600)",
+        0,
+        low=0,
+    )
     explore_noise: float = _help("std of the Gaussian exploration noise on the actor's velocity", 0.1, low=0)
     random_steps: int = _help(
         "online from scratch: uniformly random velocities for this many steps", 10_000, low=0
@@ -316,6 +329,12 @@ class TD3Config(Section):
         "TD3+BC: the first critic_warmup updates fit the critics (and their targets) to the --init actor, "
         "which stays fixed; 0: the actor moves from the first update",
         5000,
+        low=0,
+    )
+    finetune_critic_warmup: int = _help(
+        "critic_warmup when fine-tuning (--init): the actor stays at its start while the critics learn its "
+        "online values; 0: the actor moves from the first update",
+        0,
         low=0,
     )
     finetune_random_steps: int = _help("random_steps when fine-tuning (--init): none", 0, low=0)

@@ -99,8 +99,13 @@ def save_state(
     )  # fmt: skip
 
 
+def eval_episodes(algo: Algorithm, run: RunDir) -> int:
+    """Episodes of an evaluation during training: the algorithm's own ``eval_episodes``, else the driver's."""
+    return getattr(algo.own, "eval_episodes", 0) or run.cfg.run(run.stage).eval_episodes
+
+
 def _evaluate(algo: Algorithm, run: RunDir, k: int, step: int, on_eval: OnEval | None) -> dict[str, float]:
-    metrics, roll = evaluate(algo.policy(run.stage, k), run.cfg, episodes=run.cfg.run(run.stage).eval_episodes)
+    metrics, roll = evaluate(algo.policy(run.stage, k), run.cfg, episodes=eval_episodes(algo, run))
     if on_eval is not None:
         on_eval(run.stage if algo.seeds == [run.seed] else f"{run.stage} seed {run.seed}", step, roll)
     return metrics
@@ -146,7 +151,7 @@ def finish(batch: SeedRuns, algo: Algorithm, step: int, **extra: Any) -> list[di
         metrics = {**summary(run.rows, final), **more, "algo": algo.name}
         metrics.update({key: final[key] for key in ("mean_reward", "normalized_score")})
         run.write_config()
-        run.write_curve(reference_returns(run.cfg, evaluation_seeds(run.cfg, run.cfg.run(run.stage).eval_episodes)))
+        run.write_curve(reference_returns(run.cfg, evaluation_seeds(run.cfg, eval_episodes(algo, run))))
         run.write_metrics(metrics)
         out.append(metrics)
     return out

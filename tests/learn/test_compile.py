@@ -265,7 +265,7 @@ def _cli(args: list[str], cwd: Path, env: dict[str, str] | None = None) -> subpr
 
 TINY_ONLINE = [
     "train", "--stage", "online", "--no-progress", "--no-record", "--set", "online.steps=300",
-    "--set", "online.learning_starts=100", "--set", "online.eval_every=300", "--set", "bc.eval_episodes=2", "--set", "offline.eval_episodes=2", "--set", "online.eval_episodes=2",
+    "--set", "online.learning_starts=100", "--set", "online.eval_every=300", "--set", "bc.eval_episodes=2", "--set", "offline.eval_episodes=2", "--set", "online.eval_episodes=2", "--set", "td3.eval_episodes=2",
     "--set", "evaluate.episodes=2", "--set", "online.num_envs=4",
 ]  # fmt: skip
 
@@ -371,7 +371,7 @@ class Killed(BaseException):
 
 
 RESUME = [
-    "bc.compile=on", "offline.compile=on", "online.compile=on", "bc.eval_episodes=2", "offline.eval_episodes=2", "online.eval_episodes=2", "evaluate.episodes=2", "online.steps=300", "online.num_envs=4",
+    "bc.compile=on", "offline.compile=on", "online.compile=on", "bc.eval_episodes=2", "offline.eval_episodes=2", "online.eval_episodes=2", "td3.eval_episodes=2", "evaluate.episodes=2", "online.steps=300", "online.num_envs=4",
     "online.learning_starts=40", "online.checkpoint_every=80", "online.eval_every=100", "ddqn.target_update=60", "drqn.target_update=60",
     "td3.random_steps=60", "td3.batch_size=16",
 ]  # fmt: skip

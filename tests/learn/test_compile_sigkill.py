@@ -18,7 +18,7 @@ from support.resume import run_straight_and_killed, same_outputs
 pytestmark = pytest.mark.skipif(not torch_can_compile(), reason="this torch cannot compile a training step")
 
 SETS = [
-    "online.compile=on", "online.eval_episodes=3", "evaluate.episodes=3", "online.steps=4000", "online.num_envs=4",
+    "online.compile=on", "online.eval_episodes=3", "td3.eval_episodes=3", "evaluate.episodes=3", "online.steps=4000", "online.num_envs=4",
     "online.learning_starts=100", "online.checkpoint_every=400", "online.eval_every=500", "ddqn.eps_decay_steps=2000",
 ]  # fmt: skip
 

@@ -19,7 +19,7 @@ from flock.learn.algos.td3 import DDPG, TD3, TD3BC
 
 torch.set_num_threads(1)
 runner = CliRunner()
-TINY = ["--no-progress", "--no-record", "--set", "bc.eval_episodes=2", "--set", "offline.eval_episodes=2", "--set", "online.eval_episodes=2", "--set", "evaluate.episodes=2"]
+TINY = ["--no-progress", "--no-record", "--set", "bc.eval_episodes=2", "--set", "offline.eval_episodes=2", "--set", "online.eval_episodes=2", "--set", "td3.eval_episodes=2", "--set", "evaluate.episodes=2"]
 SMALL = [
     "bc.eval_episodes=2", "offline.eval_episodes=2", "online.eval_episodes=2", "evaluate.episodes=2", "bc.epochs=3", "offline.steps=40", "offline.eval_every=20",
     "ddqn.offline_batch_size=16", "td3.offline_batch_size=16", "online.steps=240", "online.finetune_steps=240", "online.num_envs=4",

@@ -30,7 +30,7 @@ def tiny_profile(params: dict) -> dict:
         eval_episodes=4, buffer_size=5000,
     )  # fmt: skip
     params["ddqn"].update(offline_batch_size=64, target_update=100, eps_decay_steps=300)
-    params["td3"].update(offline_batch_size=64)
+    params["td3"].update(offline_batch_size=64, eval_episodes=4)
     params["evaluate"].update(episodes=4)
     params["td3"].update(random_steps=100)
     return params

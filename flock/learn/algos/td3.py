@@ -69,8 +69,11 @@ class TD3(Algorithm):
         self.target_noise, self.noise_clip, self.batch_size = t.target_noise, t.noise_clip, t.batch_size
         self.explore, self.random_steps = t.explore_noise, t.random_steps
         self.finetune = setup.finetune
-        #: Offline, the first updates fit only the critics (the warm-up) and the actor loss keeps its BC term.
-        self.warmup, self.bc_weight = (t.critic_warmup, 1.0) if setup.stage == "offline" else (0, t.bc_weight)
+        #: Offline, the first updates fit only the critics (the warm-up) and the actor loss keeps its BC term;
+        #: fine-tuning warms the critics up for td3.finetune_critic_warmup updates (critic_warmup, overlaid).
+        offline = setup.stage == "offline"
+        self.warmup = t.critic_warmup if offline or self.finetune else 0
+        self.bc_weight = 1.0 if offline else t.bc_weight
         #: Fraction of every online minibatch drawn from the dataset (with --data): RLPD.
         self.offline_fraction = 0.5 if self.finetune and t.symmetric_sampling else 0.0
         self.obs_mean, self.obs_std = setup.obs_mean, setup.obs_std
