@@ -41,6 +41,7 @@ nav:
   - Quickstart: quickstart.md
   - Results: results.md
   - Continuous actions: continuous.md
+  - Fine-tuning: finetuning.md
   - Memory and radii: radii.md
   - DAgger: dagger.md
   - The reward: rewards.md

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shlex
 from pathlib import Path
 
@@ -47,6 +48,11 @@ def imported_files(module: str) -> set[Path]:
     return files
 
 
+def script_modules(script: Path) -> set[str]:
+    """The flock modules a script imports at its top level."""
+    return set(re.findall(r"^from (flock[\w.]*) import", script.read_text(), flags=re.MULTILINE))
+
+
 def covered(path: Path, deps: list[str]) -> bool:
     rel = path.relative_to(ROOT)
     return any(rel == Path(d) or Path(d) in rel.parents for d in deps)
@@ -57,6 +63,11 @@ def test_stage_deps_cover_every_module_its_command_imports(stage: str) -> None:
     deps = all_stages()[stage]["deps"]
     missing = set()
     for command in stage_commands()[stage]:
+        if command.endswith(".py"):  # ``python script.py``: the script is a dep, and so is what it imports
+            assert covered(ROOT / command, deps), f"{stage}: runs {command}, which its deps do not cover"
+            for module in script_modules(ROOT / command):
+                missing |= {str(f.relative_to(ROOT)) for f in imported_files(module) if not covered(f, deps)}
+            continue
         assert command in COMMANDS, f"{stage}: flock {command} is not mapped to its module in this test"
         missing |= {
             str(f.relative_to(ROOT)) for f in imported_files(COMMANDS[command]) if not covered(f, deps)
