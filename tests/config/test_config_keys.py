@@ -48,7 +48,8 @@ def test_the_cli_refuses_an_old_key_in_one_line_with_a_nonzero_exit(tmp_path):
 
 def test_an_old_params_file_moves_to_the_same_numbers():
     old = yaml.safe_load((OLD / "params.yaml").read_text())
-    assert config_from_saved(old) == load_config(ROOT / "params.yaml")
+    # td3.eval_episodes is newer than the old file, which therefore takes its default
+    assert config_from_saved(old) == apply_overrides(load_config(ROOT / "params.yaml"), ["td3.eval_episodes=0"])
 
 
 def test_overlays_pick_each_stages_numbers():
