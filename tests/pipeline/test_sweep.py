@@ -268,6 +268,15 @@ def ray_cluster():
         shutil.rmtree(temp_dir, ignore_errors=True)
 
 
+def _early(checkpoint: Path) -> bool:
+    """A trial checkpointed in its first half: far enough from its end that the cluster stops it first
+    (a trial that ran beside the first finished one is as far along, and may end before it is stopped)."""
+    try:
+        return torch.load(checkpoint, weights_only=False)["step"] <= 400
+    except (FileNotFoundError, EOFError, RuntimeError, KeyError):
+        return False
+
+
 def _trials_running(cluster: dict) -> list[str]:
     """The cluster's processes that run a trial (Ray names a trial's worker ``ray::ImplicitFunc``)."""
     import psutil
@@ -300,10 +309,10 @@ def test_sweep_on_a_ray_cluster_killed_and_resumed(tmp_path, ray_cluster):
     )  # fmt: skip
     try:
         deadline = time.monotonic() + 150
-        while True:  # kill it once one trial has finished and another is between checkpoints
+        while True:  # kill it once one trial has finished and another is early between checkpoints
             runs = _folders(out) if out.is_dir() else {}
             done = [k for k, f in runs.items() if (f / "evaluation.json").is_file()]
-            midway = [k for k, f in runs.items() if (f / "checkpoint.pt").is_file() and k not in done]
+            midway = [k for k, f in runs.items() if k not in done and _early(f / "checkpoint.pt")]
             if done and midway:
                 break
             assert proc.poll() is None, (tmp_path / "first.log").read_text()
