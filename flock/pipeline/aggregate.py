@@ -27,7 +27,7 @@ import numpy as np
 from flock.config.seeds import folder_seed
 from flock.errors import FlockError
 from flock.files import save_figure, write_atomic
-from flock.pipeline.aggregate_markdown import results_markdown
+from flock.pipeline.aggregate_markdown import METRIC_NAMES, results_markdown
 from flock.pipeline.common import EVALUATION_FILE
 from flock.pipeline.plots import POLICY_LABELS, _mpl, read_curve, score_axis
 from flock.stats import CONFIDENCE, N_RESAMPLES, SEED, compare_runs, curve_band, summarize
@@ -47,7 +47,7 @@ STAGE_AXES = {"bc": "epoch", "offline": "gradient update", "online": "environmen
 SWEEP_FILE = "sweep.json"
 
 #: The flock metrics of an evaluation (docs/spec.md, section 6) summarized beside the score, where every seed has them.
-FLOCK_METRICS = ("neighbour_fraction", "alignment", "polarization", "separation_violations", "expert_agreement")
+FLOCK_METRICS = tuple(METRIC_NAMES)
 
 
 def _seed_folders(folder: Path) -> dict[int, Path]:
@@ -118,7 +118,7 @@ def _final_score(run: Path) -> tuple[float, dict[str, Any]]:
     path = run / EVALUATION_FILE
     data = read_json(path)
     score = data.get("normalized_score")
-    if isinstance(score, bool) or not isinstance(score, (int, float)) or not math.isfinite(score):
+    if not _finite(score):
         raise FlockError(f"{path}: normalized_score is {score!r}, not a finite number")
     return float(score), data
 
@@ -225,16 +225,17 @@ def aggregate(
     return out
 
 
+def _finite(v: Any) -> bool:
+    """A finite number read from JSON (not a bool, not null)."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
 def _metrics(evaluations: list[dict[str, Any]], **kw: Any) -> dict[str, dict[str, Any]]:
     """:func:`flock.stats.summarize` of each of :data:`FLOCK_METRICS` that every seed's evaluation has, finite."""
-
-    def finite(v: Any) -> bool:
-        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
     return {
         name: summarize([e[name] for e in evaluations], **kw)
         for name in FLOCK_METRICS
-        if evaluations and all(finite(e.get(name)) for e in evaluations)
+        if evaluations and all(_finite(e.get(name)) for e in evaluations)
     }
 
 

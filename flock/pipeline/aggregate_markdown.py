@@ -49,7 +49,8 @@ def _scores_table(agg: dict[str, dict[str, Any]], ci: str, n_resamples: int, see
     return parts
 
 
-#: How ``results.md`` names the flock metrics of an evaluation.
+#: How ``results.md`` names the flock metrics of an evaluation, in table order; the keys are the metrics
+#: :func:`flock.pipeline.aggregate.aggregate` summarizes.
 METRIC_NAMES = {
     "neighbour_fraction": "neighbour fraction",
     "alignment": "alignment",

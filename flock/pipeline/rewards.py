@@ -18,7 +18,7 @@ import numpy as np
 
 from flock.config import Config
 from flock.errors import FlockError
-from flock.world.reward import describe, is_world_reward, training_reward
+from flock.world.reward import describe, flocking_reward, is_world_reward, training_reward
 
 
 def stored_weights(data: list[Path]) -> set[tuple[float, float]]:
@@ -55,9 +55,7 @@ def outcomes_reward(outcomes: Any, cfg: Config, stage: str) -> Any:
     if outcomes is None or is_world_reward(cfg.reward, cfg.env):
         return outcomes
     if cfg.reward.kind == "flocking" and isinstance(outcomes, tuple):
-        rewards, next_obs = outcomes
-        zeros = np.zeros(rewards.shape)  # flocking reads the next observations alone
-        return training_reward(cfg.reward, cfg.env, rewards, zeros, zeros, next_obs), next_obs
+        return flocking_reward(cfg.reward, outcomes[1], cfg.env), outcomes[1]
     raise FlockError(
         f"reward: the {stage} stage backs up actions stepped again from the stored worlds, with the world's "
         f"reward, and cannot train on {describe(cfg.reward)}: train it on the world's reward, or turn those "

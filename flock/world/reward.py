@@ -21,7 +21,7 @@ def is_world_reward(reward: RewardConfig, env: EnvConfig) -> bool:
 
 
 def describe(reward: RewardConfig) -> str:
-    """One phrase naming a reward and its weights, for messages and metadata."""
+    """One phrase naming a reward and its weights, for messages."""
     if reward.kind == "paper":
         return f"paper (w_f {reward.w_f:g}, w_g {reward.w_g:g})"
     return (
@@ -76,6 +76,11 @@ def training_reward(
         return world_reward
     if reward.kind == "paper":
         return reward.w_f * np.asarray(eps_f, np.float64) + reward.w_g * np.asarray(eps_g, np.float64)
+    return flocking_reward(reward, obs_next, env)
+
+
+def flocking_reward(reward: RewardConfig, obs_next: np.ndarray, env: EnvConfig) -> np.ndarray:
+    """The ``flocking`` reward of next observations (..., 11): :func:`flocking_terms` with ``reward``'s weights."""
     t = flocking_terms(obs_next, env)
     return (
         reward.alignment * t["alignment"] + reward.cohesion * t["cohesion"]
