@@ -374,3 +374,37 @@ def test_api_pages_drop_sphinx_roles() -> None:
     assert _hooks().on_page_content(html) == (
         'see <code>flock.rollout.rollout</code> and <code class="x">flock.errors.FlockError</code>'
     )
+
+
+def heading_anchors(page: Path) -> set[str]:
+    """The anchors the docs site gives ``page``'s headings (Python-Markdown's ``toc`` slugs)."""
+    anchors = set()
+    for line in page.read_text().splitlines():
+        m = re.match(r"#{1,6}\s+(.*?)\s*#*\s*$", line)
+        if m:
+            text = re.sub(r"[^\w\s-]", "", m.group(1)).strip().lower()
+            anchors.add(re.sub(r"[-\s]+", "-", text))
+    return anchors
+
+
+def broken_anchor_links(docs: Path) -> list[str]:
+    """Every ``page.md#anchor`` link in ``docs`` whose page has no heading with that anchor."""
+    broken = []
+    link = re.compile(r"\]\(([\w./-]+\.md)#([\w-]+)\)")
+    for page in sorted(docs.rglob("*.md")):
+        for target, anchor in link.findall(page.read_text()):
+            dest = (page.parent / target).resolve()
+            if not dest.is_file() or anchor not in heading_anchors(dest):
+                broken.append(f"{page.relative_to(docs)}: {target}#{anchor}")
+    return broken
+
+
+def test_every_link_to_a_section_of_a_page_finds_its_heading() -> None:
+    assert heading_anchors(ROOT / "docs" / "spec.md") >= {"3-reward-the-papers-equations-1-to-3", "6-flocking-metrics"}
+    assert not broken_anchor_links(ROOT / "docs")
+
+
+def test_the_anchor_check_sees_a_link_to_a_missing_heading(tmp_path: Path) -> None:
+    (tmp_path / "a.md").write_text("# A page\n\n## 2. The second part (of it)\n")
+    (tmp_path / "b.md").write_text("[ok](a.md#2-the-second-part-of-it) and [bad](a.md#2-second-part)\n")
+    assert broken_anchor_links(tmp_path) == ["b.md: a.md#2-second-part"]
