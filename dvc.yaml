@@ -337,10 +337,9 @@ stages:
           y: eval_reward
 
   td3:
-    desc: TD3 fine-tuning from the TD3+BC checkpoint (100,000 steps), replay seeded with the dataset
-    cmd: flock train --stage online --algo td3 --init data/td3bc/model.pt --data data/dataset_continuous --out data/td3 --no-progress
+    desc: TD3 fine-tuning from the TD3+BC checkpoint (100,000 steps, WSRL; docs/finetuning.md)
+    cmd: flock train --stage online --algo td3 --init data/td3bc/model.pt --out data/td3 --no-progress
     deps:
-      - data/dataset_continuous
       - data/td3bc/model.pt
       - flock/__init__.py
       - flock/cli

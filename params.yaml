@@ -132,6 +132,8 @@ ddqn:
   finetune_eps_start: 0.05
   finetune_cql_alpha: 0.1
   finetune_freeze_bn: true
+  finetune_method: dataset
+  wsrl_steps: 5000
 drqn:
   # docs/spec.md, section 9: Linear 64 -> LeakyReLU -> LSTM 64 -> 32 -> 16 -> 9, no BatchNorm; whole episodes
   # replayed from a zero state (17 episodes every 25 steps = Table 2's 34 transitions per step)
@@ -160,6 +162,8 @@ drqn:
   finetune_lr: 0.0001
   finetune_eps_start: 0.05
   finetune_cql_alpha: 0.1
+  finetune_method: dataset
+  wsrl_steps: 5000
 td3:
   # continuous actions (docs/spec.md, section 7): DDPG = TD3 with twin_critics, policy_delay and target_noise off;
   # TD3+BC = TD3 plus a BC term towards a*_c; continuous BC clones into its actor (cloning section)
@@ -195,11 +199,13 @@ td3:
   sample_noise: 0.3
   actor_backups: false
   critic_warmup: 5000
-  finetune_critic_warmup: 0
+  finetune_critic_warmup: 5000
   bc_weight: 0.0
   finetune_random_steps: 0
   finetune_actor_lr: 0.0001
   finetune_critic_lr: 0.0001
   finetune_explore_noise: 0.05
-  finetune_bc_weight: 0.0
+  finetune_bc_weight: 5.0
   symmetric_sampling: true
+  finetune_method: wsrl
+  wsrl_steps: 5000

@@ -109,13 +109,12 @@ stages:
       - data/seeds/td3bc
 
   seeds_td3:
-    desc: TD3 fine-tuning (100,000 steps, RLPD), 5 seeds, seed k from TD3+BC seed k
+    desc: TD3 fine-tuning (100,000 steps; the default, WSRL with a critic warm-up and the BC term kept), 5 seeds, seed k from TD3+BC seed k
     wdir: ..
     cmd: >-
       flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt
-      --data data/dataset_continuous --out data/seeds/td3 --seeds 5 --no-progress --no-record
+      --out data/seeds/td3 --seeds 5 --no-progress --no-record
     deps:
-      - data/dataset_continuous
       - data/seeds/td3bc
       - flock
     params:
@@ -1017,13 +1016,33 @@ stages:
 
   # Fine-tuning TD3 from TD3+BC without unlearning (docs/finetuning.md): each method over 5 seeds, seed k
   # from TD3+BC seed k, 100,000 steps, against seeds_td3 (the default) and the TD3+BC start.
+  finetune_td3_rlpd:
+    desc: TD3 fine-tuning, RLPD (the dataset in the replay, half of every minibatch), no warm-up, no BC term; 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --data
+      data/dataset_continuous --out data/seeds/td3_rlpd --seeds 5 --no-progress --no-record --set
+      td3.finetune_method=dataset --set td3.finetune_critic_warmup=0 --set td3.finetune_bc_weight=0
+    deps:
+      - data/dataset_continuous
+      - data/seeds/td3bc
+      - flock
+    params:
+      - env
+      - reward
+      - td3
+      - evaluate
+      - online
+    outs:
+      - data/seeds/td3_rlpd
+
   finetune_td3_critic_warmup:
-    desc: TD3 fine-tuning, the critics warmed up on the start actor for 5,000 updates, then as seeds_td3; 5 seeds
+    desc: TD3 fine-tuning, RLPD with the critics warmed up on the start actor for 5,000 updates; 5 seeds
     wdir: ..
     cmd: >-
       flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --data
       data/dataset_continuous --out data/seeds/td3_critic_warmup --seeds 5 --no-progress --no-record --set
-      td3.finetune_critic_warmup=5000
+      td3.finetune_method=dataset --set td3.finetune_critic_warmup=5000 --set td3.finetune_bc_weight=0
     deps:
       - data/dataset_continuous
       - data/seeds/td3bc
@@ -1037,50 +1056,13 @@ stages:
     outs:
       - data/seeds/td3_critic_warmup
 
-  finetune_td3_wsrl:
-    desc: TD3 fine-tuning, WSRL (no offline data; the first 5,000 steps act with the start actor before any update), 5 seeds
-    wdir: ..
-    cmd: >-
-      flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
-      data/seeds/td3_wsrl --seeds 5 --no-progress --no-record --set online.learning_starts=5000
-    deps:
-      - data/seeds/td3bc
-      - flock
-    params:
-      - env
-      - reward
-      - td3
-      - evaluate
-      - online
-    outs:
-      - data/seeds/td3_wsrl
-
-  finetune_td3_wsrl_warmup:
-    desc: TD3 fine-tuning, WSRL then the critics warmed up on the start actor for 5,000 updates; 5 seeds
-    wdir: ..
-    cmd: >-
-      flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
-      data/seeds/td3_wsrl_warmup --seeds 5 --no-progress --no-record --set online.learning_starts=5000 --set
-      td3.finetune_critic_warmup=5000
-    deps:
-      - data/seeds/td3bc
-      - flock
-    params:
-      - env
-      - reward
-      - td3
-      - evaluate
-      - online
-    outs:
-      - data/seeds/td3_wsrl_warmup
-
   finetune_td3_bc_kept:
-    desc: TD3 fine-tuning, as seeds_td3 with TD3+BC's actor loss kept at five times its weight (td3.finetune_bc_weight 5); 5 seeds
+    desc: TD3 fine-tuning, RLPD with TD3+BC's actor loss kept at five times its weight (td3.finetune_bc_weight 5); 5 seeds
     wdir: ..
     cmd: >-
       flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --data
       data/dataset_continuous --out data/seeds/td3_bc_kept --seeds 5 --no-progress --no-record --set
-      td3.finetune_bc_weight=5
+      td3.finetune_method=dataset --set td3.finetune_critic_warmup=0 --set td3.finetune_bc_weight=5
     deps:
       - data/dataset_continuous
       - data/seeds/td3bc
@@ -1094,13 +1076,13 @@ stages:
     outs:
       - data/seeds/td3_bc_kept
 
-  finetune_td3_wsrl_bc:
-    desc: TD3 fine-tuning, WSRL with its critic warm-up, and TD3+BC's actor loss kept towards the replayed velocities (td3.finetune_bc_weight 5); 5 seeds
+  finetune_td3_wsrl:
+    desc: TD3 fine-tuning, WSRL (no offline data; the first 5,000 steps act with the start actor before any update), no warm-up, no BC term; 5 seeds
     wdir: ..
     cmd: >-
       flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
-      data/seeds/td3_wsrl_bc --seeds 5 --no-progress --no-record --set online.learning_starts=5000 --set
-      td3.finetune_critic_warmup=5000 --set td3.finetune_bc_weight=5
+      data/seeds/td3_wsrl --seeds 5 --no-progress --no-record --set td3.finetune_method=wsrl --set
+      td3.finetune_critic_warmup=0 --set td3.finetune_bc_weight=0
     deps:
       - data/seeds/td3bc
       - flock
@@ -1111,15 +1093,15 @@ stages:
       - evaluate
       - online
     outs:
-      - data/seeds/td3_wsrl_bc
+      - data/seeds/td3_wsrl
 
-  finetune_td3_wsrl_slow:
-    desc: TD3 fine-tuning, WSRL with its critic warm-up, the actor at a tenth of the learning rate (td3.finetune_actor_lr 1e-5); 5 seeds
+  finetune_td3_wsrl_warmup:
+    desc: TD3 fine-tuning, WSRL then the critics warmed up on the start actor for 5,000 updates, no BC term; 5 seeds
     wdir: ..
     cmd: >-
       flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
-      data/seeds/td3_wsrl_slow --seeds 5 --no-progress --no-record --set online.learning_starts=5000 --set
-      td3.finetune_critic_warmup=5000 --set td3.finetune_actor_lr=1e-5
+      data/seeds/td3_wsrl_warmup --seeds 5 --no-progress --no-record --set td3.finetune_method=wsrl --set
+      td3.finetune_critic_warmup=5000 --set td3.finetune_bc_weight=0
     deps:
       - data/seeds/td3bc
       - flock
@@ -1130,15 +1112,15 @@ stages:
       - evaluate
       - online
     outs:
-      - data/seeds/td3_wsrl_slow
+      - data/seeds/td3_wsrl_warmup
 
   finetune_td3_wsrl_long:
-    desc: TD3 fine-tuning, WSRL with 20,000 steps of the start actor and 20,000 critic warm-up updates; 5 seeds
+    desc: TD3 fine-tuning, WSRL with 20,000 steps of the start actor and 20,000 critic warm-up updates, no BC term; 5 seeds
     wdir: ..
     cmd: >-
       flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
-      data/seeds/td3_wsrl_long --seeds 5 --no-progress --no-record --set online.learning_starts=20000 --set
-      td3.finetune_critic_warmup=20000
+      data/seeds/td3_wsrl_long --seeds 5 --no-progress --no-record --set td3.finetune_method=wsrl --set
+      td3.finetune_critic_warmup=20000 --set td3.finetune_bc_weight=0 --set td3.wsrl_steps=20000
     deps:
       - data/seeds/td3bc
       - flock
@@ -1151,12 +1133,31 @@ stages:
     outs:
       - data/seeds/td3_wsrl_long
 
+  finetune_td3_wsrl_slow:
+    desc: TD3 fine-tuning, WSRL with its critic warm-up, the actor at a tenth of the learning rate (td3.finetune_actor_lr 1e-5), no BC term; 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
+      data/seeds/td3_wsrl_slow --seeds 5 --no-progress --no-record --set td3.finetune_method=wsrl --set
+      td3.finetune_critic_warmup=5000 --set td3.finetune_bc_weight=0 --set td3.finetune_actor_lr=1e-5
+    deps:
+      - data/seeds/td3bc
+      - flock
+    params:
+      - env
+      - reward
+      - td3
+      - evaluate
+      - online
+    outs:
+      - data/seeds/td3_wsrl_slow
+
   finetune_td3_wsrl_bc20:
     desc: TD3 fine-tuning, WSRL with its critic warm-up, and TD3+BC's actor loss kept at weight 20; 5 seeds
     wdir: ..
     cmd: >-
       flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
-      data/seeds/td3_wsrl_bc20 --seeds 5 --no-progress --no-record --set online.learning_starts=5000 --set
+      data/seeds/td3_wsrl_bc20 --seeds 5 --no-progress --no-record --set td3.finetune_method=wsrl --set
       td3.finetune_critic_warmup=5000 --set td3.finetune_bc_weight=20
     deps:
       - data/seeds/td3bc
@@ -1175,7 +1176,7 @@ stages:
     wdir: ..
     cmd: >-
       flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
-      data/seeds/td3_wsrl_bc_slow --seeds 5 --no-progress --no-record --set online.learning_starts=5000 --set
+      data/seeds/td3_wsrl_bc_slow --seeds 5 --no-progress --no-record --set td3.finetune_method=wsrl --set
       td3.finetune_critic_warmup=5000 --set td3.finetune_bc_weight=5 --set td3.finetune_actor_lr=1e-5
     deps:
       - data/seeds/td3bc
@@ -1194,28 +1195,28 @@ stages:
     wdir: ..
     cmd:
       - >-
-        flock aggregate data/seeds --out data/finetune/report --compare td3:td3bc --compare
-        td3_critic_warmup:td3bc --compare td3_bc_kept:td3bc --compare td3_wsrl:td3bc --compare
-        td3_wsrl_warmup:td3bc --compare td3_wsrl_long:td3bc --compare td3_wsrl_slow:td3bc --compare
-        td3_wsrl_bc:td3bc --compare td3_wsrl_bc20:td3bc --compare td3_wsrl_bc_slow:td3bc --compare
-        td3_critic_warmup:td3 --compare td3_bc_kept:td3 --compare td3_wsrl:td3 --compare td3_wsrl_warmup:td3
-        --compare td3_wsrl_long:td3 --compare td3_wsrl_slow:td3 --compare td3_wsrl_bc:td3 --compare
-        td3_wsrl_bc20:td3 --compare td3_wsrl_bc_slow:td3
+        flock aggregate data/seeds --out data/finetune/report --compare td3:td3bc --compare td3_rlpd:td3bc --compare td3_wsrl:td3bc
+        --compare td3_critic_warmup:td3bc --compare td3_bc_kept:td3bc --compare td3_wsrl_warmup:td3bc
+        --compare td3_wsrl_long:td3bc --compare td3_wsrl_slow:td3bc --compare
+        td3_wsrl_bc20:td3bc --compare td3_wsrl_bc_slow:td3bc --compare td3_rlpd:td3 --compare td3_wsrl:td3 --compare
+        td3_critic_warmup:td3 --compare td3_bc_kept:td3 --compare td3_wsrl_warmup:td3 --compare
+        td3_wsrl_long:td3 --compare td3_wsrl_slow:td3 --compare td3_wsrl_bc20:td3
+        --compare td3_wsrl_bc_slow:td3
       - >-
-        python benchmarks/finetune_split.py data/seeds/td3 data/seeds/td3_critic_warmup data/seeds/td3_bc_kept
-        data/seeds/td3_wsrl data/seeds/td3_wsrl_warmup data/seeds/td3_wsrl_long data/seeds/td3_wsrl_slow
-        data/seeds/td3_wsrl_bc data/seeds/td3_wsrl_bc20 data/seeds/td3_wsrl_bc_slow --start data/seeds/td3bc
+        python benchmarks/finetune_split.py data/seeds/td3 data/seeds/td3_rlpd data/seeds/td3_wsrl data/seeds/td3_critic_warmup
+        data/seeds/td3_bc_kept data/seeds/td3_wsrl_warmup data/seeds/td3_wsrl_long data/seeds/td3_wsrl_slow
+        data/seeds/td3_wsrl_bc20 data/seeds/td3_wsrl_bc_slow --start data/seeds/td3bc
         --json data/finetune/report/split.json
     deps:
       - data/seeds/td3bc
       - data/seeds/td3
+      - data/seeds/td3_rlpd
+      - data/seeds/td3_wsrl
       - data/seeds/td3_critic_warmup
       - data/seeds/td3_bc_kept
-      - data/seeds/td3_wsrl
       - data/seeds/td3_wsrl_warmup
       - data/seeds/td3_wsrl_long
       - data/seeds/td3_wsrl_slow
-      - data/seeds/td3_wsrl_bc
       - data/seeds/td3_wsrl_bc20
       - data/seeds/td3_wsrl_bc_slow
       - benchmarks/finetune_split.py

@@ -121,7 +121,6 @@ def fenced_block(text: str, marker: str) -> str:
 #: something runs. These are not, and stay out of the profile:
 NOT_BUDGETS = {
     "td3.finetune_random_steps": "0 already: fine-tuning takes no random steps",
-    "td3.finetune_critic_warmup": "0 already: fine-tuning warms no critic up",
     "env.episode_steps": "the episode length is part of the task (docs/spec.md, section 2), not a budget",
     "generate.shard_episodes": "how episodes are split into files, not how many there are",
 }

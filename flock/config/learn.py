@@ -21,6 +21,30 @@ from flock.config.checks import setting as _help
 
 #: ``<driver>.compile``: whether a training stage compiles its update step (docs/performance.md).
 COMPILE_MODES = ("auto", "on", "off")
+#: ``<algorithm>.finetune_method``: how a run from ``--init`` fills its replay (docs/finetuning.md).
+FINETUNE_METHODS = ("dataset", "wsrl")
+
+
+def _finetune_method(default: str) -> str:
+    """The ``finetune_method`` field of an algorithm that fine-tunes online (one help text for all)."""
+    return _help(
+        "fine-tuning from --init: dataset (--data joins the replay, as the algorithm says) or wsrl (no --data: "
+        "the --init policy acts alone for wsrl_steps environment steps, filling the replay, before the first "
+        "update)",
+        default,
+        choices=FINETUNE_METHODS,
+        either=True,
+    )
+
+
+def _wsrl_steps() -> int:
+    """The ``wsrl_steps`` field: WSRL's warm-up, in place of ``online.learning_starts``."""
+    return _help(
+        "finetune_method wsrl: environment steps the --init policy acts before the first update (in place of "
+        "online.learning_starts); must be shorter than the run",
+        5000,
+        low=1,
+    )
 
 
 @dataclass(frozen=True)
@@ -190,6 +214,8 @@ class DDQNConfig(Section):
     finetune_freeze_bn: bool = _help(
         "freeze_bn when fine-tuning: keep BatchNorm on the checkpoint's running statistics", True
     )
+    finetune_method: str = _finetune_method("dataset")
+    wsrl_steps: int = _wsrl_steps()
 
 
 #: The name the Double DQN section had as a class: still importable.
@@ -247,6 +273,8 @@ class DRQNConfig(Section):
     finetune_lr: float = _help("lr when fine-tuning from a checkpoint (--init)", 1e-4, above=0)
     finetune_eps_start: float = _help("eps_start when fine-tuning", 0.05, low=0, high=1)
     finetune_cql_alpha: float = _help("cql_alpha when fine-tuning", 0.1, low=0)
+    finetune_method: str = _finetune_method("dataset")
+    wsrl_steps: int = _wsrl_steps()
 
 
 @dataclass(frozen=True)
@@ -333,8 +361,8 @@ class TD3Config(Section):
     )
     finetune_critic_warmup: int = _help(
         "critic_warmup when fine-tuning (--init): the actor stays at its start while the critics learn its "
-        "online values; 0: the actor moves from the first update",
-        0,
+        "online values; 0: the actor moves from the first update; must be shorter than the run",
+        5000,
         low=0,
     )
     finetune_random_steps: int = _help("random_steps when fine-tuning (--init): none", 0, low=0)
@@ -352,8 +380,9 @@ class TD3Config(Section):
     )
     finetune_explore_noise: float = _help("exploration noise std when fine-tuning (--init)", 0.05, low=0)
     finetune_bc_weight: float = _help(
-        "bc_weight when fine-tuning: keeps TD3+BC's actor loss with this weight on the BC term (0: plain TD3)",
-        0.0,
+        "bc_weight when fine-tuning: keeps TD3+BC's actor loss with this weight on the BC term, towards the "
+        "replayed velocities (0: plain TD3)",
+        5.0,
         low=0,
     )
     symmetric_sampling: bool = _help(
@@ -361,3 +390,5 @@ class TD3Config(Section):
         "(RLPD); false: the dataset only seeds the replay",
         True,
     )
+    finetune_method: str = _finetune_method("wsrl")
+    wsrl_steps: int = _wsrl_steps()

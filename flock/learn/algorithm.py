@@ -150,6 +150,12 @@ class Algorithm:
         as a single-seed run of that seed would build it, from its ``--init`` checkpoint when given."""
         self.stage, self.device, self.seeds, self.total = setup.stage, setup.device, setup.seeds, setup.total
         self.own, self.run = setup.own, setup.run
+        #: Fine-tuning from ``--init``: the section's ``finetune_method`` (None otherwise, docs/finetuning.md);
+        #: online, the environment steps before the first update (``wsrl_steps`` for wsrl).
+        self.finetune_method: str | None = getattr(setup.own, "finetune_method", None) if setup.finetune else None
+        self.learning_starts: int = getattr(setup.run, "learning_starts", 0)
+        if self.finetune_method == "wsrl":
+            self.learning_starts = setup.own.wsrl_steps
         self.eval_every = getattr(setup.run, "eval_every", 1)
         self.data, self.outcomes = setup.data, setup.outcomes
         self.prepare(setup)

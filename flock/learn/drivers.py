@@ -365,6 +365,18 @@ def _train_chunk(
             advance(bar, task, 0, info=_info(_log_evals(batch, algo, run.step, values, on_eval)))
 
 
+def check_finetune(algo: Algorithm, dataset: Any) -> None:
+    """One line for a fine-tuning run its method cannot follow (docs/finetuning.md)."""
+    method, key = algo.finetune_method, f"{algo.section}.finetune_method"
+    if method == "wsrl" and dataset is not None:
+        raise FlockError(f"{key} is wsrl, which fine-tunes without --data: drop --data, or set {key}=dataset")
+    if method == "wsrl" and algo.learning_starts >= algo.total:
+        raise FlockError(
+            f"{algo.section}.wsrl_steps ({algo.learning_starts}) is not shorter than the run "
+            f"({algo.total} steps): no update would run"
+        )
+
+
 def run_online(
     algo: Algorithm,
     batch: SeedRuns,
@@ -386,6 +398,7 @@ def run_online(
     """
     from flock.envs import AutoresetMode, FlockVectorEnv  # gymnasium's, or flock's shim on gymnasium 1.0
 
+    check_finetune(algo, dataset)
     on = batch.cfg.online
     members, per = len(algo.seeds), on.num_envs
     rngs = _rngs(algo)
@@ -404,14 +417,14 @@ def run_online(
     if ckpt is not None:
         _restore_online(ckpt, algo, rngs, batch, buffer, env, run)
     total, b, freq = algo.total, algo.batch_size, algo.train_freq
-    compile_steps(algo, on, max(0, total - on.learning_starts) // freq, torch.device(algo.device))
+    compile_steps(algo, on, max(0, total - algo.learning_starts) // freq, torch.device(algo.device))
     algo.ready()
     with progress(show_progress, total, batch.stage) as bar:
         task = bar.add_task(batch.stage, total=total, completed=run.step, info="") if bar else None
         while run.step < total:
             chunk = range(run.step + 1, min(run.step + per, total) + 1)
             ready = buffer.size > 0  # a recurrent replay holds nothing until the first episodes end
-            updates = [s for s in chunk if ready and s > on.learning_starts and s % freq == 0]
+            updates = [s for s in chunk if ready and s > algo.learning_starts and s % freq == 0]
             batches = _draw(buffer, offline, fraction, rngs, b, len(updates)) if updates else None
             _env_step(env, algo, buffer, run, algo.act(run.obs, run.step, rngs, batches), per)
             _train_chunk(algo, batch, run, chunk, updates, batches, on_eval, bar, task)

@@ -48,8 +48,10 @@ def test_the_cli_refuses_an_old_key_in_one_line_with_a_nonzero_exit(tmp_path):
 
 def test_an_old_params_file_moves_to_the_same_numbers():
     old = yaml.safe_load((OLD / "params.yaml").read_text())
-    # td3.eval_episodes is newer than the old file, which therefore takes its default
-    assert config_from_saved(old) == apply_overrides(load_config(ROOT / "params.yaml"), ["td3.eval_episodes=0"])
+    # td3.eval_episodes is newer than the old file, which therefore takes its default; its fine-tuning BC
+    # weight is the one it was written with (0 then)
+    now = apply_overrides(load_config(ROOT / "params.yaml"), ["td3.eval_episodes=0", "td3.finetune_bc_weight=0"])
+    assert config_from_saved(old) == now
 
 
 def test_overlays_pick_each_stages_numbers():

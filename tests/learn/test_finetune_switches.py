@@ -1,4 +1,5 @@
-"""Fine-tuning switches of TD3 (docs/finetuning.md): the critic warm-up, and evaluations of their own size."""
+"""Fine-tuning methods and switches (docs/finetuning.md): WSRL and the dataset, the critic warm-up, their bad
+input, and evaluations of their own size."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ SMALL = [
     "bc.eval_episodes=2", "offline.eval_episodes=2", "online.eval_episodes=2", "td3.eval_episodes=2", "evaluate.episodes=2",
     "online.steps=120", "online.finetune_steps=120", "online.num_envs=4", "online.learning_starts=40",
     "online.checkpoint_every=120", "online.eval_every=60", "td3.random_steps=40", "td3.batch_size=16",
+    "td3.finetune_critic_warmup=20",
 ]  # fmt: skip
 
 
@@ -32,6 +34,91 @@ def td3_model(tmp_path_factory):
                             "--no-record", *sets()])  # fmt: skip
     assert r.exit_code == 0, r.output
     return out / "model.pt"
+
+
+@pytest.fixture(scope="module")
+def ddqn_model(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ddqn") / "run"
+    r = runner.invoke(app, ["train", "--stage", "online", "--algo", "ddqn", "--out", str(out), "--no-progress",
+                            "--no-record", *sets()])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    return out / "model.pt"
+
+
+@pytest.fixture(scope="module")
+def cdata(tmp_path_factory):
+    out = tmp_path_factory.mktemp("data") / "d"
+    r = runner.invoke(app, ["generate", "--actions", "continuous", "--episodes", "4", "--out", str(out), "--no-progress",
+                            "--no-record"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    return out
+
+
+def _train(out, init, *extra: str, data=None):
+    more = ["--data", str(data)] if data is not None else []
+    return runner.invoke(app, ["train", "--stage", "online", "--algo", "td3", "--init", str(init), "--out", str(out),
+                               "--no-progress", "--no-record", *more, *sets(*extra)])  # fmt: skip
+
+
+def _first_updates(monkeypatch) -> list[int]:
+    """Patch the online loop to record the step of every update; returns the list it fills."""
+    steps: list[int] = []
+    real = drivers._train_chunk
+
+    def recording(algo, batch, run, chunk, updates, *rest):
+        steps.extend(updates)
+        return real(algo, batch, run, chunk, updates, *rest)
+
+    monkeypatch.setattr(drivers, "_train_chunk", recording)
+    return steps
+
+
+@pytest.mark.parametrize("algo", ["td3", "ddqn"])
+def test_wsrl_acts_with_the_start_policy_alone_for_wsrl_steps(algo, td3_model, ddqn_model, tmp_path, monkeypatch):
+    steps = _first_updates(monkeypatch)
+    init = {"td3": td3_model, "ddqn": ddqn_model}[algo]
+    r = runner.invoke(app, ["train", "--stage", "online", "--algo", algo, "--init", str(init), "--out",
+                            str(tmp_path / "w"), "--no-progress", "--no-record",
+                            *sets(f"{algo}.finetune_method=wsrl", f"{algo}.wsrl_steps=72")])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    freq = 1 if algo == "td3" else load_config(None, []).ddqn.train_freq
+    assert steps and min(steps) > 72 and min(steps) <= 72 + max(freq, 1)
+    steps.clear()
+    r = runner.invoke(app, ["train", "--stage", "online", "--algo", algo, "--init", str(init), "--out",
+                            str(tmp_path / "d"), "--no-progress", "--no-record",
+                            *sets(f"{algo}.finetune_method=dataset")])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert min(steps) <= 40 + max(freq, 1)  # the dataset method keeps online.learning_starts (40)
+
+
+def test_wsrl_is_the_run_without_data_that_starts_learning_after_wsrl_steps(td3_model, tmp_path):
+    """The default method equals a run without --data whose updates start after wsrl_steps: the same weights."""
+    default = load_config(None, []).td3
+    assert (default.finetune_method, default.finetune_critic_warmup, default.finetune_bc_weight) == ("wsrl", 5000, 5)
+    assert _train(tmp_path / "wsrl", td3_model, "td3.wsrl_steps=60").exit_code == 0
+    plain = ("td3.finetune_method=dataset", "online.learning_starts=60")
+    assert _train(tmp_path / "plain", td3_model, *plain).exit_code == 0
+    a = torch.load(tmp_path / "wsrl" / "model.pt", weights_only=True)["model"]
+    b = torch.load(tmp_path / "plain" / "model.pt", weights_only=True)["model"]
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    start = torch.load(td3_model, weights_only=True)["model"]
+    assert any(not torch.equal(a[k], start[k]) for k in a if k.startswith("actor."))  # it learned
+
+
+@pytest.mark.parametrize(
+    ("extra", "with_data", "text"),
+    [
+        ((), True, "td3.finetune_method is wsrl, which fine-tunes without --data"),
+        (("td3.wsrl_steps=120",), False, "td3.wsrl_steps (120) is not shorter than the run (120 steps)"),
+        (("td3.finetune_method=pex",), False, "td3.finetune_method"),
+        (("td3.finetune_critic_warmup=500",), False, "td3.finetune_critic_warmup (500 updates) is not shorter"),
+    ],
+)
+def test_a_method_the_run_cannot_follow_is_one_line(td3_model, cdata, tmp_path, extra, with_data, text):
+    r = _train(tmp_path / "bad", td3_model, "td3.wsrl_steps=60", *extra, data=cdata if with_data else None)
+    assert r.exit_code != 0 and text in r.output, r.output
+    assert "Traceback" not in r.output and len(r.output.strip().splitlines()) == 1
+    assert not (tmp_path / "bad" / "model.pt").exists()
 
 
 def _batch(seed: int, b: int = 16):
@@ -63,8 +150,8 @@ def test_a_fine_tuning_critic_warmup_holds_the_start_actor(td3_model):
     assert not torch.equal(algo.actor_opt.flat, actor0)
 
 
-def test_fine_tuning_moves_the_actor_at_once_by_default(td3_model):
-    algo = _finetuning(td3_model, "td3.critic_warmup=9")  # the offline warm-up is not the fine-tuning one
+def test_fine_tuning_moves_the_actor_at_once_without_a_warmup(td3_model):
+    algo = _finetuning(td3_model, "td3.critic_warmup=9", "td3.finetune_critic_warmup=0")  # offline's is not it
     assert algo.warmup == 0
     algo.update(_batch(1))
     assert "actor_loss" in algo.update(_batch(2))

@@ -24,7 +24,8 @@ SMALL = [
     "bc.eval_episodes=2", "offline.eval_episodes=2", "online.eval_episodes=2", "evaluate.episodes=2", "bc.epochs=3", "offline.steps=40", "offline.eval_every=20",
     "ddqn.offline_batch_size=16", "td3.offline_batch_size=16", "online.steps=240", "online.finetune_steps=240", "online.num_envs=4",
     "online.learning_starts=40", "online.checkpoint_every=80", "online.eval_every=80", "td3.random_steps=60",
-    "td3.batch_size=16", "td3.sampled_actions=3", "td3.critic_warmup=10",
+    "td3.batch_size=16", "td3.sampled_actions=3", "td3.critic_warmup=10", "td3.finetune_critic_warmup=10",
+    "td3.wsrl_steps=40",
 ]  # fmt: skip
 
 
@@ -266,7 +267,7 @@ def runs(tmp_path_factory, cdata):
         assert r.exit_code == 0, r.output
         out[name] = root / name
     r = invoke("train", "--stage", "online", "--algo", "td3", "--init", out["td3bc"] / "model.pt",
-               "--data", cdata, "--out", root / "ft", *TINY, *sets())  # fmt: skip
+               "--data", cdata, "--out", root / "ft", *TINY, *sets("td3.finetune_method=dataset"))  # fmt: skip
     assert r.exit_code == 0, r.output
     out["ft"] = root / "ft"
     return out
@@ -301,8 +302,12 @@ def test_fine_tuning_starts_from_the_td3bc_actor_and_critics(runs):
     saved = torch.load(runs["td3bc"] / "model.pt", weights_only=True)["model"]
     for k, v in algo.member(0).state_dict().items():
         assert torch.equal(v, saved[k]), k
-    assert algo.offline_fraction == 0.5 and algo.total == cfg.online.finetune_steps
+    assert algo.total == cfg.online.finetune_steps
     assert algo.actor_opt.opt.param_groups[0]["lr"] == cfg.td3.finetune_actor_lr
+    assert algo.offline_fraction == 0.0 and algo.finetune_method == "wsrl"  # the default: no dataset
+    rlpd = TD3.from_config(small_cfg("td3.finetune_method=dataset"), "online", device=torch.device("cpu"),
+                           obs_mean=np.zeros(11), obs_std=np.ones(11), init=runs["td3bc"] / "model.pt")  # fmt: skip
+    assert rlpd.offline_fraction == 0.5 and rlpd.learning_starts == cfg.online.learning_starts
 
 
 def test_symmetric_sampling_draws_half_of_each_batch_from_the_dataset():

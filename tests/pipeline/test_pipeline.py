@@ -32,7 +32,7 @@ def tiny_profile(params: dict) -> dict:
     params["ddqn"].update(offline_batch_size=64, target_update=100, eps_decay_steps=300)
     params["td3"].update(offline_batch_size=64, eval_episodes=4)
     params["evaluate"].update(episodes=4)
-    params["td3"].update(random_steps=100)
+    params["td3"].update(random_steps=100, wsrl_steps=100, finetune_critic_warmup=50)
     return params
 
 

@@ -73,9 +73,14 @@ class TD3(Algorithm):
         #: fine-tuning warms the critics up for td3.finetune_critic_warmup updates (critic_warmup, overlaid).
         offline = setup.stage == "offline"
         self.warmup = t.critic_warmup if offline or self.finetune else 0
+        if self.finetune and self.warmup >= setup.total:
+            raise FlockError(
+                f"td3.finetune_critic_warmup ({self.warmup} updates) is not shorter than the run "
+                f"({setup.total} steps): the actor would never move"
+            )
         self.bc_weight = 1.0 if offline else t.bc_weight
-        #: Fraction of every online minibatch drawn from the dataset (with --data): RLPD.
-        self.offline_fraction = 0.5 if self.finetune and t.symmetric_sampling else 0.0
+        #: Fraction of every online minibatch drawn from the dataset (finetune_method dataset, --data): RLPD.
+        self.offline_fraction = 0.5 if self.finetune_method == "dataset" and t.symmetric_sampling else 0.0
         self.obs_mean, self.obs_std = setup.obs_mean, setup.obs_std
 
     def new_member(self, init: str | Path | None, setup: Setup) -> tuple[Actor, Critic]:
