@@ -641,6 +641,173 @@ stages:
     outs:
       - data/radii_seeds/report
 
+  # -- DRQN fine-tuning without unlearning (docs/finetuning.md): recurrent BC, offline DRQN and each fine-tuning
+  # method over 5 seeds on the variable-radii dataset (seed k of a stage starts from seed k of the one before), every
+  # policy scored on the radii grid of docs/spec.md, section 8. Run it with   dvc repro studies/dvc.yaml:finetune_drqn_report
+
+  finetune_drqn_bc:
+    desc: recurrent behaviour cloning (rbc) on the variable-radii dataset, seeds 0-4
+    wdir: ..
+    cmd: >-
+      flock train --stage bc --algo rbc --seeds 0-4 --data data/radii/dataset --out data/ft_drqn/bc --set
+      env.radii=per_episode --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - flock
+    params:
+      - env
+      - cloning
+      - drqn
+      - bc
+      - evaluate
+    outs:
+      - data/ft_drqn/bc
+
+  finetune_drqn_offline:
+    desc: offline DRQN from each seed's recurrent BC, seeds 0-4
+    wdir: ..
+    cmd: >-
+      flock train --stage offline --algo drqn --seeds 0-4 --data data/radii/dataset --init
+      data/ft_drqn/bc/seed_{seed}/model.pt --out data/ft_drqn/offline --set env.radii=per_episode
+      --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - data/ft_drqn/bc
+      - flock
+    params:
+      - env
+      - drqn
+      - offline
+      - evaluate
+    outs:
+      - data/ft_drqn/offline
+
+  finetune_drqn_online:
+    desc: DRQN fine-tuning, the default (drqn.finetune_method dataset, the dataset seeding the replay), seeds 0-4
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo drqn --seeds 0-4 --init data/ft_drqn/offline/seed_{seed}/model.pt
+      --out data/ft_drqn/online --data data/radii/dataset --set env.radii=per_episode --no-progress
+      --no-record
+    deps:
+      - data/radii/dataset
+      - data/ft_drqn/offline
+      - flock
+    params:
+      - env
+      - drqn
+      - online
+      - evaluate
+    outs:
+      - data/ft_drqn/online
+
+  finetune_drqn_online_wsrl:
+    desc: DRQN fine-tuning, WSRL (no dataset; 5,000 steps of the offline policy before the first update), seeds 0-4
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo drqn --seeds 0-4 --init data/ft_drqn/offline/seed_{seed}/model.pt
+      --out data/ft_drqn/online_wsrl --set drqn.finetune_method=wsrl --set env.radii=per_episode --no-progress
+      --no-record
+    deps:
+      - data/ft_drqn/offline
+      - flock
+    params:
+      - env
+      - drqn
+      - online
+      - evaluate
+    outs:
+      - data/ft_drqn/online_wsrl
+
+  finetune_drqn_online_wsrl_slow:
+    desc: DRQN fine-tuning, WSRL at lr 3e-5, seeds 0-4
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo drqn --seeds 0-4 --init data/ft_drqn/offline/seed_{seed}/model.pt
+      --out data/ft_drqn/online_wsrl_slow --set drqn.finetune_method=wsrl --set drqn.finetune_lr=3e-5 --set
+      env.radii=per_episode --no-progress --no-record
+    deps:
+      - data/ft_drqn/offline
+      - flock
+    params:
+      - env
+      - drqn
+      - online
+      - evaluate
+    outs:
+      - data/ft_drqn/online_wsrl_slow
+
+  finetune_drqn_online_wsrl_greedy:
+    desc: DRQN fine-tuning, WSRL with epsilon 0.01 and no CQL term, seeds 0-4
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo drqn --seeds 0-4 --init data/ft_drqn/offline/seed_{seed}/model.pt
+      --out data/ft_drqn/online_wsrl_greedy --set drqn.finetune_method=wsrl --set drqn.finetune_eps_start=0.01
+      --set drqn.finetune_cql_alpha=0 --set env.radii=per_episode --no-progress --no-record
+    deps:
+      - data/ft_drqn/offline
+      - flock
+    params:
+      - env
+      - drqn
+      - online
+      - evaluate
+    outs:
+      - data/ft_drqn/online_wsrl_greedy
+
+  finetune_drqn_grid:
+    desc: every seed of offline DRQN and of each fine-tuning method on the radii grid of docs/spec.md, section 8
+    wdir: ..
+    cmd:
+      - flock evaluate --policy data/ft_drqn/offline/seed_0/model.pt --radii-grid --json data/ft_drqn/grid/drqn_offline/seed_0.json
+      - flock evaluate --policy data/ft_drqn/offline/seed_1/model.pt --radii-grid --json data/ft_drqn/grid/drqn_offline/seed_1.json
+      - flock evaluate --policy data/ft_drqn/offline/seed_2/model.pt --radii-grid --json data/ft_drqn/grid/drqn_offline/seed_2.json
+      - flock evaluate --policy data/ft_drqn/offline/seed_3/model.pt --radii-grid --json data/ft_drqn/grid/drqn_offline/seed_3.json
+      - flock evaluate --policy data/ft_drqn/offline/seed_4/model.pt --radii-grid --json data/ft_drqn/grid/drqn_offline/seed_4.json
+      - flock evaluate --policy data/ft_drqn/online/seed_0/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online/seed_0.json
+      - flock evaluate --policy data/ft_drqn/online/seed_1/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online/seed_1.json
+      - flock evaluate --policy data/ft_drqn/online/seed_2/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online/seed_2.json
+      - flock evaluate --policy data/ft_drqn/online/seed_3/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online/seed_3.json
+      - flock evaluate --policy data/ft_drqn/online/seed_4/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online/seed_4.json
+      - flock evaluate --policy data/ft_drqn/online_wsrl/seed_0/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_wsrl/seed_0.json
+      - flock evaluate --policy data/ft_drqn/online_wsrl/seed_1/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_wsrl/seed_1.json
+      - flock evaluate --policy data/ft_drqn/online_wsrl/seed_2/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_wsrl/seed_2.json
+      - flock evaluate --policy data/ft_drqn/online_wsrl/seed_3/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_wsrl/seed_3.json
+      - flock evaluate --policy data/ft_drqn/online_wsrl/seed_4/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_wsrl/seed_4.json
+      - flock evaluate --policy data/ft_drqn/online_wsrl_slow/seed_0/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_wsrl_slow/seed_0.json
+      - flock evaluate --policy data/ft_drqn/online_wsrl_slow/seed_1/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_wsrl_slow/seed_1.json
+      - flock evaluate --policy data/ft_drqn/online_wsrl_slow/seed_2/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_wsrl_slow/seed_2.json
+      - flock evaluate --policy data/ft_drqn/online_wsrl_slow/seed_3/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_wsrl_slow/seed_3.json
+      - flock evaluate --policy data/ft_drqn/online_wsrl_slow/seed_4/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_wsrl_slow/seed_4.json
+      - flock evaluate --policy data/ft_drqn/online_wsrl_greedy/seed_0/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_wsrl_greedy/seed_0.json
+      - flock evaluate --policy data/ft_drqn/online_wsrl_greedy/seed_1/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_wsrl_greedy/seed_1.json
+      - flock evaluate --policy data/ft_drqn/online_wsrl_greedy/seed_2/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_wsrl_greedy/seed_2.json
+      - flock evaluate --policy data/ft_drqn/online_wsrl_greedy/seed_3/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_wsrl_greedy/seed_3.json
+      - flock evaluate --policy data/ft_drqn/online_wsrl_greedy/seed_4/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_wsrl_greedy/seed_4.json
+    deps:
+      - data/ft_drqn/offline
+      - data/ft_drqn/online
+      - data/ft_drqn/online_wsrl
+      - data/ft_drqn/online_wsrl_slow
+      - data/ft_drqn/online_wsrl_greedy
+      - flock
+    params:
+      - env
+      - evaluate
+    outs:
+      - data/ft_drqn/grid
+
+  finetune_drqn_report:
+    desc: each DRQN fine-tuning method against offline DRQN over seeds (grid mean, IQM, 95% interval, P(fine-tuned > offline))
+    wdir: ..
+    cmd: >-
+      flock report --radii --data data/ft_drqn --out data/ft_drqn/report
+    deps:
+      - data/ft_drqn/grid
+      - flock
+    outs:
+      - data/ft_drqn/report
+
   # -- DAgger with the expert on demand (docs/spec.md, section 12; docs/dagger.md): 20 rounds of 50 episodes each,
   # the last policy scored on the 1000 evaluation worlds. Run it with   dvc repro studies/dvc.yaml:dagger_cbc_report
 

@@ -69,6 +69,9 @@ RADII_POLICIES = {
     "drqn_bc": "recurrent BC",
     "drqn_offline": "DRQN offline",
     "drqn_online": "DRQN fine-tuned",
+    "drqn_online_wsrl": "DRQN fine-tuned, WSRL (drqn.finetune_method wsrl)",
+    "drqn_online_wsrl_slow": "DRQN fine-tuned, WSRL, lr 3e-5",
+    "drqn_online_wsrl_greedy": "DRQN fine-tuned, WSRL, epsilon 0.01 and no CQL term",
     "gru_bc": "recurrent BC, GRU",
     "gru_offline": "DRQN offline, GRU",
     "gru_online": "DRQN fine-tuned, GRU",
@@ -161,7 +164,25 @@ def radii_seed_summary(grids: dict[str, list[dict]]) -> dict[str, object]:
             answer["observe_grid_mean_gain"] = (
                 rows["observe_online"]["grid_mean"]["iqm"] - ff["grid_mean"]["iqm"]
             )
-    return {"rows": rows, "memory": answer}
+    return {"rows": rows, "memory": answer, "finetuning": finetuning_answer(rows)}
+
+
+def finetuning_answer(rows: dict[str, dict]) -> dict[str, dict]:
+    """Each fine-tuned policy (``<chain>online...``) against the offline policy it started from
+    (``<chain>offline``): the IQM gain in grid mean and P(a fine-tuned seed beats an offline one)."""
+    from flock.stats import compare_runs
+
+    out = {}
+    for name, row in rows.items():
+        start = name.split("online")[0] + "offline"
+        if "online" in name and start in rows:
+            base = rows[start]["grid_mean"]
+            out[name] = {
+                "start": start,
+                "grid_mean_gain": row["grid_mean"]["iqm"] - base["iqm"],
+                "grid_mean_poi": compare_runs(row["grid_mean"]["values"], base["values"]),
+            }
+    return out
 
 
 def radii_seed_table(summary: dict) -> str:
@@ -297,6 +318,14 @@ def _radii_text(summary: dict, table: str, seeds_line: tuple[str, ...]) -> list[
             ),
             "",
         ]
+    for name, ft in summary.get("finetuning", {}).items():
+        poi = ft["grid_mean_poi"]
+        text.append(
+            f"- {RADII_POLICIES[name]} against {RADII_POLICIES[ft['start']]}: {ft['grid_mean_gain']:+.3f} in grid mean,"
+            f" P(fine-tuned > offline) = {poi['poi']:.2f} [{poi['ci_low']:.2f}, {poi['ci_high']:.2f}]"
+        )
+    if summary.get("finetuning"):
+        text.append("")
     return text
 
 

@@ -76,3 +76,28 @@ def test_seed_folders_give_iqm_intervals_and_the_probability_of_improvement(tmp_
     (root / "grid" / "online.json").write_text(json.dumps(base))  # a second layout beside the first
     r = runner.invoke(app, ["report", "--radii", "--data", str(root), "--out", str(tmp_path / "rep2")])
     assert r.exit_code != 0 and "keep one layout" in r.output and "Traceback" not in r.output
+
+
+def test_each_fine_tuned_policy_is_compared_with_the_offline_policy_it_started_from(tmp_path):
+    root = tmp_path / "seeds"
+    cfg = load_config(None, ["evaluate.episodes=2"])
+    base = evaluate_radii_grid(builtin_policy("expert", seed=0), cfg)
+    means = {
+        "drqn_offline": [0.97, 0.96, 0.98],
+        "drqn_online": [0.93, 0.95, 0.94],
+        "drqn_online_wsrl": [0.975, 0.985, 0.99],
+    }
+    for name, values in means.items():
+        (root / "grid" / name).mkdir(parents=True)
+        for k, v in enumerate(values):
+            grid = {**base, "cells": [{**c, "normalized_score": v} for c in base["cells"]], "grid_mean": v, "grid_worst": v}
+            (root / "grid" / name / f"seed_{k}.json").write_text(json.dumps(grid))
+    r = runner.invoke(app, ["report", "--radii", "--data", str(root), "--out", str(tmp_path / "rep")])
+    assert r.exit_code == 0, r.output
+    ft = json.loads((tmp_path / "rep" / "radii.json").read_text())["finetuning"]
+    assert set(ft) == {"drqn_online", "drqn_online_wsrl"} and ft["drqn_online"]["start"] == "drqn_offline"
+    assert ft["drqn_online"]["grid_mean_gain"] == pytest.approx(0.94 - 0.97)
+    assert ft["drqn_online"]["grid_mean_poi"]["poi"] == 0.0
+    assert ft["drqn_online_wsrl"]["grid_mean_poi"]["poi"] == pytest.approx(8 / 9)  # 8 of the 9 seed pairs
+    text = (tmp_path / "rep" / "radii.md").read_text()
+    assert "- DRQN fine-tuned against DRQN offline: -0.030 in grid mean, P(fine-tuned > offline) = 0.00" in text
