@@ -150,8 +150,9 @@ drqn:
   eps_start: 0.9
   eps_end: 0.01
   eps_decay_steps: 250000
-  # evaluations during training in place of the driver's <stage>.eval_episodes (0: the driver's)
-  eval_episodes: 0
+  # evaluations during training in place of the driver's <stage>.eval_episodes: 600, as for the
+  # continuous learners, so that "best" and "last five" mean something
+  eval_episodes: 600
   cql_alpha: 0.0
   all_actions: false
   offline_lr: 0.0001

@@ -24,14 +24,15 @@ def test_defaults_are_the_papers_tables():
 
 
 def test_params_yaml_holds_the_defaults():
-    # three documented differences: the pipeline's dataset explores with 30% random actions, its
+    # four documented differences: the pipeline's dataset explores with 30% random actions, its
     # TD3+BC weighs the Q term at alpha 0.5 (measured; Fujimoto & Gu's 2.5 stays the default), and its
-    # continuous learners evaluate on 600 episodes during training (the drivers' 20 stay the default)
+    # continuous and recurrent learners evaluate on 600 episodes during training (the drivers' 20 stay
+    # the default)
     assert load_config(ROOT / "params.yaml") == apply_overrides(
-        Config(), ["generate.epsilon=0.3", "td3.alpha=0.5", "td3.eval_episodes=600"]
+        Config(), ["generate.epsilon=0.3", "td3.alpha=0.5", "td3.eval_episodes=600", "drqn.eval_episodes=600"]
     )
     assert Config().generate.epsilon == 0.0
-    assert Config().td3.alpha == 2.5 and Config().td3.eval_episodes == 0
+    assert Config().td3.alpha == 2.5 and Config().td3.eval_episodes == 0 and Config().drqn.eval_episodes == 0
 
 
 @pytest.mark.parametrize(

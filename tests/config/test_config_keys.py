@@ -48,9 +48,10 @@ def test_the_cli_refuses_an_old_key_in_one_line_with_a_nonzero_exit(tmp_path):
 
 def test_an_old_params_file_moves_to_the_same_numbers():
     old = yaml.safe_load((OLD / "params.yaml").read_text())
-    # td3.eval_episodes is newer than the old file, which therefore takes its default; its fine-tuning BC
+    # td3.eval_episodes and drqn.eval_episodes are newer than the old file, which takes their defaults; its fine-tuning BC
     # weight is the one it was written with (0 then)
-    now = apply_overrides(load_config(ROOT / "params.yaml"), ["td3.eval_episodes=0", "td3.finetune_bc_weight=0"])
+    newer = ["td3.eval_episodes=0", "drqn.eval_episodes=0", "td3.finetune_bc_weight=0"]
+    now = apply_overrides(load_config(ROOT / "params.yaml"), newer)
     assert config_from_saved(old) == now
 
 
