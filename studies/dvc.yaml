@@ -755,6 +755,25 @@ stages:
     outs:
       - data/ft_drqn/online_wsrl_greedy
 
+  finetune_drqn_online_calql:
+    desc: DRQN fine-tuning, Cal-QL (as the default, the CQL term floored at each episode's Monte-Carlo returns), seeds 0-4
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo drqn --seeds 0-4 --init data/ft_drqn/offline/seed_{seed}/model.pt
+      --out data/ft_drqn/online_calql --data data/radii/dataset --set drqn.finetune_method=calql --set
+      env.radii=per_episode --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - data/ft_drqn/offline
+      - flock
+    params:
+      - env
+      - drqn
+      - online
+      - evaluate
+    outs:
+      - data/ft_drqn/online_calql
+
   finetune_drqn_grid:
     desc: every seed of offline DRQN and of each fine-tuning method on the radii grid of docs/spec.md, section 8
     wdir: ..
@@ -784,12 +803,18 @@ stages:
       - flock evaluate --policy data/ft_drqn/online_wsrl_greedy/seed_2/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_wsrl_greedy/seed_2.json
       - flock evaluate --policy data/ft_drqn/online_wsrl_greedy/seed_3/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_wsrl_greedy/seed_3.json
       - flock evaluate --policy data/ft_drqn/online_wsrl_greedy/seed_4/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_wsrl_greedy/seed_4.json
+      - flock evaluate --policy data/ft_drqn/online_calql/seed_0/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_calql/seed_0.json
+      - flock evaluate --policy data/ft_drqn/online_calql/seed_1/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_calql/seed_1.json
+      - flock evaluate --policy data/ft_drqn/online_calql/seed_2/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_calql/seed_2.json
+      - flock evaluate --policy data/ft_drqn/online_calql/seed_3/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_calql/seed_3.json
+      - flock evaluate --policy data/ft_drqn/online_calql/seed_4/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_calql/seed_4.json
     deps:
       - data/ft_drqn/offline
       - data/ft_drqn/online
       - data/ft_drqn/online_wsrl
       - data/ft_drqn/online_wsrl_slow
       - data/ft_drqn/online_wsrl_greedy
+      - data/ft_drqn/online_calql
       - flock
     params:
       - env

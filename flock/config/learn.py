@@ -22,18 +22,17 @@ from flock.config.checks import setting as _help
 #: ``<driver>.compile``: whether a training stage compiles its update step (docs/performance.md).
 COMPILE_MODES = ("auto", "on", "off")
 #: ``<algorithm>.finetune_method``: how a run from ``--init`` fills its replay (docs/finetuning.md).
-FINETUNE_METHODS = ("dataset", "wsrl")
+FINETUNE_METHODS = ("dataset", "wsrl", "calql")
 
 
 def _finetune_method(default: str) -> str:
     """The ``finetune_method`` field of an algorithm that fine-tunes online (one help text for all)."""
     return _help(
-        "fine-tuning from --init: dataset (--data joins the replay, as the algorithm says) or wsrl (no --data: "
+        "fine-tuning from --init: dataset (--data joins the replay, as the algorithm says), wsrl (no --data: "
         "the --init policy acts alone for wsrl_steps environment steps, filling the replay, before the first "
-        "update)",
+        "update) or calql (drqn: as dataset, the CQL term calibrated by each episode's Monte-Carlo returns)",
         default,
         choices=FINETUNE_METHODS,
-        either=True,
     )
 
 

@@ -137,6 +137,8 @@ class Algorithm:
     offline_fraction: float = 0.0
     #: Online: environment steps between updates.
     train_freq: int = 1
+    #: The ``<section>.finetune_method`` values it can fine-tune with (docs/finetuning.md).
+    finetune_methods: ClassVar[tuple[str, ...]] = ("dataset", "wsrl")
 
     #: The training seeds, one member each.
     seeds: list[int]
@@ -156,6 +158,11 @@ class Algorithm:
         self.learning_starts: int = getattr(setup.run, "learning_starts", 0)
         if self.finetune_method == "wsrl":
             self.learning_starts = setup.own.wsrl_steps
+        if self.finetune_method is not None and self.finetune_method not in self.finetune_methods:
+            raise FlockError(
+                f"{self.section}.finetune_method: --algo {self.name} has no method {self.finetune_method} "
+                f"(its methods: {', '.join(self.finetune_methods)})"
+            )
         self.eval_every = getattr(setup.run, "eval_every", 1)
         self.data, self.outcomes = setup.data, setup.outcomes
         self.prepare(setup)

@@ -55,9 +55,26 @@ def all_actions_loss(q_all: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return F.smooth_l1_loss(q_all, target, reduction="none").flatten(-2).mean(-1)
 
 
-def cql_penalty(q_all: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-    """Discrete CQL: mean of logsumexp_a Q(s, a) - Q(s, a_data); pushes down unseen actions."""
-    return (torch.logsumexp(q_all, -1) - q_all.gather(-1, actions.unsqueeze(-1)).squeeze(-1)).mean(-1)
+def cql_penalty(q_all: torch.Tensor, actions: torch.Tensor, floor: torch.Tensor | None = None) -> torch.Tensor:
+    """Discrete CQL: mean of logsumexp_a Q(s, a) - Q(s, a_data); pushes down unseen actions.
+
+    With ``floor`` (Cal-QL, Nakamoto et al. 2023; one value per state) the push-down term uses
+    max(Q(s, a), floor(s)): no action is pushed below the behaviour's Monte-Carlo return.
+    """
+    pushed = q_all if floor is None else torch.maximum(q_all, floor.unsqueeze(-1))
+    return (torch.logsumexp(pushed, -1) - q_all.gather(-1, actions.unsqueeze(-1)).squeeze(-1)).mean(-1)
+
+
+def mc_returns(rewards: torch.Tensor, gamma: float) -> torch.Tensor:
+    """Discounted returns-to-go of whole episodes (..., T): ``G_t = sum_{k >= t} gamma^(k - t) r_k``.
+
+    The sequence is one episode to its end, so nothing is bootstrapped: an episode cut by the time
+    limit gets a lower bound of the value of the policy that acted, which is what Cal-QL's floor needs.
+    """
+    t = torch.arange(rewards.shape[-1], device=rewards.device)
+    lag = (t[:, None] - t[None, :]).to(rewards.dtype)  # [k, t] = k - t
+    discount = torch.where(lag >= 0, gamma**lag, torch.zeros_like(lag))
+    return rewards @ discount
 
 
 # -- continuous actions (TD3, DDPG, TD3+BC, continuous BC) ----------------------------------

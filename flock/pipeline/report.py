@@ -72,6 +72,7 @@ RADII_POLICIES = {
     "drqn_online_wsrl": "DRQN fine-tuned, WSRL (drqn.finetune_method wsrl)",
     "drqn_online_wsrl_slow": "DRQN fine-tuned, WSRL, lr 3e-5",
     "drqn_online_wsrl_greedy": "DRQN fine-tuned, WSRL, epsilon 0.01 and no CQL term",
+    "drqn_online_calql": "DRQN fine-tuned, Cal-QL (drqn.finetune_method calql)",
     "gru_bc": "recurrent BC, GRU",
     "gru_offline": "DRQN offline, GRU",
     "gru_online": "DRQN fine-tuned, GRU",

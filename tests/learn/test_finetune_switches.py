@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+import yaml
 from typer.testing import CliRunner
 
 from flock.cli import app
@@ -174,3 +175,89 @@ def test_training_evaluations_take_the_algorithms_episodes(tmp_path, monkeypatch
     assert len(seen) >= 3 and set(seen) == {want}  # every evaluation during training and the final one
     curve = (tmp_path / "o" / "curve.csv").read_text().splitlines()
     assert len(curve) >= 3
+
+
+# -- Cal-QL: DRQN's calibrated CQL term -------------------------------------------------------------
+
+
+def test_mc_returns_are_the_discounted_sums_to_the_end_of_the_episode():
+    from flock.learn.losses import mc_returns
+
+    rewards = torch.randn(2, 3, 7, generator=torch.Generator().manual_seed(0))
+    want = torch.zeros_like(rewards)
+    for t in range(7):  # the readable reference: sum over the rest of the episode
+        want[..., t] = sum(0.9 ** (k - t) * rewards[..., k] for k in range(t, 7))
+    assert torch.allclose(mc_returns(rewards, 0.9), want, atol=1e-6)
+
+
+def test_the_calibrated_cql_term_floors_every_pushed_down_value():
+    from flock.learn.losses import cql_penalty
+
+    q = torch.tensor([[[0.0, 1.0, -2.0], [3.0, 0.0, 0.0]]])
+    a = torch.tensor([[1, 0]])
+    low = torch.full((1, 2), -10.0)
+    assert torch.allclose(cql_penalty(q, a, low), cql_penalty(q, a))  # a floor below every Q changes nothing
+    high = torch.tensor([[5.0, 5.0]])
+    by_hand = ((5 + np.log(3) - 1.0) + (5 + np.log(3) - 3.0)) / 2
+    assert cql_penalty(q, a, high).item() == pytest.approx(by_hand, rel=1e-6)
+
+
+DRQN_SMALL = [
+    "online.steps=400", "online.finetune_steps=400", "online.learning_starts=0", "drqn.batch_episodes=2",
+    "drqn.train_every=5", "drqn.target_update=50", "drqn.eval_episodes=2", "evaluate.episodes=2",
+]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def drqn_model(tmp_path_factory):
+    out = tmp_path_factory.mktemp("drqn") / "run"
+    r = runner.invoke(app, ["train", "--stage", "online", "--algo", "drqn", "--out", str(out), "--no-progress",
+                            "--no-record", *sets(*DRQN_SMALL)])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    return out / "model.pt"
+
+
+def _drqn(init, method: str):
+    from flock.learn.algos.drqn import DRQN
+
+    cfg = load_config(None, [*SMALL, *DRQN_SMALL, f"drqn.finetune_method={method}", "drqn.finetune_cql_alpha=1"])
+    algo = DRQN.from_config(cfg, "online", device=torch.device("cpu"), obs_mean=np.zeros(11), obs_std=np.ones(11),
+                            init=init)  # fmt: skip
+    algo.ready()
+    return algo
+
+
+@pytest.mark.parametrize(("reward", "acts"), [(100.0, True), (-1000.0, False)])
+def test_calql_changes_the_update_exactly_where_the_returns_lie_above_q(drqn_model, reward, acts):
+    g = torch.Generator().manual_seed(0)
+    obs = torch.randn(1, 2, 51, 11, generator=g)
+    batch = (obs, torch.randint(0, 9, (1, 2, 50), generator=g), torch.full((1, 2, 50), reward),
+             torch.zeros(1, 2, 50, dtype=torch.bool))  # fmt: skip
+    cal, plain = _drqn(drqn_model, "calql"), _drqn(drqn_model, "dataset")
+    assert cal.calibrated and not plain.calibrated
+    assert (cal.update(batch)["loss"].item() != plain.update(batch)["loss"].item()) is acts
+
+
+def test_a_calql_fine_tuning_run_trains_and_records_its_method(drqn_model, tmp_path):
+    weights = {}
+    for method in ("calql",):
+        r = runner.invoke(app, ["train", "--stage", "online", "--algo", "drqn", "--init", str(drqn_model), "--out",
+                                str(tmp_path / method), "--no-progress", "--no-record",
+                                *sets(*DRQN_SMALL, f"drqn.finetune_method={method}", "drqn.finetune_cql_alpha=1")])  # fmt: skip
+        assert r.exit_code == 0, r.output
+        weights[method] = torch.load(tmp_path / method / "model.pt", weights_only=True)["model"]
+    start = torch.load(drqn_model, weights_only=True)["model"]
+    assert any(not torch.equal(weights["calql"][k], start[k]) for k in start)  # it updated
+    saved = yaml.safe_load((tmp_path / "calql" / "config.yaml").read_text())
+    assert saved["drqn"]["finetune_method"] == "calql"
+
+
+@pytest.mark.parametrize("algo", ["td3", "ddqn"])
+def test_a_method_the_algorithm_does_not_have_is_one_line(algo, td3_model, ddqn_model, tmp_path):
+    init = {"td3": td3_model, "ddqn": ddqn_model}[algo]
+    r = runner.invoke(app, ["train", "--stage", "online", "--algo", algo, "--init", str(init), "--out",
+                            str(tmp_path / "x"), "--no-progress", "--no-record",
+                            *sets(f"{algo}.finetune_method=calql")])  # fmt: skip
+    assert r.exit_code != 0 and "Traceback" not in r.output, r.output
+    want = f"{algo}.finetune_method: --algo {algo} has no method calql (its methods: dataset, wsrl)"
+    assert r.output.strip() == f"flock: error: {want}"

@@ -27,7 +27,14 @@ from flock.config import DRQNConfig
 from flock.errors import FlockError
 from flock.learn.algorithm import Algorithm, Setup
 from flock.learn.algos.ddqn import epsilon_at
-from flock.learn.losses import all_actions_loss, all_actions_target, cql_penalty, double_dqn_target, td_loss
+from flock.learn.losses import (
+    all_actions_loss,
+    all_actions_target,
+    cql_penalty,
+    double_dqn_target,
+    mc_returns,
+    td_loss,
+)
 from flock.learn.optim import LeanAdam, apply_loss
 from flock.learn.recurrent import RecurrentPolicies, RecurrentQNetwork, build_recurrent, init_recurrent
 from flock.world.sim import N_ACTIONS
@@ -86,6 +93,8 @@ class DRQN(RecurrentPolicies, Algorithm):
     stages = ("offline", "online")
     batched = False
     compiled_steps = ("_sequence_update", "_all_actions_update")
+    #: calql: fine-tuning's CQL term floored at each episode's Monte-Carlo returns (whole episodes hold them).
+    finetune_methods = ("dataset", "wsrl", "calql")
     #: Its unrolled LSTM compiles into a slower step than the eager one (docs/performance.md).
     compile_pays = False
 
@@ -98,6 +107,7 @@ class DRQN(RecurrentPolicies, Algorithm):
             setup.env.episode_steps,
         )
         self.target_update, self.all_actions = own.target_update, own.all_actions
+        self.calibrated = self.finetune_method == "calql"
         if setup.stage == "offline":
             if self.data is None or len(self.data.obs) == 0:
                 raise FlockError("offline: the dataset has no transitions")
@@ -144,7 +154,8 @@ class DRQN(RecurrentPolicies, Algorithm):
         a = actions.reshape(1, -1)
         loss = td_loss(flat, a, y.reshape(1, -1))
         if self.cql_alpha > 0:
-            loss = loss + self.cql_alpha * cql_penalty(flat, a)
+            floor = mc_returns(rewards, self.gamma).reshape(1, -1) if self.calibrated else None
+            loss = loss + self.cql_alpha * cql_penalty(flat, a, floor)
         return apply_loss(self.lean, loss)
 
     def _all_actions_update(self, batch: tuple[torch.Tensor, ...]) -> torch.Tensor:
