@@ -28,22 +28,23 @@ def sets(*extra: str) -> list[str]:
     return [a for s in (*SMALL, *extra) for a in ("--set", s)]
 
 
-@pytest.fixture(scope="module")
-def td3_model(tmp_path_factory):
-    out = tmp_path_factory.mktemp("td3") / "run"
-    r = runner.invoke(app, ["train", "--stage", "online", "--algo", "td3", "--out", str(out), "--no-progress",
-                            "--no-record", *sets()])  # fmt: skip
+def scratch_model(tmp_path_factory, algo: str, *extra: str):
+    """A tiny from-scratch online run of ``algo``: its model.pt, to fine-tune from."""
+    out = tmp_path_factory.mktemp(algo) / "run"
+    r = runner.invoke(app, ["train", "--stage", "online", "--algo", algo, "--out", str(out), "--no-progress",
+                            "--no-record", *sets(*extra)])  # fmt: skip
     assert r.exit_code == 0, r.output
     return out / "model.pt"
+
+
+@pytest.fixture(scope="module")
+def td3_model(tmp_path_factory):
+    return scratch_model(tmp_path_factory, "td3")
 
 
 @pytest.fixture(scope="module")
 def ddqn_model(tmp_path_factory):
-    out = tmp_path_factory.mktemp("ddqn") / "run"
-    r = runner.invoke(app, ["train", "--stage", "online", "--algo", "ddqn", "--out", str(out), "--no-progress",
-                            "--no-record", *sets()])  # fmt: skip
-    assert r.exit_code == 0, r.output
-    return out / "model.pt"
+    return scratch_model(tmp_path_factory, "ddqn")
 
 
 @pytest.fixture(scope="module")
@@ -210,11 +211,7 @@ DRQN_SMALL = [
 
 @pytest.fixture(scope="module")
 def drqn_model(tmp_path_factory):
-    out = tmp_path_factory.mktemp("drqn") / "run"
-    r = runner.invoke(app, ["train", "--stage", "online", "--algo", "drqn", "--out", str(out), "--no-progress",
-                            "--no-record", *sets(*DRQN_SMALL)])  # fmt: skip
-    assert r.exit_code == 0, r.output
-    return out / "model.pt"
+    return scratch_model(tmp_path_factory, "drqn", *DRQN_SMALL)
 
 
 def _drqn(init, method: str):
