@@ -774,6 +774,44 @@ stages:
     outs:
       - data/ft_drqn/online_calql
 
+  finetune_drqn_online_slow:
+    desc: DRQN fine-tuning, the default at lr 3e-5 (drqn.finetune_lr), seeds 0-4
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo drqn --seeds 0-4 --init data/ft_drqn/offline/seed_{seed}/model.pt
+      --out data/ft_drqn/online_slow --data data/radii/dataset --set drqn.finetune_lr=3e-5 --set
+      env.radii=per_episode --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - data/ft_drqn/offline
+      - flock
+    params:
+      - env
+      - drqn
+      - online
+      - evaluate
+    outs:
+      - data/ft_drqn/online_slow
+
+  finetune_drqn_online_cql1:
+    desc: DRQN fine-tuning, the default with the CQL weight at 1 (drqn.finetune_cql_alpha), seeds 0-4
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo drqn --seeds 0-4 --init data/ft_drqn/offline/seed_{seed}/model.pt
+      --out data/ft_drqn/online_cql1 --data data/radii/dataset --set drqn.finetune_cql_alpha=1 --set
+      env.radii=per_episode --no-progress --no-record
+    deps:
+      - data/radii/dataset
+      - data/ft_drqn/offline
+      - flock
+    params:
+      - env
+      - drqn
+      - online
+      - evaluate
+    outs:
+      - data/ft_drqn/online_cql1
+
   finetune_drqn_grid:
     desc: every seed of offline DRQN and of each fine-tuning method on the radii grid of docs/spec.md, section 8
     wdir: ..
@@ -808,6 +846,16 @@ stages:
       - flock evaluate --policy data/ft_drqn/online_calql/seed_2/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_calql/seed_2.json
       - flock evaluate --policy data/ft_drqn/online_calql/seed_3/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_calql/seed_3.json
       - flock evaluate --policy data/ft_drqn/online_calql/seed_4/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_calql/seed_4.json
+      - flock evaluate --policy data/ft_drqn/online_slow/seed_0/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_slow/seed_0.json
+      - flock evaluate --policy data/ft_drqn/online_slow/seed_1/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_slow/seed_1.json
+      - flock evaluate --policy data/ft_drqn/online_slow/seed_2/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_slow/seed_2.json
+      - flock evaluate --policy data/ft_drqn/online_slow/seed_3/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_slow/seed_3.json
+      - flock evaluate --policy data/ft_drqn/online_slow/seed_4/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_slow/seed_4.json
+      - flock evaluate --policy data/ft_drqn/online_cql1/seed_0/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_cql1/seed_0.json
+      - flock evaluate --policy data/ft_drqn/online_cql1/seed_1/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_cql1/seed_1.json
+      - flock evaluate --policy data/ft_drqn/online_cql1/seed_2/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_cql1/seed_2.json
+      - flock evaluate --policy data/ft_drqn/online_cql1/seed_3/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_cql1/seed_3.json
+      - flock evaluate --policy data/ft_drqn/online_cql1/seed_4/model.pt --radii-grid --json data/ft_drqn/grid/drqn_online_cql1/seed_4.json
     deps:
       - data/ft_drqn/offline
       - data/ft_drqn/online
@@ -815,6 +863,8 @@ stages:
       - data/ft_drqn/online_wsrl_slow
       - data/ft_drqn/online_wsrl_greedy
       - data/ft_drqn/online_calql
+      - data/ft_drqn/online_slow
+      - data/ft_drqn/online_cql1
       - flock
     params:
       - env

@@ -73,6 +73,8 @@ RADII_POLICIES = {
     "drqn_online_wsrl_slow": "DRQN fine-tuned, WSRL, lr 3e-5",
     "drqn_online_wsrl_greedy": "DRQN fine-tuned, WSRL, epsilon 0.01 and no CQL term",
     "drqn_online_calql": "DRQN fine-tuned, Cal-QL (drqn.finetune_method calql)",
+    "drqn_online_slow": "DRQN fine-tuned, lr 3e-5",
+    "drqn_online_cql1": "DRQN fine-tuned, CQL weight 1",
     "gru_bc": "recurrent BC, GRU",
     "gru_offline": "DRQN offline, GRU",
     "gru_online": "DRQN fine-tuned, GRU",
