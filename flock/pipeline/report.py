@@ -249,7 +249,7 @@ def run_radii_report(root: Path, out: Path) -> Path:
         table = radii_seed_table(summary)
         seeds_line = (
             "Each row is a set of training seeds: the IQM of its final scores with the 95% percentile-bootstrap",
-            "interval (docs/spec.md, section 10); with three seeds the interval spans the seeds' range.",
+            "interval (docs/spec.md, section 10); with three to five seeds the interval spans most of the seeds' range.",
         )
     else:
         summary = radii_summary(grids, per_episode)
