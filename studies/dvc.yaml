@@ -1432,6 +1432,24 @@ stages:
     outs:
       - data/seeds/td3_wsrl_bc_slow
 
+  finetune_td3_gamma99:
+    desc: TD3 fine-tuning, the default (WSRL, critic warm-up, BC term 5) with the discount at 0.99 (td3.gamma); 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
+      data/seeds/td3_gamma99 --seeds 5 --no-progress --no-record --set td3.gamma=0.99
+    deps:
+      - data/seeds/td3bc
+      - flock
+    params:
+      - env
+      - reward
+      - td3
+      - evaluate
+      - online
+    outs:
+      - data/seeds/td3_gamma99
+
   finetune_report:
     desc: each fine-tuning method over seeds against its TD3+BC start and the default (seeds_td3)
     wdir: ..
@@ -1443,11 +1461,11 @@ stages:
         td3_wsrl_bc20:td3bc --compare td3_wsrl_bc_slow:td3bc --compare td3_rlpd:td3 --compare td3_wsrl:td3 --compare
         td3_critic_warmup:td3 --compare td3_bc_kept:td3 --compare td3_wsrl_warmup:td3 --compare
         td3_wsrl_long:td3 --compare td3_wsrl_slow:td3 --compare td3_wsrl_bc20:td3
-        --compare td3_wsrl_bc_slow:td3
+        --compare td3_wsrl_bc_slow:td3 --compare td3_gamma99:td3bc --compare td3_gamma99:td3
       - >-
         python benchmarks/finetune_split.py data/seeds/td3 data/seeds/td3_rlpd data/seeds/td3_wsrl data/seeds/td3_critic_warmup
         data/seeds/td3_bc_kept data/seeds/td3_wsrl_warmup data/seeds/td3_wsrl_long data/seeds/td3_wsrl_slow
-        data/seeds/td3_wsrl_bc20 data/seeds/td3_wsrl_bc_slow --start data/seeds/td3bc
+        data/seeds/td3_wsrl_bc20 data/seeds/td3_wsrl_bc_slow data/seeds/td3_gamma99 --start data/seeds/td3bc
         --json data/finetune/report/split.json
     deps:
       - data/seeds/td3bc
@@ -1461,6 +1479,7 @@ stages:
       - data/seeds/td3_wsrl_slow
       - data/seeds/td3_wsrl_bc20
       - data/seeds/td3_wsrl_bc_slow
+      - data/seeds/td3_gamma99
       - benchmarks/finetune_split.py
       - flock
     outs:
