@@ -156,13 +156,18 @@ class Algorithm:
         #: online, the environment steps before the first update (``wsrl_steps`` for wsrl).
         self.finetune_method: str | None = getattr(setup.own, "finetune_method", None) if setup.finetune else None
         self.learning_starts: int = getattr(setup.run, "learning_starts", 0)
-        if self.finetune_method == "wsrl":
-            self.learning_starts = setup.own.wsrl_steps
         if self.finetune_method is not None and self.finetune_method not in self.finetune_methods:
             raise FlockError(
                 f"{self.section}.finetune_method: --algo {self.name} has no method {self.finetune_method} "
                 f"(its methods: {', '.join(self.finetune_methods)})"
             )
+        if self.finetune_method == "wsrl":
+            self.learning_starts = setup.own.wsrl_steps
+            if self.learning_starts >= self.total:
+                raise FlockError(
+                    f"{self.section}.wsrl_steps ({self.learning_starts}) is not shorter than the run "
+                    f"({self.total} steps): no update would run"
+                )
         self.eval_every = getattr(setup.run, "eval_every", 1)
         self.data, self.outcomes = setup.data, setup.outcomes
         self.prepare(setup)

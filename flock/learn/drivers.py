@@ -366,15 +366,11 @@ def _train_chunk(
 
 
 def check_finetune(algo: Algorithm, dataset: Any) -> None:
-    """One line for a fine-tuning run its method cannot follow (docs/finetuning.md)."""
-    method, key = algo.finetune_method, f"{algo.section}.finetune_method"
-    if method == "wsrl" and dataset is not None:
+    """One line for a fine-tuning run given a dataset its method does not use (docs/finetuning.md); the
+    method's own settings are checked where the algorithm reads them (:class:`Algorithm`)."""
+    if algo.finetune_method == "wsrl" and dataset is not None:
+        key = f"{algo.section}.finetune_method"
         raise FlockError(f"{key} is wsrl, which fine-tunes without --data: drop --data, or set {key}=dataset")
-    if method == "wsrl" and algo.learning_starts >= algo.total:
-        raise FlockError(
-            f"{algo.section}.wsrl_steps ({algo.learning_starts}) is not shorter than the run "
-            f"({algo.total} steps): no update would run"
-        )
 
 
 def run_online(

@@ -177,8 +177,8 @@ def finetuning_answer(rows: dict[str, dict]) -> dict[str, dict]:
 
     out = {}
     for name, row in rows.items():
-        start = name.split("online")[0] + "offline"
-        if "online" in name and start in rows:
+        start = name.split("online")[0] + "offline" if "online" in name else None
+        if start in rows:
             base = rows[start]["grid_mean"]
             out[name] = {
                 "start": start,

@@ -20,7 +20,7 @@ SMALL = [
     "bc.eval_episodes=2", "offline.eval_episodes=2", "online.eval_episodes=2", "td3.eval_episodes=2", "evaluate.episodes=2",
     "online.steps=120", "online.finetune_steps=120", "online.num_envs=4", "online.learning_starts=40",
     "online.checkpoint_every=120", "online.eval_every=60", "td3.random_steps=40", "td3.batch_size=16",
-    "td3.finetune_critic_warmup=20",
+    "td3.finetune_critic_warmup=20", "td3.wsrl_steps=60",
 ]  # fmt: skip
 
 
