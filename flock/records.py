@@ -9,9 +9,13 @@ those fields, with different leading axes:
 - :class:`Rollout`: ``(T, E)`` per step, ``(T+1, E)`` per state, E worlds;
   ``seeds`` and every field that is not ``stored``.
 - :class:`Episode`: ``(T,)`` per step, ``(T+1,)`` per state, one stored episode;
-  ``episode``, ``seed``, every field, ``episode_return`` and ``path``.
+  ``episode``, ``seed``, every field, ``episode_return``, ``path`` and ``learner``.
 - :class:`Transitions`: ``(M,)``, one row a step of some episode; every field but
-  the world state, ``obs`` cut into ``obs`` and ``next_obs``, and ``episode``.
+  the world state, ``obs`` cut into ``obs`` and ``next_obs``, ``episode`` and ``learner``.
+
+A :class:`LearnersRollout` (k learners a world, docs/many_learners.md) is stored as k
+episodes a world, one per learner (:func:`learners_rollout_to_episodes`,
+:func:`episodes_to_learners_rollout`).
 
 The records are written out as dataclasses (readable, and checked by type
 checkers); ``tests/test_records.py`` fails if one of them and the table drift
@@ -56,17 +60,21 @@ __all__ = [
     "ACTION_KINDS",
     "FIELDS",
     "FIELDS_BY_NAME",
+    "WORLD_WIDE",
     "ActionKind",
     "Episode",
     "Field",
+    "LearnersRollout",
     "Rollout",
     "Transitions",
     "action_kind_of",
     "action_velocities",
     "check_rollout",
+    "episodes_to_learners_rollout",
     "episodes_to_rollout",
     "episodes_to_transitions",
     "fields_for",
+    "learners_rollout_to_episodes",
     "nearest_discrete",
     "rollout_to_episodes",
     "rollout_to_transitions",
@@ -219,6 +227,7 @@ class Episode:
     velocities: np.ndarray  # (T+1, N, 2) float64
     episode_return: float
     path: Path | None = None  # the file it was read from
+    learner: int = 0  # the learner (member index) whose view it holds; 0 in single-learner datasets
 
     @property
     def num_steps(self) -> int:
@@ -251,13 +260,14 @@ class Transitions:
     next_obs: np.ndarray  # (M, 11) float32
     episode: np.ndarray  # (M,) int64, episode index in its dataset
     step: np.ndarray  # (M,) int64, step index in its episode
+    learner: np.ndarray  # (M,) int64, the learner (member index) whose step it is; 0 with one learner
 
     def __len__(self) -> int:
         return len(self.actions)
 
     @property
     def num_episodes(self) -> int:
-        """Episodes, counted by their step 0."""
+        """Episodes (with several learners, each learner's), counted by their step 0."""
         return int((self.step == 0).sum())
 
     @property
@@ -281,29 +291,35 @@ class Transitions:
 # -- checks and conversions ------------------------------------------------------------------
 
 
-def check_rollout(r: Rollout) -> None:
+#: The fields of a :class:`LearnersRollout` that are per world, not per learner.
+WORLD_WIDE = ("radii", "positions", "velocities")
+
+
+def check_rollout(r: Rollout | LearnersRollout) -> None:
     """Raise ValueError unless every array of ``r`` has the shape and dtype :data:`FIELDS` gives it.
 
-    ``obs`` may also hold 13 values a state (a rollout with ``env.observe_radii``).
+    ``obs`` may also hold 13 values a state (a rollout with ``env.observe_radii``). A
+    :class:`LearnersRollout` has a learner axis after the worlds' on every field but :data:`WORLD_WIDE`.
     """
     kind = r.action_kind
     if r.positions.ndim != 4:
         raise ValueError(f"positions: expected (T+1, E, N, 2), got shape {r.positions.shape}")
     t, e, n = r.num_steps, r.num_worlds, r.positions.shape[2]
+    k = (r.learners,) if isinstance(r, LearnersRollout) else ()
     if np.shape(r.seeds) != (e,):
         raise ValueError(f"seeds: expected shape ({e},), got {np.shape(r.seeds)}")
     for f in fields_for(kind):
         if f.stored:
             continue
         a = getattr(r, f.name)
-        want = (f.rows(t), e, *f.step_shape(n))
+        want = (f.rows(t), e, *(() if f.name in WORLD_WIDE else k), *f.step_shape(n))
         if f.name == "obs" and a.shape[-1:] == (OBS_DIM_WITH_RADII,):
             want = (*want[:-1], OBS_DIM_WITH_RADII)  # env.observe_radii: the radii appended
         if a.shape != want or a.dtype != np.dtype(f.dtype):
             raise ValueError(f"{f.name}: expected {want} {f.dtype} ({kind} actions), got {a.shape} {a.dtype}")
 
 
-def without_observed_radii(r: Rollout) -> Rollout:
+def without_observed_radii(r: Rollout | LearnersRollout) -> Any:
     """``r`` with the 11-value observations datasets store: a rollout of ``env.observe_radii`` loses its
     last two obs columns (the radii, which datasets keep in ``radii``); any other rollout comes back as is.
 
@@ -315,6 +331,8 @@ def without_observed_radii(r: Rollout) -> Rollout:
     extra = r.obs[..., OBS_DIM:]
     # One row a state; the last state (after the last step) is still the last step's world.
     states = np.concatenate([r.radii, r.radii[-1:]]).astype(np.float32)
+    if isinstance(r, LearnersRollout):  # every learner observes its world's radii
+        states = np.repeat(states[:, :, None], r.learners, axis=2)
     if extra.shape != states.shape or not np.array_equal(extra, states):
         raise ValueError("obs: 13 values a state, but the last two are not the world's radii")
     return replace(r, obs=np.ascontiguousarray(r.obs[..., :OBS_DIM]))
@@ -381,6 +399,7 @@ def episodes_to_transitions(episodes: Sequence[Episode], cls: type[Transitions] 
         obs=np.concatenate([e.obs[:-1] for e in episodes]),
         next_obs=np.concatenate([e.obs[1:] for e in episodes]),
         episode=np.repeat(np.array([e.episode for e in episodes], np.int64), lengths),
+        learner=np.repeat(np.array([e.learner for e in episodes], np.int64), lengths),
         **step_fields,
     )
 
@@ -388,6 +407,62 @@ def episodes_to_transitions(episodes: Sequence[Episode], cls: type[Transitions] 
 def rollout_to_transitions(r: Rollout, first_episode: int = 0, cls: type[Transitions] = Transitions) -> Any:
     """The steps of ``r``, episode-major (world 0's T steps first), as the dataset loader returns them."""
     return episodes_to_transitions(rollout_to_episodes(r, first_episode), cls)
+
+
+def learners_rollout_to_episodes(r: LearnersRollout, first_episode: int = 0) -> list[Episode]:
+    """World e's k learners of ``r`` as k episodes ``first_episode + e`` (:class:`Episode`, copies), learner 0 first.
+
+    Episode i of world e holds learner i's view (``learner=i``) and the world state of
+    world e in its own member order (learner i is member i), as a dataset of k learners stores it.
+    """
+    t = r.num_steps
+    returns = r.returns
+    out = []
+    for e in range(r.num_worlds):
+        for i in range(r.learners):
+            terminated, truncated = truncation_flags(t)
+            at = {f.name: (e,) if f.name in WORLD_WIDE else (e, i) for f in FIELDS if not f.stored}
+            own = {name: np.array(getattr(r, name)[(slice(None), *where)]) for name, where in at.items()}
+            out.append(
+                Episode(
+                    episode=first_episode + e,
+                    seed=int(r.seeds[e]),
+                    **own,
+                    terminated=terminated,
+                    truncated=truncated,
+                    step=np.arange(t, dtype=np.int64),
+                    episode_return=float(returns[e, i]),
+                    learner=i,
+                )
+            )
+    return out
+
+
+def episodes_to_learners_rollout(episodes: Sequence[Episode]) -> LearnersRollout:
+    """The inverse of :func:`learners_rollout_to_episodes`: runs of k episodes, learners 0..k-1 of one
+    world each (the same index and seed), as a :class:`LearnersRollout` of one world per run.
+
+    The world state and radii are the first learner's. Raises ValueError if the episodes do
+    not come in such runs, or cannot be stacked.
+    """
+    if not episodes:
+        raise ValueError("episodes_to_learners_rollout: no episodes")
+    k = 1 + max(e.learner for e in episodes)
+    runs = [episodes[j : j + k] for j in range(0, len(episodes), k)]
+    for run in runs:
+        if [e.learner for e in run] != list(range(k)) or len({(e.episode, e.seed) for e in run}) != 1:
+            raise ValueError(f"episode {run[0].episode}: not its world's {k} learners 0..{k - 1} in order")
+    worlds = [episodes_to_rollout(run) for run in runs]  # one run: its learners as worlds
+
+    def stack(name: str) -> np.ndarray:
+        if name in WORLD_WIDE:
+            return np.stack([getattr(w, name)[:, 0] for w in worlds], axis=1)
+        return np.stack([getattr(w, name) for w in worlds], axis=1)
+
+    return LearnersRollout(
+        seeds=np.array([run[0].seed for run in runs], np.int64),
+        **{f.name: stack(f.name) for f in FIELDS if not f.stored},
+    )
 
 
 @dataclass(frozen=True)

@@ -318,12 +318,36 @@ def rollout(
 _PER_LEARNER_INFO = ("expert_action", "reynolds_velocity", "expert_velocity", "action_rewards", "action_obs")
 
 
+def _empty_learners_rollout(
+    seed_list: list[int], t_max: int, n: int, k: int, width: int, continuous: bool
+) -> LearnersRollout:
+    """A rollout's arrays for ``t_max`` steps of ``len(seed_list)`` worlds of ``n`` members, ``k`` learners."""
+    e = len(seed_list)
+    act_shape = (2,) if continuous else ()
+    return LearnersRollout(
+        seeds=np.array(seed_list, dtype=np.int64),
+        obs=np.empty((t_max + 1, e, k, width), np.float32),
+        actions=np.empty((t_max, e, k, *act_shape), np.float32 if continuous else np.int64),
+        expert_actions=np.empty((t_max, e, k), np.int64),
+        reynolds_velocity=np.empty((t_max, e, k, 2)),
+        expert_velocity=np.empty((t_max, e, k, 2)),
+        radii=np.empty((t_max, e, 2)),
+        rewards=np.empty((t_max, e, k)),
+        eps_f=np.empty((t_max, e, k)),
+        eps_g=np.empty((t_max, e, k)),
+        positions=np.empty((t_max + 1, e, n, 2)),
+        velocities=np.empty((t_max + 1, e, n, 2)),
+    )
+
+
 def rollout_learners(
     policy: Policy,
     seeds: int | Sequence[int],
     config: EnvConfig | None = None,
     *,
     learners: int | None = None,
+    epsilon: float = 0.0,
+    seed: int | None = None,
     backend: Backend = "numba",
     label_continuous: bool | None = None,
 ) -> LearnersRollout:
@@ -338,9 +362,14 @@ def rollout_learners(
     :func:`rollout` does, unless the policy has ``action_dtype = np.float64`` (then applied
     in float64: :class:`ReynoldsPolicy`, whose one learner is then exactly a boid). A policy
     with an ``obs_dim`` of another width is refused (:func:`check_obs_width`).
+    With ``epsilon > 0`` each learner's action at each step is replaced, independently with that
+    probability, by a uniform random one (an index, or a velocity on ``[-1, 1]^2``) drawn from a
+    generator seeded with ``seed``, as :func:`rollout` does for its one learner.
     """
     from flock.envs.learners import LearnersVectorEnv
 
+    if not 0.0 <= epsilon <= 1.0:
+        raise ValueError(f"epsilon: must lie in [0, 1], got {epsilon}")
     seed_list, continuous = _worlds_and_kind(seeds, policy)
     cfg = config or EnvConfig()
     env = LearnersVectorEnv(
@@ -350,22 +379,11 @@ def rollout_learners(
     k = env.learners
     width = env.single_observation_space.shape[-1]
     check_obs_width(policy, width, cfg)
-    t_max, e, n = cfg.episode_steps, len(seed_list), cfg.population
+    t_max, e = cfg.episode_steps, len(seed_list)
     act_shape = (2,) if continuous else ()
-    out = LearnersRollout(
-        seeds=np.array(seed_list, dtype=np.int64),
-        obs=np.empty((t_max + 1, e, k, width), np.float32),
-        actions=np.empty((t_max, e, k, *act_shape), np.float32 if continuous else np.int64),
-        expert_actions=np.empty((t_max, e, k), np.int64),
-        reynolds_velocity=np.empty((t_max, e, k, 2)),
-        expert_velocity=np.empty((t_max, e, k, 2)),
-        radii=np.empty((t_max, e, 2)),
-        rewards=np.empty((t_max, e, k)),
-        eps_f=np.empty((t_max, e, k)),
-        eps_g=np.empty((t_max, e, k)),
-        positions=np.empty((t_max + 1, e, n, 2)),
-        velocities=np.empty((t_max + 1, e, n, 2)),
-    )
+    out = _empty_learners_rollout(seed_list, t_max, cfg.population, k, width, continuous)
+    rng = np.random.default_rng(seed)
+    act_dtype = getattr(policy, "action_dtype", np.float32) if continuous else np.int64
     obs, info = env.reset(seed=seed_list)
     policy.reset(np.ones(e * k, dtype=bool))
     for t in range(t_max):
@@ -385,9 +403,10 @@ def rollout_learners(
             raise ValueError(
                 f"policy {getattr(policy, 'name', policy)!r}: {actions.shape} actions for {e * k} learners"
             )
+        actions = actions.astype(act_dtype)
+        if epsilon > 0:  # each learner's action on its own
+            actions = _explore(actions, rng, epsilon, continuous, act_dtype)
         actions = actions.reshape(e, k, *act_shape)
-        if continuous:
-            actions = actions.astype(getattr(policy, "action_dtype", np.float32))
         out.actions[t] = actions
         obs, reward, _, _, info = env.step(actions)
         out.rewards[t] = reward

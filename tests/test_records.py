@@ -51,11 +51,11 @@ def test_rollout_holds_every_field_but_the_stored_ones() -> None:
 
 def test_episode_holds_every_field() -> None:
     table = [f.name for f in records.FIELDS]
-    assert names(records.Episode) == ["episode", "seed", *table, "episode_return", "path"]
+    assert names(records.Episode) == ["episode", "seed", *table, "episode_return", "path", "learner"]
 
 
 def test_transitions_hold_every_field_but_the_world() -> None:
-    expected = {f.name for f in records.FIELDS if not f.world} | {"next_obs", "episode"}
+    expected = {f.name for f in records.FIELDS if not f.world} | {"next_obs", "episode", "learner"}
     assert set(names(records.Transitions)) == expected
     assert names(fd.Transitions) == names(records.Transitions)  # the loader's adds only to_torch
 
@@ -68,7 +68,10 @@ def test_the_schema_stores_every_field() -> None:
     kinds = {f.action_kind: f.name for f in fd._EPISODE_FIELDS if f.record == "actions"}
     assert kinds == {"discrete": "action", "continuous": "action_velocity"}
     numbers = [f.number for f in fd._EPISODE_FIELDS]
-    assert numbers == sorted(numbers) == list(range(1, len(numbers) + 1))  # our encoder writes in order
+    assert sorted(numbers) == list(range(1, len(numbers) + 1))
+    # our encoder writes in this order: the fields that differ from message to message first
+    assert [f.name for f in fd._EPISODE_FIELDS[:3]] == ["episode", "seed", "learner"]
+    assert numbers[3:] == sorted(numbers[3:])
 
 
 def test_every_field_has_columns_and_docs() -> None:

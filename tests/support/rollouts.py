@@ -32,6 +32,7 @@ def transitions_from_rollout(r):
         next_obs=flat(r.obs[1:]),
         episode=np.repeat(np.arange(e), t_max),
         step=np.tile(np.arange(t_max), e),
+        learner=np.zeros(e * t_max, np.int64),
     )
 
 
