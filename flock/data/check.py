@@ -33,9 +33,10 @@ def check(paths: str | Path | Iterable[str | Path]) -> list[CheckResult]:
     for f, folder in resolved:
         try:
             info = read_shard_info(f)
-            n = sum(1 for _ in iter_shard(f))
+            n = sum(1 for _ in iter_shard(f)) // info.learners
             steps = info.metadata["num_steps"]
-            results.append(CheckResult(f, True, f"{n} episodes, {steps} steps, {info.dataset_id}", n))
+            of = f" of {info.learners} learners" if info.learners > 1 else ""
+            results.append(CheckResult(f, True, f"{n} episodes{of}, {steps} steps, {info.dataset_id}", n))
             good.append((info, folder))
         except FlockError as exc:
             results.append(CheckResult(f, False, str(exc).removeprefix(f"{f}: ")))

@@ -32,7 +32,7 @@ from flock.data.schema import (
     _missing_records,
     schema_data,
 )
-from flock.records import Episode, Rollout
+from flock.records import Episode, LearnersRollout, Rollout
 
 
 @functools.lru_cache(maxsize=1)
@@ -105,7 +105,7 @@ def _encode_batch(spec: tuple[_Field, ...], values: dict[str, Any], count: int) 
     """``count`` messages in protobuf wire format, built column by column with numpy.
 
     ``values[name]`` is None (the field is left out), an int (the same in every message), an int array (E,) for
-    the varint scalars ``episode`` and ``seed``, or an array (E, ...) whose row k is
+    the varint scalars ``episode``, ``seed`` and ``learner``, or an array (E, ...) whose row k is
     message k's field (packed arrays; fixed width, little-endian). Constant
     arrays may be given as bytes (the payload).
     """
@@ -244,6 +244,7 @@ def _episode(ep: Any, world: Any, path: Path | None, info: ShardInfo) -> Episode
         **_missing_records(info, t),
         episode_return=ep.episode_return,
         path=path,
+        learner=ep.learner,
     )
 
 
@@ -251,8 +252,24 @@ def _per_world(x: np.ndarray) -> np.ndarray:
     return np.swapaxes(x, 0, 1)
 
 
-def _episode_messages(first: int, r: Rollout) -> list[bytes]:
-    t, e = r.num_steps, r.num_worlds
+def _per_message(r: Rollout | LearnersRollout, name: str) -> np.ndarray:
+    """Field ``name`` of ``r`` with one row per Episode message: world e's learner i in row ``e * k + i``."""
+    x = getattr(r, name)
+    if not isinstance(r, LearnersRollout):
+        return _per_world(x)
+    if name in records.WORLD_WIDE:  # the same for each learner of a world
+        return np.repeat(_per_world(x), r.learners, axis=0)
+    return np.moveaxis(x, 0, 2).reshape(r.num_worlds * r.learners, *x.shape[:1], *x.shape[3:])
+
+
+def learners_of(r: Rollout | LearnersRollout) -> int:
+    """k, the learners of each world of ``r`` (1 for a :class:`Rollout`)."""
+    return r.learners if isinstance(r, LearnersRollout) else 1
+
+
+def _episode_messages(first: int, r: Rollout | LearnersRollout) -> list[bytes]:
+    """The Episode messages of ``r``'s worlds ``first, first + 1, ...``: k per world, learner 0 first."""
+    t, e, k = r.num_steps, r.num_worlds, learners_of(r)
     terminated, truncated = records.truncation_flags(t)
     stored = {  # the same in every episode (episodes end by truncation only, docs/spec.md, section 2)
         "terminated": terminated.astype(np.uint8).tobytes(),
@@ -261,11 +278,12 @@ def _episode_messages(first: int, r: Rollout) -> list[bytes]:
     }
     kind = r.action_kind
     values: dict[str, Any] = {
-        "episode": np.arange(first, first + e),
-        "seed": r.seeds,
+        "episode": np.repeat(np.arange(first, first + e), k),
+        "seed": np.repeat(r.seeds, k),
+        "learner": np.tile(np.arange(k), e) if k > 1 else None,  # one learner: left out, as in version 3
         "num_steps": t,
         "obs_dim": r.obs.shape[-1],
-        "episode_return": r.returns,
+        "episode_return": r.returns.reshape(-1),
     }
     for f in _EPISODE_FIELDS:
         if f.record is None:
@@ -273,11 +291,12 @@ def _episode_messages(first: int, r: Rollout) -> list[bytes]:
         if f.action_kind not in (None, kind):
             values[f.name] = None  # the other kind of action: not written
         else:
-            values[f.name] = stored[f.name] if f.name in stored else _per_world(getattr(r, f.record))
-    return _encode_batch(_EPISODE_FIELDS, values, e)
+            values[f.name] = stored[f.name] if f.name in stored else _per_message(r, f.record)
+    return _encode_batch(_EPISODE_FIELDS, values, e * k)
 
 
-def _world_messages(first: int, r: Rollout) -> list[bytes]:
+def _world_messages(first: int, r: Rollout | LearnersRollout) -> list[bytes]:
+    """The World messages of ``r``'s worlds: one per world, however many learners it has."""
     e = r.num_worlds
     return _encode_batch(
         _WORLD_FIELDS,

@@ -8,11 +8,13 @@ A dataset is a folder of MCAP shards ``shard-00000.mcap``, ``shard-00001.mcap``,
 what it needs: :data:`SCHEMA_NAME` on :data:`TOPIC` (observations, actions, a*,
 the Reynolds velocity, rewards, flags; about a fifth of the bytes) and
 :data:`WORLD_SCHEMA_NAME` on :data:`WORLD_TOPIC` (positions and velocities of
-every member, float64). In a shard all episode messages come first, then all
-world messages, in separate zstd chunks. The schemas are built at run time
-and stored in each file as a ``FileDescriptorSet`` whose comments give every
-field's shape, dtype and units, so any MCAP reader with a protobuf decoder reads
-the files without flock. Arrays are packed repeated fields, flattened
+every member, float64). A dataset of k learners (docs/many_learners.md) holds k
+episode messages per episode, one after the other, learner 0..k-1 (the ``learner``
+field; the same ``episode`` and ``seed``), and still one world message. In a shard
+all episode messages come first, then all world messages, in separate zstd chunks.
+The schemas are built at run time and stored in each file as a ``FileDescriptorSet``
+whose comments give every field's shape, dtype and units, so any MCAP reader with a
+protobuf decoder reads the files without flock. Arrays are packed repeated fields, flattened
 row-major. ``log_time`` = ``publish_time`` is simulation time: that of the
 episode's first step, ``episode * episode_steps`` steps of a nominal 1 s
 (:data:`NS_PER_STEP` ns); ``sequence`` is the episode index.
@@ -20,18 +22,20 @@ episode's first step, ``episode * episode_steps`` steps of a nominal 1 s
 **Metadata.** Each shard has one MCAP metadata record :data:`METADATA_NAME`
 (string values): the dataset-level keys :data:`DATASET_KEYS` (given by the
 writer's caller) and :data:`DERIVED_KEYS` (taken from the episodes:
-``action_kind``), identical in every shard of a dataset, and the shard-level
-keys :data:`SHARD_KEYS`.
+``action_kind`` and ``num_learners``), identical in every shard of a dataset, and the
+shard-level keys :data:`SHARD_KEYS` (``num_episodes`` counts episodes, ``num_steps``
+every learner's steps, the return statistics every learner's episodes).
 
-**Versions.** :data:`SCHEMA_VERSION` 3 (package ``flock.v3``) stores either kind
+**Versions.** :data:`SCHEMA_VERSION` 4 (package ``flock.v4``) stores either kind
 of action (:mod:`flock.records`): a discrete index in ``action`` or a
 continuous velocity in ``action_velocity``, only one of them filled, as the
 metadata key ``action_kind`` says; ``expert_action`` (the discrete a*),
 ``expert_velocity`` (the continuous a*_c, docs/spec.md, section 7) and ``reynolds_velocity`` are
-stored for both. Version 2 (``flock.v2``) is the same without ``expert_velocity``;
-version 1 (``flock.v1``, discrete only, no ``action_kind``) also lacks
-``action_velocity``. Both still read (:data:`READ_VERSIONS`), their
-``expert_velocity`` as NaN (a*_c can be recomputed from the stored worlds); other
+stored for both; ``num_learners`` says how many learners each episode has. Version 3
+(``flock.v3``) is the same with one learner always; version 2 (``flock.v2``) also lacks
+``expert_velocity``; version 1 (``flock.v1``, discrete only, no ``action_kind``) also lacks
+``action_velocity``. All still read (:data:`READ_VERSIONS`), the ``expert_velocity`` of
+versions 1 and 2 as NaN (a*_c can be recomputed from the stored worlds); other
 versions are refused with one line naming them.
 
 Writing goes to ``<name>.tmp`` and is renamed when complete, so a shard file
@@ -48,7 +52,8 @@ be imported on its own: :mod:`~flock.data.schema` (versions, names, metadata key
 field table, :func:`schema_data`, :class:`ShardInfo`), :mod:`~flock.data.codec` (the
 protobuf wire format), :mod:`~flock.data.writer` (:func:`write_shard`),
 :mod:`~flock.data.reader` (:func:`iter_shard`, :func:`iter_episodes`, :func:`scan`),
-:mod:`~flock.data.loader` (:func:`load`, :class:`Transitions`, :func:`load_rollout`),
+:mod:`~flock.data.loader` (:func:`load`, :class:`Transitions`, :func:`load_rollout`,
+:func:`load_learners_rollout`, :func:`dataset_learners`),
 :mod:`~flock.data.check` (:func:`check`), :mod:`~flock.data.summary` (:func:`summarize`)
 and :mod:`~flock.data.export` (:func:`to_dataframe`, :func:`export`).
 """
@@ -61,7 +66,7 @@ from flock.data.codec import _encode_varints as _encode_varints
 from flock.data.codec import _episode_messages as _episode_messages
 from flock.data.codec import _world_messages as _world_messages
 from flock.data.export import EXPORT_FORMATS, INDEX_COLUMNS, dataframe_columns, export, to_dataframe
-from flock.data.loader import Transitions, load, load_rollout
+from flock.data.loader import Transitions, dataset_learners, load, load_learners_rollout, load_rollout
 from flock.data.reader import (
     iter_episodes,
     iter_shard,
@@ -133,12 +138,14 @@ __all__ = [
     "check",
     "check_dataset_id",
     "dataframe_columns",
+    "dataset_learners",
     "export",
     "field_docs",
     "file_sha256",
     "iter_episodes",
     "iter_shard",
     "load",
+    "load_learners_rollout",
     "load_rollout",
     "meta_str",
     "read_shard_info",

@@ -1,4 +1,5 @@
-"""``flock data export``: a dataset's transitions as one Parquet or CSV table, one row per transition."""
+"""``flock data export``: a dataset's transitions as one Parquet or CSV table, one row per transition
+(in a dataset of k learners, one row per learner and step)."""
 
 from __future__ import annotations
 
@@ -19,8 +20,9 @@ from flock.errors import FlockError
 EXPORT_FORMATS = ("parquet", "csv")
 
 
-#: Columns of :func:`to_dataframe` before the field table's: where each row comes from.
-INDEX_COLUMNS = ("dataset_id", "episode", "step", "seed")
+#: Columns of :func:`to_dataframe` before the field table's: where each row comes from (``learner``:
+#: whose step, 0 in a dataset of one learner).
+INDEX_COLUMNS = ("dataset_id", "episode", "learner", "step", "seed")
 
 
 def dataframe_columns(action_kind: str = "discrete", members: int | None = None) -> list[str]:
@@ -41,10 +43,12 @@ def dataframe_columns(action_kind: str = "discrete", members: int | None = None)
 
 
 def to_dataframe(paths: str | Path | Iterable[str | Path], world: bool = False) -> Any:
-    """One row per transition, the columns of :func:`dataframe_columns`: dataset_id, episode, step, seed,
-    obs_*, action (or action_vx, action_vy), expert_action, ..., next_obs_*.
+    """One row per transition, the columns of :func:`dataframe_columns`: dataset_id, episode, learner,
+    step, seed, obs_*, action (or action_vx, action_vy), expert_action, ..., next_obs_*.
 
-    With ``world=True`` also ``x_i``, ``y_i``, ``vx_i``, ``vy_i`` of every member i before the step.
+    A dataset of k learners has one row per learner and step, episode by episode, then learner by
+    learner. With ``world=True`` also ``x_i``, ``y_i``, ``vx_i``, ``vy_i`` of every member i before
+    the step (the world of the row's episode, in its own member order).
     """
     import pandas as pd
 
@@ -57,6 +61,7 @@ def to_dataframe(paths: str | Path | Iterable[str | Path], world: bool = False) 
     cols: dict[str, Any] = {
         "dataset_id": pd.Categorical(np.repeat(np.array([ids[e.path] for e in eps]), lengths)),
         "episode": tr.episode,
+        "learner": tr.learner,
         "step": tr.step,
         "seed": np.repeat(np.array([e.seed for e in eps], np.int64), lengths),
     }

@@ -16,18 +16,16 @@ from flock.data.codec import _BadMessage, _check_sizes, _episode, _parse
 from flock.data.schema import (
     _INT_KEYS,
     _WORLD_ARRAYS,
-    DATASET_KEYS,
-    DERIVED_KEYS,
     METADATA_NAME,
     READ_VERSIONS,
     SCHEMA_VERSION,
-    SHARD_KEYS,
     SHARD_SUFFIX,
     TOPIC,
     WORLD_TOPIC,
     ShardInfo,
     _episode_arrays,
     _unfilled_arrays,
+    required_keys,
     shard_name,
 )
 from flock.errors import FlockError
@@ -35,17 +33,15 @@ from flock.records import Episode
 from flock.world import sim
 
 
-def recover_count(path: str | Path) -> tuple[int, int, int | None]:
-    """Readable ``(episode messages, world messages, expected episodes or None)`` of a damaged file.
-
-    Reads the file record by record with the stream reader (as far as it goes).
-    """
+def _recover(path: str | Path) -> tuple[int, int, int | None, int]:
+    """Readable episode and world messages of a damaged file, the episodes its metadata expects, its learners."""
     from mcap.records import Channel, Message, Metadata
     from mcap.stream_reader import StreamReader
 
     counts = {TOPIC: 0, WORLD_TOPIC: 0}
     topics: dict[int, str] = {}
     expected: int | None = None
+    learners = 1
     try:
         with open(path, "rb") as f:
             for record in StreamReader(f, validate_crcs=True).records:
@@ -59,16 +55,34 @@ def recover_count(path: str | Path) -> tuple[int, int, int | None]:
                 elif isinstance(record, Metadata) and record.name == METADATA_NAME:
                     with contextlib.suppress(KeyError, ValueError):
                         expected = int(record.metadata["num_episodes"])
+                    with contextlib.suppress(KeyError, ValueError):
+                        learners = max(1, int(record.metadata["num_learners"]))
     except Exception:  # noqa: BLE001 - everything past the damage is unreadable; count what came before
         pass
-    return counts[TOPIC], counts[WORLD_TOPIC], expected
+    return counts[TOPIC], counts[WORLD_TOPIC], expected, learners
+
+
+def recover_count(path: str | Path) -> tuple[int, int, int | None]:
+    """Readable ``(episode messages, world messages, expected episode messages or None)`` of a damaged file.
+
+    Reads the file record by record with the stream reader (as far as it goes). A dataset of
+    k learners expects k episode messages per episode (one per learner) and one world message.
+    """
+    episodes, worlds, expected, learners = _recover(path)
+    return episodes, worlds, None if expected is None else expected * learners
+
+
+def _episodes_word(learners: int) -> str:
+    """What the counts of readable episodes count: episodes, or each learner's with several."""
+    return "episodes" if learners == 1 else "learner episodes"
 
 
 def _damaged(path: Path, what: str) -> FlockError:
-    episodes, worlds, expected = recover_count(path)
-    of = f" of {expected}" if expected is not None else ""
+    episodes, worlds, expected, learners = _recover(path)
+    of = f" of {expected * learners}" if expected is not None else ""
     return FlockError(
-        f"{path}: damaged ({what}): {episodes}{of} episodes readable ({worlds} with world states)"
+        f"{path}: damaged ({what}): {episodes}{of} {_episodes_word(learners)} readable "
+        f"({worlds} with world states)"
     )
 
 
@@ -109,13 +123,17 @@ def _open_shard(path: Path) -> tuple[Any, Any, ShardInfo]:
                     else ""
                 )
             )
-        required = (*DATASET_KEYS, *SHARD_KEYS, *(DERIVED_KEYS if version != "1" else ()))
-        missing = [k for k in required if k not in meta]
+        missing = [k for k in required_keys(int(version)) if k not in meta]
         if missing:
             raise FlockError(f"{path}: metadata lacks {', '.join(missing)}")
-        bad = [k for k in _INT_KEYS if not meta[k].isdigit()]
+        bad = [k for k in _INT_KEYS if k in meta and not meta[k].isdigit()]
         if bad:
             raise FlockError(f"{path}: metadata {bad[0]} is {meta[bad[0]]!r}, not a count")
+        if not 1 <= int(meta.get("num_learners", 1)) <= int(meta["num_members"]):
+            raise FlockError(
+                f"{path}: metadata num_learners is {meta['num_learners']}, not 1 to num_members "
+                f"({meta['num_members']})"
+            )
         if meta.get("action_kind", "discrete") not in records.ACTION_KINDS:
             raise FlockError(
                 f"{path}: metadata action_kind is {meta['action_kind']!r}, not one of {', '.join(records.ACTION_KINDS)}"
@@ -132,9 +150,11 @@ def _open_shard(path: Path) -> tuple[Any, Any, ShardInfo]:
                 name = schema.name if schema is not None else None
                 raise FlockError(f"{path}: '{topic}' uses schema {name!r}; this flock reads {schema_name!r}")
             count = stats.channel_message_counts.get(channels[0].id, 0) if stats else None
-            if count is not None and count != info.num_episodes:
+            want = info.num_episodes * (info.learners if topic == TOPIC else 1)
+            if count is not None and count != want:
+                of = f" of {info.learners} learners" if info.learners > 1 else ""
                 raise _damaged(
-                    path, f"'{topic}' has {count} messages, metadata says {info.num_episodes} episodes"
+                    path, f"'{topic}' has {count} messages, metadata says {info.num_episodes} episodes{of}"
                 )
         return f, reader, info
     except BaseException:
@@ -150,7 +170,11 @@ def read_shard_info(path: str | Path) -> ShardInfo:
 
 
 def _damaged_at(info: ShardInfo, count: int, what: str) -> FlockError:
-    return FlockError(f"{info.path}: damaged ({what}): {count} of {info.num_episodes} episodes readable")
+    """A damaged shard of which ``count`` episodes (of each learner: learner episodes) are readable."""
+    total = info.num_episodes * info.learners
+    return FlockError(
+        f"{info.path}: damaged ({what}): {count} of {total} {_episodes_word(info.learners)} readable"
+    )
 
 
 def _iter_parsed(info: ShardInfo, reader: Any, topic: str) -> Iterator[tuple[Any, int]]:
@@ -158,7 +182,7 @@ def _iter_parsed(info: ShardInfo, reader: Any, topic: str) -> Iterator[tuple[Any
     kind = "Episode" if topic == TOPIC else "World"
     names = _episode_arrays(info.action_kind, info.schema_version) if topic == TOPIC else _WORLD_ARRAYS
     empty = _unfilled_arrays(info.action_kind) if topic == TOPIC else ()
-    expected = info.first_episode
+    k = info.learners if topic == TOPIC else 1  # messages per episode
     members = int(info.metadata["num_members"])
     count = 0
     it = reader.iter_messages(topics=[topic], log_time_order=False)
@@ -175,16 +199,28 @@ def _iter_parsed(info: ShardInfo, reader: Any, topic: str) -> Iterator[tuple[Any
                 raise ValueError(f"{msg.num_members} members, metadata says {members}")
             if kind == "Episode" and msg.obs_dim != sim.OBS_DIM:
                 raise ValueError(f"obs_dim {msg.obs_dim}, expected {sim.OBS_DIM}")
-            if msg.episode != expected:
-                raise ValueError(f"episode {msg.episode} where {expected} was expected")
+            _check_index(msg, info.first_episode + count // k, count % k, k, kind)
             _check_sizes(msg, names, msg.num_steps, members, empty)
         except ValueError as exc:
-            raise _damaged_at(info, count, f"{topic} message {count}: {exc}") from None
-        expected += 1
+            raise _damaged_at(info, count * info.learners // k, f"{topic} message {count}: {exc}") from None
         count += 1
         yield msg, msg.num_steps
-    if count != info.num_episodes:
-        raise _damaged_at(info, count, f"{topic}: messages missing")
+    if count != info.num_episodes * k:
+        raise _damaged_at(info, count * info.learners // k, f"{topic}: messages missing")
+
+
+def _check_index(msg: Any, episode: int, learner: int, learners: int, kind: str) -> None:
+    """ValueError unless ``msg`` is the message of ``episode`` (and, an Episode message, of ``learner``)."""
+    got = msg.learner if kind == "Episode" else 0
+    if learners == 1:
+        if msg.episode != episode:
+            raise ValueError(f"episode {msg.episode} where {episode} was expected")
+        if got != 0:
+            raise ValueError(f"learner {got} in a dataset of one learner")
+    elif (msg.episode, got) != (episode, learner):
+        raise ValueError(
+            f"episode {msg.episode} learner {got} where episode {episode} learner {learner} was expected"
+        )
 
 
 def _open_reader(info: ShardInfo) -> tuple[Any, Any]:
@@ -226,6 +262,9 @@ def _verify_unread(info: ShardInfo, reader: Any, stream: Any, topic: str = WORLD
 def iter_shard(path: str | Path, world: bool = True) -> Iterator[Episode]:
     """Every episode of one shard, in order, validating CRCs, sizes, values and episode indices.
 
+    A dataset of k learners gives k of them per episode, learner 0..k-1 (``Episode.learner``),
+    each with its world's state.
+
     Raises :class:`FlockError` (naming the file and how many episodes are readable)
     as soon as anything is wrong; episodes yielded before the error are valid.
     With ``world=False`` the world messages are not parsed (positions/velocities empty), but
@@ -243,9 +282,11 @@ def iter_shard(path: str | Path, world: bool = True) -> Iterator[Episode]:
             stack.callback(f2.close)
             worlds: Iterator[tuple[Any, int]] = _iter_parsed(info, r2, WORLD_TOPIC)
         count = 0
+        w, tw = None, 0
         for ep, t in episodes:
             if world:
-                w, tw = next(worlds, (None, 0))
+                if ep.learner == 0:  # a new episode: its world (one for all of its learners)
+                    w, tw = next(worlds, (None, 0))
                 if w is None or tw != t or w.seed != ep.seed:
                     raise _damaged_at(
                         info, count, f"episode {ep.episode}: world message missing or not its own"

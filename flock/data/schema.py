@@ -21,9 +21,9 @@ import numpy as np
 from flock import records
 from flock.world import sim
 
-SCHEMA_VERSION = 3
-#: Schema versions this flock reads: 1 (discrete actions only), 2 (no a*_c) and 3.
-READ_VERSIONS = (1, 2, 3)
+SCHEMA_VERSION = 4
+#: Schema versions this flock reads: 1 (discrete actions only), 2 (no a*_c), 3 (one learner) and 4.
+READ_VERSIONS = (1, 2, 3, 4)
 SCHEMA_PACKAGE = f"flock.v{SCHEMA_VERSION}"
 SCHEMA_NAME = f"{SCHEMA_PACKAGE}.Episode"
 WORLD_SCHEMA_NAME = f"{SCHEMA_PACKAGE}.World"
@@ -60,8 +60,10 @@ DATASET_KEYS = (
     "topics",
     "log_time",
 )
-#: Dataset-level metadata keys that :func:`write_shard` takes from the episodes (version 2 on).
-DERIVED_KEYS = ("action_kind",)
+#: Dataset-level metadata keys that :func:`write_shard` takes from the episodes.
+DERIVED_KEYS = ("action_kind", "num_learners")
+#: The first schema version that stores each of :data:`DERIVED_KEYS` (older ones: discrete, one learner).
+_DERIVED_SINCE = {"action_kind": 2, "num_learners": 4}
 #: Metadata keys of one shard.
 SHARD_KEYS = (
     "shard_index",
@@ -84,7 +86,14 @@ _INT_KEYS = (
     "first_episode",
     "num_episodes",
     "num_steps",
+    "num_learners",
 )
+
+
+def required_keys(version: int) -> tuple[str, ...]:
+    """The metadata keys a shard of schema ``version`` must hold."""
+    derived = tuple(k for k in DERIVED_KEYS if _DERIVED_SINCE[k] <= version)
+    return (*DATASET_KEYS, *SHARD_KEYS, *derived)
 
 
 @dataclass(frozen=True)
@@ -112,13 +121,22 @@ def _stored(
     return _Field(number, name, kind, doc, record, action_kind, since)
 
 
-#: The Episode message of schema version 3. Version 2 is the same without ``expert_velocity``,
-#: version 1 also without ``action_velocity`` (and ``action`` always filled): an older
-#: message parses as a version-3 one.
+#: The Episode message of schema version 4. Version 3 is the same without ``learner`` (one learner),
+#: version 2 also without ``expert_velocity`` and ``radii``, version 1 also without ``action_velocity``
+#: (and ``action`` always filled): an older message parses as a version-4 one. ``learner`` comes right
+#: after ``seed``: the encoder writes the fields that differ from message to message first.
 _EPISODE_FIELDS = (
     _Field(1, "episode", "uint64", "Index of the episode in its dataset, 0-based over all shards."),
     _Field(
         2, "seed", "uint64", "Env seed: FlockEnv().reset(seed=seed) gives obs[0] and the world at step 0."
+    ),
+    _Field(
+        19,
+        "learner",
+        "uint32",
+        "The learner (member index, 0..num_learners-1) whose view this message holds; left out (0) "
+        "in a dataset of one learner.",
+        since=4,
     ),
     _Field(3, "num_steps", "uint32", "T, the number of transitions (steps) in this episode."),
     _Field(4, "obs_dim", "uint32", "Values per observation (11)."),
@@ -141,7 +159,12 @@ _WORLD_FIELDS = (
     _Field(1, "episode", "uint64", f"Index of the episode in its dataset (as in {SCHEMA_PACKAGE}.Episode)."),
     _Field(2, "seed", "uint64", "Env seed of the episode."),
     _Field(3, "num_steps", "uint32", "T, the number of steps in this episode."),
-    _Field(4, "num_members", "uint32", "N, members in the world; member 0 is the learning agent."),
+    _Field(
+        4,
+        "num_members",
+        "uint32",
+        "N, members in the world; members 0..num_learners-1 are the learners (member 0 with one learner).",
+    ),
     _stored(5, "positions", "r_double", "positions"),
     _stored(6, "velocities", "r_double", "velocities"),
 )
@@ -151,8 +174,13 @@ _MESSAGE_DOCS = {
         "One episode of a flock dataset: what learning reads. T = num_steps. Arrays are flattened "
         "row-major. Units: world units (the world is [0, size]^2) and steps. The dataset metadata "
         "key action_kind says which of action (discrete) and action_velocity (continuous) is filled. "
+        "A dataset of k learners (metadata key num_learners) holds k messages per episode, one after "
+        "the other, learner 0..k-1, with the same episode and seed. "
     ),
-    "World": "The world of one episode (all members, every step), to replay and draw it. N = num_members. ",
+    "World": (
+        "The world of one episode (all members, every step), to replay and draw it; one per episode "
+        "whatever the number of learners. N = num_members. "
+    ),
 }
 
 
@@ -280,6 +308,11 @@ class ShardInfo:
     @property
     def schema_version(self) -> int:
         return int(self.metadata["schema_version"])
+
+    @property
+    def learners(self) -> int:
+        """k, the learners of each episode: members 0..k-1 (datasets before version 4 have one)."""
+        return int(self.metadata.get("num_learners", 1))
 
     @property
     def action_kind(self) -> str:

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from flock import records
-from flock.data.loader import _one_kind, _shard_transitions
+from flock.data.loader import _one_kind, _one_learners, _shard_transitions
 from flock.data.reader import scan
 from flock.data.schema import DATASET_KEYS
 from flock.world import sim
@@ -25,11 +25,16 @@ def summarize(paths: str | Path | Iterable[str | Path]) -> dict[str, Any]:
     and ``action_velocity_std`` (population) give the velocity taken, per coordinate, and
     ``expert_agreement`` is the fraction of steps whose velocity is nearest to a*'s
     (:func:`flock.records.nearest_discrete`). ``expert_action_histogram`` counts a* in both.
+
+    ``learners`` is k, the learners of each episode (FlockError if the datasets differ);
+    ``episodes`` counts episodes, ``steps`` and every per-step figure count each learner's
+    steps, the return statistics each learner's episodes.
     """
     import pandas as pd
 
     infos = scan(paths)
     kind = _one_kind(infos)
+    learners = _one_learners(infos)
     frames = []
     velocities = []
     for info in infos:
@@ -41,6 +46,7 @@ def summarize(paths: str | Path | Iterable[str | Path]) -> dict[str, Any]:
                 {
                     "dataset_id": info.dataset_id,
                     "episode": tr.episode,
+                    "learner": tr.learner,
                     "reward": tr.rewards,
                     "eps_f": tr.eps_f,
                     "eps_g": tr.eps_g,
@@ -51,7 +57,7 @@ def summarize(paths: str | Path | Iterable[str | Path]) -> dict[str, Any]:
             )
         )
     df = pd.concat(frames, ignore_index=True)
-    per_episode = df.groupby(["file", "episode"], sort=False)["reward"].sum()
+    per_episode = df.groupby(["file", "episode", "learner"], sort=False)["reward"].sum()
     ehist = df["expert_action"].value_counts().reindex(range(sim.N_ACTIONS), fill_value=0)
     actions: dict[str, Any] = {"action_kind": kind}
     if kind == "discrete":
@@ -68,12 +74,14 @@ def summarize(paths: str | Path | Iterable[str | Path]) -> dict[str, Any]:
         meta = info.metadata
         entry: dict[str, Any] = {k: meta[k] for k in DATASET_KEYS if k != "config"}
         entry["action_kind"] = info.action_kind
+        entry["num_learners"] = info.learners
         entry["config"] = json.loads(meta["config"])
         entry["files"] = sum(1 for i in infos if i.dataset_key == key)
         datasets.append(entry)
     return {
         "files": len(infos),
-        "episodes": int(len(per_episode)),
+        "episodes": int(len(per_episode)) // learners,
+        "learners": learners,
         "steps": int(len(df)),
         "return_mean": float(per_episode.mean()),
         "return_std": float(per_episode.std(ddof=0)),

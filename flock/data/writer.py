@@ -14,7 +14,7 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from flock import records
-from flock.data.codec import _episode_messages, _world_messages
+from flock.data.codec import _episode_messages, _world_messages, learners_of
 from flock.data.schema import (
     CHUNK_SIZE,
     LOG_TIME_DOC,
@@ -29,7 +29,10 @@ from flock.data.schema import (
     WORLD_TOPIC,
     schema_data,
 )
-from flock.records import Rollout
+from flock.records import LearnersRollout, Rollout
+
+#: What a shard stores: ``(first_episode, rollout)`` pairs, each a rollout of one learner or of k.
+Rollouts = Sequence[tuple[int, Rollout | LearnersRollout]]
 
 
 def return_stats(returns: np.ndarray) -> dict[str, float]:
@@ -54,8 +57,12 @@ def meta_str(value: Any) -> str:
     return str(value)
 
 
-def write_shard(path: str | Path, rollouts: Sequence[tuple[int, Rollout]], metadata: dict[str, Any]) -> Path:
+def write_shard(path: str | Path, rollouts: Rollouts, metadata: dict[str, Any]) -> Path:
     """Write the episodes of ``rollouts`` (``(first_episode, rollout)`` pairs, contiguous) as one shard.
+
+    The rollouts are of one learner (:class:`~flock.records.Rollout`) or, all of the same k, of k
+    (:class:`~flock.records.LearnersRollout`): each world then is k Episode messages (learner
+    0..k-1) and one World message, and the metadata says ``num_learners`` k.
 
     The file is written to ``<path>.tmp``, flushed to disk and renamed to ``path``
     only when complete; on any error (Ctrl-C included) the temporary file is removed.
@@ -84,8 +91,8 @@ def write_shard(path: str | Path, rollouts: Sequence[tuple[int, Rollout]], metad
     return path
 
 
-def _check_rollouts(rollouts: Sequence[tuple[int, Rollout]], metadata: dict[str, Any]) -> tuple[str, int]:
-    """Refuse what a shard cannot store; returns the rollouts' action kind and the episode after the last."""
+def _check_rollouts(rollouts: Rollouts, metadata: dict[str, Any]) -> tuple[str, int, int]:
+    """Refuse what a shard cannot store; returns the rollouts' action kind, learners and the episode after the last."""
     expected = rollouts[0][0]
     for first, r in rollouts:
         if first != expected:
@@ -108,27 +115,36 @@ def _check_rollouts(rollouts: Sequence[tuple[int, Rollout]], metadata: dict[str,
         raise ValueError(
             f"write_shard: metadata says {metadata['action_kind']} actions, the rollouts are {kinds[0]}"
         )
-    return kinds[0], expected
+    learners = sorted({learners_of(r) for _, r in rollouts})
+    if len(learners) > 1:
+        raise ValueError(f"write_shard: rollouts mix {' and '.join(map(str, learners))} learners")
+    if str(metadata.get("num_learners", learners[0])) != str(learners[0]):
+        raise ValueError(
+            f"write_shard: metadata says {metadata['num_learners']} learners, the rollouts have {learners[0]}"
+        )
+    return kinds[0], learners[0], expected
 
 
-def _shard_record(rollouts: Sequence[tuple[int, Rollout]], metadata: dict[str, Any]) -> dict[str, str]:
-    """The shard's metadata record: the dataset-level keys, the action kind, counts and return statistics."""
-    kind, end = _check_rollouts(rollouts, metadata)
+def _shard_record(rollouts: Rollouts, metadata: dict[str, Any]) -> dict[str, str]:
+    """The shard's metadata record: the dataset-level keys, the action kind and learners, counts and
+    return statistics (over every learner's episodes; ``num_steps`` counts every learner's steps)."""
+    kind, learners, end = _check_rollouts(rollouts, metadata)
     meta = {
         "schema_version": SCHEMA_VERSION,
         "topics": [TOPIC, WORLD_TOPIC],
         "log_time": LOG_TIME_DOC,
         **metadata,
         "action_kind": kind,
+        "num_learners": learners,
         "first_episode": rollouts[0][0],
         "num_episodes": end - rollouts[0][0],
-        "num_steps": sum(r.num_steps * r.num_worlds for _, r in rollouts),
-        **return_stats(np.concatenate([r.returns for _, r in rollouts])),
+        "num_steps": sum(r.num_steps * r.num_worlds * learners for _, r in rollouts),
+        **return_stats(np.concatenate([r.returns.reshape(-1) for _, r in rollouts])),
     }
     return {k: meta_str(v) for k, v in sorted(meta.items())}
 
 
-def _write_mcap(f: BinaryIO, rollouts: Sequence[tuple[int, Rollout]], record: dict[str, str]) -> None:
+def _write_mcap(f: BinaryIO, rollouts: Rollouts, record: dict[str, str]) -> None:
     """The MCAP file: schemas, channels, the metadata record, all episode messages, then all world messages."""
     from mcap.writer import CompressionType, Writer
 
@@ -155,10 +171,14 @@ def _write_mcap(f: BinaryIO, rollouts: Sequence[tuple[int, Rollout]], record: di
     writer.finish()
 
 
-def _add_messages(writer: Any, channel: int, first: int, r: Rollout, messages: list[bytes]) -> None:
+def _add_messages(
+    writer: Any, channel: int, first: int, r: Rollout | LearnersRollout, messages: list[bytes]
+) -> None:
+    """Add the messages of ``r``'s worlds, ``len(messages) // r.num_worlds`` of them (its learners, or 1) a world."""
     t = r.num_steps
+    per_world = len(messages) // r.num_worlds
     for k, data in enumerate(messages):
-        i = first + k
+        i = first + k // per_world
         log_time = i * t * NS_PER_STEP
         writer.add_message(
             channel, log_time=log_time, data=data, publish_time=log_time, sequence=i & 0xFFFFFFFF

@@ -342,18 +342,18 @@ def test_not_mcap_and_not_flock(tmp_path: Path) -> None:
 
 
 def test_other_schema_version(reference, tmp_path: Path) -> None:
-    meta = {k: "1" for k in fd.DATASET_KEYS} | {"schema_version": 4, "config": "{}", "shard_index": 0}
-    path = fd.write_shard(tmp_path / "v4.mcap", [(0, reference)], meta)
+    meta = {k: "1" for k in fd.DATASET_KEYS} | {"schema_version": 5, "config": "{}", "shard_index": 0}
+    path = fd.write_shard(tmp_path / "v5.mcap", [(0, reference)], meta)
     with pytest.raises(
         FlockError,
-        match=r"^\S*v4\.mcap: dataset schema version 4; this flock reads versions 1, 2, 3 \(a newer flock wrote it",
+        match=r"^\S*v5\.mcap: dataset schema version 5; this flock reads versions 1, 2, 3, 4 \(a newer flock wrote it",
     ) as exc:
         fd.load(path)
     assert "\n" not in str(exc.value)
     meta["schema_version"] = 0
     path = fd.write_shard(tmp_path / "v0.mcap", [(0, reference)], meta)
     with pytest.raises(
-        FlockError, match=r"v0\.mcap: dataset schema version 0; this flock reads versions 1, 2, 3$"
+        FlockError, match=r"v0\.mcap: dataset schema version 0; this flock reads versions 1, 2, 3, 4$"
     ):
         fd.check(path)[0].ok or fd.load(path)
 
@@ -372,7 +372,8 @@ def v1_expected() -> dict[str, np.ndarray]:
 def assert_same(got: object, expected: dict[str, np.ndarray], prefix: str, old: bool = True) -> None:
     from dataclasses import fields
 
-    names = [f.name for f in fields(got) if f.name != "path"]  # type: ignore[arg-type]
+    names = [f.name for f in fields(got) if f.name not in ("path", "learner")]  # type: ignore[arg-type]
+    assert (np.asarray(getattr(got, "learner", 0)) == 0).all()  # schema version 4: one learner, learner 0
     # a*_c and the radii (schema version 3) are not in the version-1 fixture: read from it as NaN
     # and as the config's radii, written now
     later = {"expert_velocity", "radii"}
@@ -405,7 +406,8 @@ def test_version_1_datasets_still_read() -> None:
     now = fd.summarize(V1)
     assert now["action_kind"] == "discrete" and now["datasets"][0]["action_kind"] == "discrete"
     now["datasets"][0].pop("action_kind")
-    assert {k: v for k, v in now.items() if k != "action_kind"} == before
+    assert now["learners"] == now["datasets"][0].pop("num_learners") == 1
+    assert {k: v for k, v in now.items() if k not in ("action_kind", "learners")} == before
 
 
 def test_version_1_exports_the_same_table() -> None:
@@ -417,7 +419,8 @@ def test_version_1_exports_the_same_table() -> None:
     later = ["expert_vx", "expert_vy", "inner_radius", "outer_radius"]  # schema version 3
     assert now[later[:2]].isna().all().all()  # a*_c: NaN in a version-1 dataset; radii: the config's
     assert (now["inner_radius"] == 3.0).all() and (now["outer_radius"] == 10.0).all()
-    pd.testing.assert_frame_equal(now.drop(columns=later), before)
+    assert (now["learner"] == 0).all()  # schema version 4
+    pd.testing.assert_frame_equal(now.drop(columns=[*later, "learner"]), before)
 
 
 def test_generate_still_writes_the_version_1_content(tmp_path: Path) -> None:
@@ -435,7 +438,7 @@ def test_generate_still_writes_the_version_1_content(tmp_path: Path) -> None:
         fd.read_shard_info(out / "shard-00000.mcap").metadata,
     )
     changed = {k for k in old.keys() | new.keys() if old.get(k) != new.get(k)}
-    assert changed <= {"schema_version", "action_kind", "git_commit", "flock_version", "config"}
+    assert changed <= {"schema_version", "action_kind", "num_learners", "git_commit", "flock_version", "config"}
     old_cfg, new_cfg = json.loads(old["config"]), json.loads(new["config"])
     assert new_cfg["generate"].pop("actions") == "discrete"  # the settings added since
     assert new_cfg["env"].pop("radii") == "fixed"

@@ -71,7 +71,7 @@ def _zero_radius(r):
         (
             lambda: [(0, continuous_rollout(2, steps=5))],
             {"schema_version": 2},
-            "writes schema version 3, not 2",
+            "writes schema version 4, not 2",
         ),
     ],
     ids=["empty", "gap", "unlabelled", "radius", "old-version"],
