@@ -26,6 +26,7 @@ from flock.pipeline.train import OutputFolders
 
 if TYPE_CHECKING:
     from flock.viz.process import RecorderProcess
+    from flock.viz.recorder import Recorder
 
 # -- the options of flock generate, in the order its help lists them ----------------------------
 
@@ -45,6 +46,15 @@ ActionsOpt = Annotated[
         "--actions",
         help="discrete (a*, the nine actions) or continuous (a*_c, velocities in [-1, 1]^2; "
         "--epsilon draws uniform velocities); both kinds label a* and a*_c",
+    ),
+]
+LearnersOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--learners",
+        min=1,
+        help="members 0..k-1 are learners, the rest boids (default env.learners); the policy acts for "
+        "each, and each learner's view is stored as an episode of its own (docs/datasets.md)",
     ),
 ]
 ShardEpisodesOpt = Annotated[
@@ -67,27 +77,50 @@ RecordOpt = Annotated[bool, typer.Option("--record/--no-record", help="write the
 PathsArg = Annotated[list[Path], typer.Argument(help="dataset files or folders")]
 
 
-def _start_recorder(rrd: Path | None, folder: Path, cfg: Config, ds_id: str) -> RecorderProcess:
-    """The recording of ``flock generate``, in its own process, at ``rrd`` (default: beside ``folder``)."""
+def _start_recorder(rrd: Path | None, folder: Path, cfg: Config, ds_id: str) -> RecorderProcess | Recorder:
+    """The recording of ``flock generate``, in its own process, at ``rrd`` (default: beside ``folder``).
+
+    Several learners are recorded in this process (:meth:`~flock.viz.recorder.Recorder.add_learners_rollout`).
+    """
+    rrd_path = rrd if rrd is not None else folder.with_name(folder.name + ".rrd")
+    # an unwritable --rrd is one line now, not after the episodes are written
+    OutputFolders((f"--rrd {rrd_path}", rrd_path.parent)).make()
+    if cfg.env.learners > 1:
+        from flock.viz.recorder import Recorder
+
+        return Recorder(rrd_path, cfg, name=f"generate-{ds_id}")
     # First, before numba or a policy is loaded: the recorder process is forked (see
     # flock.viz.process.start_method) and imports rerun while this one starts up.
     from flock.viz.process import RecorderProcess
 
-    rrd_path = rrd if rrd is not None else folder.with_name(folder.name + ".rrd")
-    # an unwritable --rrd is one line now, not after the episodes are written
-    OutputFolders((f"--rrd {rrd_path}", rrd_path.parent)).make()
     return RecorderProcess(rrd_path, cfg, name=f"generate-{ds_id}")
 
 
 def _echo_written(folder: Path, paths: list[Path], cfg: Config, seconds: float) -> None:
     """The closing line of ``flock generate``: shards, episodes, transitions, size and time."""
     size = sum(p.stat().st_size for p in paths)
-    steps = cfg.generate.episodes * cfg.env.episode_steps
+    k = cfg.env.learners
+    steps = cfg.generate.episodes * cfg.env.episode_steps * k  # one transition per learner and step
+    of = f" of {k} learners" if k > 1 else ""
     typer.echo(
-        f"{folder}: {len(paths)} shards, {cfg.generate.episodes} episodes, {steps} transitions, "
+        f"{folder}: {len(paths)} shards, {cfg.generate.episodes} episodes{of}, {steps} transitions, "
         f"{size / 1e6:.1f} MB ({size / steps:.0f} B/transition) in {seconds:.1f} s",
         err=True,
     )
+
+
+def _with_learners(cfg: Config, learners: int | None) -> Config:
+    """``cfg`` with ``env.learners`` set by ``--learners`` (one line if the world cannot have them)."""
+    import dataclasses
+
+    from flock.config import ConfigError
+
+    if learners is None:
+        return cfg
+    try:
+        return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, learners=learners))
+    except ConfigError as err:
+        raise FlockError(f"--learners {learners}: {err}") from None
 
 
 @guarded
@@ -98,6 +131,7 @@ def generate_cmd(
     policy: PolicyOpt = None,
     epsilon: EpsilonOpt = None,
     actions: ActionsOpt = None,
+    learners: LearnersOpt = None,
     shard_episodes: ShardEpisodesOpt = None,
     dataset_id: DatasetIdOpt = None,
     resume: ResumeOpt = False,
@@ -111,7 +145,7 @@ def generate_cmd(
 ) -> None:
     """Roll out a behaviour policy (discrete or continuous actions) and write its episodes as MCAP shards, every state labelled with a* and a*_c."""
     cfg = _override(
-        resolve_config(params, set_),
+        _with_learners(resolve_config(params, set_), learners),
         episodes=episodes,
         seed=seed,
         policy=policy,
@@ -120,7 +154,7 @@ def generate_cmd(
         shard_episodes=shard_episodes,
     )
     g = cfg.generate
-    ds_id = dataset_id or default_dataset_id(g.policy, g.epsilon, g.actions)
+    ds_id = dataset_id or default_dataset_id(g.policy, g.epsilon, g.actions, cfg.env.learners)
     folder = out if out is not None else Path("data") / ds_id
     start = time.perf_counter()
     recorder = _start_recorder(rrd, folder, cfg, ds_id) if record else None
@@ -153,7 +187,11 @@ def info_cmd(
     paths: PathsArg,
     as_json: Annotated[bool, typer.Option("--json", help="print JSON instead of tables")] = False,
 ) -> None:
-    """Episodes, steps, returns, action histograms, agreement with a*, metadata."""
+    """Episodes, learners, steps, returns, action histograms, agreement with a*, metadata.
+
+    With several learners every learner's step counts as a step, and the returns are those of
+    each learner's episodes.
+    """
     from flock.data import dataset as fd
 
     summary = fd.summarize(paths)
@@ -248,18 +286,23 @@ def data_view_cmd(
         bool, typer.Option("--open/--no-open", help="open the viewer after writing the recording")
     ] = True,
 ) -> None:
-    """Draw stored episodes the way every rollout is recorded, then open them in Rerun."""
+    """Draw stored episodes the way every rollout is recorded (each learner in its own colour), then open them in Rerun."""
     from flock.data import dataset as fd
-    from flock.viz.recorder import record_rollout
+    from flock.viz.recorder import record_learners_rollout, record_rollout
     from flock.viz.viewer import show
 
     wanted = parse_episodes(episodes)
-    roll = fd.load_rollout(paths, episodes=wanted)
+    several = fd.dataset_learners(paths) > 1
+    roll = (fd.load_learners_rollout if several else fd.load_rollout)(paths, episodes=wanted)
     first = fd.read_shard_info(fd.resolve_paths(paths)[0][0])
     out = rrd if rrd is not None else paths[0].with_name(paths[0].name + ".episodes.rrd")
     cfg = Config.from_dict({"env": json.loads(first.metadata["config"])["env"]})
     # named by the dataset's id, not its path: the same data records the same bytes on any machine
-    record_rollout(roll, out, cfg, name=f"data-{first.dataset_id}", label=first.dataset_id)
+    name, label = f"data-{first.dataset_id}", first.dataset_id
+    if several:
+        record_learners_rollout(roll, out, cfg, name=name, label=label)
+    else:
+        record_rollout(roll, out, cfg, name=name, label=label)
     typer.echo(f"wrote {len(wanted)} episodes to {out}")
     if open_viewer or shot is not None:
         show(out, web=web, shot=shot)

@@ -6,6 +6,8 @@ of up to ``generate.batch_worlds`` worlds; the random choices of batch b of
 shard k (epsilon exploration, the random policy) come from a generator seeded
 with ``(seed, k, b)``. So a shard's bytes depend only on the config and the
 code, and ``--resume`` regenerates exactly the shards that are missing.
+With ``env.learners`` k > 1 the worlds are rolled out by
+:func:`flock.rollout.rollout_learners` and each episode is stored once per learner.
 """
 
 from __future__ import annotations
@@ -42,10 +44,11 @@ def git_commit() -> str:
     return commit if res.returncode == 0 and re.fullmatch(r"[0-9a-f]{40}", commit) else ""
 
 
-def default_dataset_id(policy: str, epsilon: float, actions: str = "discrete") -> str:
+def default_dataset_id(policy: str, epsilon: float, actions: str = "discrete", learners: int = 1) -> str:
     """``flock-expert-v0``, ``flock-random-v0``, ``flock-<checkpoint stem>-v0``; ``-eps0.1`` when exploring.
 
-    Continuous built-in policies add ``-continuous`` (``flock-expert-continuous-eps0.3-v0``).
+    Continuous built-in policies add ``-continuous`` (``flock-expert-continuous-eps0.3-v0``),
+    several learners ``-learners<k>`` (``flock-expert-learners3-v0``).
     """
     name = (
         policy if policy in BUILTIN_POLICIES else re.sub(r"[^A-Za-z0-9.]+", "-", Path(policy).stem).strip("-")
@@ -53,6 +56,8 @@ def default_dataset_id(policy: str, epsilon: float, actions: str = "discrete") -
     name = name or "policy"
     if actions == "continuous" and policy in BUILTIN_POLICIES:
         name += "-continuous"
+    if learners > 1:
+        name += f"-learners{learners}"
     if epsilon > 0:
         name += f"-eps{epsilon:g}"
     return f"flock-{name}-v0"
@@ -111,7 +116,9 @@ class Behaviour:
     policy: Any  # a flock.rollout.Policy
     name: str  # the metadata's behaviour_policy
     sha256: str = ""  # of the checkpoint behind it, if any
-    config: dict[str, Any] = dataclasses.field(default_factory=dict)  # more of what the data depends on, beside env and generate
+    config: dict[str, Any] = dataclasses.field(
+        default_factory=dict
+    )  # more of what the data depends on, beside env and generate
 
 
 def _rollout_shard(
@@ -125,9 +132,10 @@ def _rollout_shard(
 ) -> list:
     import numpy as np
 
-    from flock.rollout import rollout
+    from flock.rollout import rollout, rollout_learners
 
     g = cfg.generate
+    k = cfg.env.learners
     seeds = np.arange(g.seed + first, g.seed + first + count)
     batches = []
     for b, lo in enumerate(range(0, count, g.batch_worlds)):
@@ -135,7 +143,12 @@ def _rollout_shard(
         if hasattr(policy, "reseed"):  # a policy with draws of its own (random, a mixture): seeded per batch
             policy.reseed(policy_seed)
         part = seeds[lo : lo + g.batch_worlds]
-        roll = rollout(policy, part, cfg.env, epsilon=g.epsilon, seed=eps_seed, label_continuous=True)
+        if k > 1:  # every learner's view, and its own exploration draws
+            roll = rollout_learners(
+                policy, part, cfg.env, learners=k, epsilon=g.epsilon, seed=eps_seed, label_continuous=True
+            )
+        else:
+            roll = rollout(policy, part, cfg.env, epsilon=g.epsilon, seed=eps_seed, label_continuous=True)
         batches.append((first + lo, roll))
         if on_rollout is not None:
             on_rollout(*batches[-1])
@@ -212,7 +225,7 @@ def generate(
     note = log or (lambda _msg: None)
     out = Path(out)
     g = cfg.generate
-    dataset_id = dataset_id or default_dataset_id(g.policy, g.epsilon, g.actions)
+    dataset_id = dataset_id or default_dataset_id(g.policy, g.epsilon, g.actions, cfg.env.learners)
     fd.check_dataset_id(dataset_id)
     if resume and force:
         raise FlockError("--resume and --force exclude each other")
@@ -232,6 +245,8 @@ def generate(
         for p in present:
             if p.is_file() and _is_ours(p):
                 p.unlink()
+    if resume:
+        _check_learners(out, cfg.env.learners)
     todo = _shards_to_redo(out, shards, expected, note) if resume else shards
     with _progress(progress, g.episodes, dataset_id) as advance:
         advance(sum(c for _, _, c in shards) - sum(c for _, _, c in todo))
@@ -239,6 +254,26 @@ def generate(
             batches = _rollout_shard(cfg, index, first, count, policy, advance, on_rollout)
             fd.write_shard(out / fd.shard_name(index), batches, {**expected, "shard_index": index})
     return [out / fd.shard_name(s[0]) for s in shards]
+
+
+def _check_learners(out: Path, k: int) -> None:
+    """Resuming: refuse, before any work, a folder whose shards hold another number of learners."""
+    from flock.data import dataset as fd
+
+    for path in sorted(out.glob(f"{fd.SHARD_PREFIX}*{fd.SHARD_SUFFIX}")):
+        try:
+            held = fd.read_shard_info(path).learners
+        except FlockError:  # damaged: regenerated, or refused, by what follows
+            continue
+        if held != k:
+            raise FlockError(
+                f"{out}: holds a dataset of {_count(held, 'learner')}; this run writes {k} "
+                "(use --force to overwrite or another --out)"
+            )
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}{'s' * (n != 1)}"
 
 
 def _shards_to_redo(
@@ -332,8 +367,11 @@ def _print_info(summary: dict[str, Any]) -> None:
     table = Table(title="dataset summary")
     table.add_column("statistic")
     table.add_column("value", justify="right")
-    for key in ("files", "episodes", "steps"):
-        table.add_row(key, f"{summary[key]:,}")
+    several = summary.get("learners", 1) > 1
+    table.add_row("files", f"{summary['files']:,}")
+    table.add_row("episodes", f"{summary['episodes']:,}")
+    table.add_row("learners", f"{summary.get('learners', 1):,}")
+    table.add_row("steps (of every learner)" if several else "steps", f"{summary['steps']:,}")
     for key in ("return_mean", "return_std", "return_min", "return_max", "reward_per_step", "eps_f_per_step",
                 "eps_g_per_step"):  # fmt: skip
         table.add_row(key, f"{summary[key]:.3f}")
@@ -352,13 +390,35 @@ def _print_info(summary: dict[str, Any]) -> None:
 
 
 def _record(recorder: Any, first: int, r: Any, every: int, label: str) -> None:
-    """Record the episodes of a generated batch whose index is a multiple of ``every``."""
+    """Record the episodes of a generated batch whose index is a multiple of ``every``.
+
+    A rollout of several learners goes to ``recorder.add_learners_rollout`` (an in-process
+    :class:`~flock.viz.recorder.Recorder`), each episode numbered by its index in the dataset.
+    """
     import numpy as np
+
+    from flock.records import LearnersRollout
 
     ids = first + np.arange(r.num_worlds)
     keep = np.flatnonzero(ids % every == 0)
-    if len(keep):
+    if not len(keep):
+        return
+    if not isinstance(r, LearnersRollout):
         recorder.add_rollout(r, label=label, episode_ids=ids[keep], worlds=keep)
+        return
+    runs = [keep] if every == 1 else [keep[j : j + 1] for j in range(len(keep))]
+    for worlds in runs:  # consecutive episodes, numbered from the first one's index
+        recorder.next_episode = int(ids[worlds[0]])
+        recorder.add_learners_rollout(_worlds_of(r, worlds), label=label)
+
+
+def _worlds_of(r: Any, worlds: Any) -> Any:
+    """The worlds ``worlds`` of a rollout (every array's second axis), as the same record."""
+    return dataclasses.replace(
+        r,
+        seeds=r.seeds[worlds],
+        **{f.name: getattr(r, f.name)[:, worlds] for f in dataclasses.fields(r) if f.name != "seeds"},
+    )
 
 
 def parse_episodes(text: str) -> list[int]:

@@ -103,8 +103,9 @@ def export_minari(path: str | Path, dataset_id: str | None = None, *, force: boo
     the flock dataset's id in the namespace ``flock`` (``flock-expert-v0`` gives
     ``flock/expert-v0``). An existing Minari dataset of that id is
     refused unless ``force``, which replaces it once the new one is complete.
-    Raises FlockError on damaged or incomplete input, a continuous-action dataset
-    (``flock/FlockContinuous-v0`` does not exist yet), or a missing minari package.
+    Raises FlockError on damaged or incomplete input, a dataset of several learners, a
+    continuous-action dataset (``flock/FlockContinuous-v0`` does not exist yet), or a missing
+    minari package.
     """
     minari = _import_minari()
     from minari.data_collector.episode_buffer import EpisodeBuffer
@@ -114,6 +115,12 @@ def export_minari(path: str | Path, dataset_id: str | None = None, *, force: boo
     from flock.data import dataset as fd
 
     infos = fd.scan(path)
+    several = [i for i in infos if i.learners > 1]
+    if several:
+        raise FlockError(
+            f"{several[0].path}: a dataset of {several[0].learners} learners; a Minari dataset holds one "
+            "agent's episodes, so only datasets of one learner export to Minari"
+        )
     continuous = [i for i in infos if i.action_kind != "discrete"]
     if continuous:
         raise FlockError(
