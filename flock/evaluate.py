@@ -39,7 +39,10 @@ def _reference_returns(env: EnvConfig, seeds: tuple[int, ...]) -> tuple[float, f
 
 
 def reference_returns(cfg: Config, seeds: list[int]) -> tuple[float, float]:
-    """Mean episodic reward of the random policy and of a* on these worlds (cached)."""
+    """Mean episodic reward of the random policy and of a* on these worlds (cached); per learner of
+    ``env.learners`` random or a*-learners when there are several."""
+    if cfg.env.learners > 1:
+        return _learners_reference_returns(cfg.env, tuple(seeds), cfg.env.learners)
     return _reference_returns(cfg.env, tuple(seeds))
 
 
@@ -51,7 +54,14 @@ def training_levels(cfg: Config) -> tuple[float, float]:
 def evaluate(
     policy: Policy, cfg: Config, episodes: int | None = None, seed: int | None = None
 ) -> tuple[dict[str, float], Rollout]:
-    """Roll ``policy`` out greedily on the evaluation worlds; returns (metrics, rollout)."""
+    """Roll ``policy`` out greedily on the evaluation worlds; returns (metrics, rollout).
+
+    With ``env.learners`` k > 1 the policy acts for every learner (:func:`evaluate_learners`) and the
+    rollout is each world as learner 0 sees it, so the stages that train as a flock are scored as one.
+    """
+    if cfg.env.learners > 1:
+        result, lr = evaluate_learners(policy, cfg, cfg.env.learners, episodes, seed)
+        return result, first_learner(lr)
     seeds = evaluation_seeds(cfg, episodes, seed)
     r = rollout(policy, seeds, cfg.env)
     m = flocking_metrics(r, cfg.env)
@@ -67,6 +77,16 @@ def evaluate(
         "action_kind": getattr(policy, "action_kind", "discrete"),
     }
     return result, r
+
+
+def first_learner(r: LearnersRollout) -> Rollout:
+    """The worlds of ``r`` as learner 0 (member 0) sees them: a one-learner :class:`Rollout` of the same worlds."""
+    return Rollout(
+        seeds=r.seeds, obs=r.obs[:, :, 0], actions=r.actions[:, :, 0], expert_actions=r.expert_actions[:, :, 0],
+        reynolds_velocity=r.reynolds_velocity[:, :, 0], expert_velocity=r.expert_velocity[:, :, 0], radii=r.radii,
+        rewards=r.rewards[:, :, 0], eps_f=r.eps_f[:, :, 0], eps_g=r.eps_g[:, :, 0], positions=r.positions,
+        velocities=r.velocities,
+    )  # fmt: skip
 
 
 #: The evaluation grid of docs/spec.md, section 8: inner radius x outer radius; (3, 10) is the paper's cell.

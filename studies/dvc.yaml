@@ -1484,3 +1484,341 @@ stages:
       - flock
     outs:
       - data/finetune/report
+
+  # The flock study (docs/many_learners.md, "Learning as a flock"): each algorithm trained with k learners in
+  # every world, k in {1, 3, 10}, on datasets of as many learner-steps as the main ones (1000 worlds of one
+  # learner, 333 of 3, 100 of 10), then every seed deployed as 10 learners. k = 1 is the seed study above.
+
+  flock_data_k3:
+    desc: the discrete dataset with 3 learners in each of 333 worlds (999 learner-episodes)
+    wdir: ..
+    cmd: >-
+      flock generate --learners 3 --set generate.episodes=333 --out data/flock/data_k3
+      --no-progress --no-record
+    deps:
+      - flock
+    params:
+      - env
+      - generate
+    outs:
+      - data/flock/data_k3
+
+  flock_cdata_k3:
+    desc: the continuous dataset with 3 learners in each of 333 worlds (999 learner-episodes)
+    wdir: ..
+    cmd: >-
+      flock generate --learners 3 --actions continuous --set generate.episodes=333 --out data/flock/cdata_k3
+      --no-progress --no-record
+    deps:
+      - flock
+    params:
+      - env
+      - generate
+    outs:
+      - data/flock/cdata_k3
+
+  flock_bc_k3:
+    desc: behaviour cloning on the 3-learner dataset, 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage bc --data data/flock/data_k3 --out data/flock/bc_k3 --seeds 5 --set env.learners=3
+      --no-progress --no-record
+    deps:
+      - data/flock/data_k3
+      - flock
+    params:
+      - env
+      - cloning
+      - ddqn
+      - bc
+      - evaluate
+    outs:
+      - data/flock/bc_k3
+
+  flock_offline_k3:
+    desc: offline Double DQN on the 3-learner dataset, 5 seeds, seed s from BC seed s
+    wdir: ..
+    cmd: >-
+      flock train --stage offline --data data/flock/data_k3 --init data/flock/bc_k3/seed_{seed}/model.pt
+      --out data/flock/offline_k3 --seeds 5 --set env.learners=3 --no-progress --no-record
+    deps:
+      - data/flock/data_k3
+      - data/flock/bc_k3
+      - flock
+    params:
+      - env
+      - ddqn
+      - offline
+      - evaluate
+    outs:
+      - data/flock/offline_k3
+
+  flock_online_k3:
+    desc: online Double DQN fine-tuning with 3 learners in each world (100,000 learner-steps), 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage online --init data/flock/offline_k3/seed_{seed}/model.pt --data data/flock/data_k3
+      --out data/flock/online_k3 --seeds 5 --set env.learners=3 --no-progress --no-record
+    deps:
+      - data/flock/data_k3
+      - data/flock/offline_k3
+      - flock
+    params:
+      - env
+      - ddqn
+      - evaluate
+      - online
+    outs:
+      - data/flock/online_k3
+
+  flock_cbc_k3:
+    desc: continuous BC on the 3-learner dataset, 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage bc --algo cbc --data data/flock/cdata_k3 --out data/flock/cbc_k3 --seeds 5 --set env.learners=3
+      --no-progress --no-record
+    deps:
+      - data/flock/cdata_k3
+      - flock
+    params:
+      - env
+      - cloning
+      - td3
+      - bc
+      - evaluate
+    outs:
+      - data/flock/cbc_k3
+
+  flock_td3bc_k3:
+    desc: TD3+BC on the 3-learner dataset, 3 seeds, seed s from continuous BC seed s
+    wdir: ..
+    cmd: >-
+      flock train --stage offline --algo td3bc --data data/flock/cdata_k3 --init data/flock/cbc_k3/seed_{seed}/model.pt
+      --out data/flock/td3bc_k3 --seeds 3 --set env.learners=3 --no-progress --no-record
+    deps:
+      - data/flock/cdata_k3
+      - data/flock/cbc_k3
+      - flock
+    params:
+      - env
+      - td3
+      - offline
+      - evaluate
+    outs:
+      - data/flock/td3bc_k3
+
+  flock_td3_k3:
+    desc: TD3 fine-tuning (the default, WSRL) with 3 learners in each world, 3 seeds, seed s from TD3+BC seed s
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo td3 --init data/flock/td3bc_k3/seed_{seed}/model.pt
+      --out data/flock/td3_k3 --seeds 3 --set env.learners=3 --no-progress --no-record
+    deps:
+      - data/flock/td3bc_k3
+      - flock
+    params:
+      - env
+      - td3
+      - evaluate
+      - online
+    outs:
+      - data/flock/td3_k3
+
+  flock_data_k10:
+    desc: the discrete dataset with 10 learners in each of 100 worlds (1000 learner-episodes)
+    wdir: ..
+    cmd: >-
+      flock generate --learners 10 --set generate.episodes=100 --out data/flock/data_k10
+      --no-progress --no-record
+    deps:
+      - flock
+    params:
+      - env
+      - generate
+    outs:
+      - data/flock/data_k10
+
+  flock_cdata_k10:
+    desc: the continuous dataset with 10 learners in each of 100 worlds (1000 learner-episodes)
+    wdir: ..
+    cmd: >-
+      flock generate --learners 10 --actions continuous --set generate.episodes=100 --out data/flock/cdata_k10
+      --no-progress --no-record
+    deps:
+      - flock
+    params:
+      - env
+      - generate
+    outs:
+      - data/flock/cdata_k10
+
+  flock_bc_k10:
+    desc: behaviour cloning on the 10-learner dataset, 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage bc --data data/flock/data_k10 --out data/flock/bc_k10 --seeds 5 --set env.learners=10
+      --no-progress --no-record
+    deps:
+      - data/flock/data_k10
+      - flock
+    params:
+      - env
+      - cloning
+      - ddqn
+      - bc
+      - evaluate
+    outs:
+      - data/flock/bc_k10
+
+  flock_offline_k10:
+    desc: offline Double DQN on the 10-learner dataset, 5 seeds, seed s from BC seed s
+    wdir: ..
+    cmd: >-
+      flock train --stage offline --data data/flock/data_k10 --init data/flock/bc_k10/seed_{seed}/model.pt
+      --out data/flock/offline_k10 --seeds 5 --set env.learners=10 --no-progress --no-record
+    deps:
+      - data/flock/data_k10
+      - data/flock/bc_k10
+      - flock
+    params:
+      - env
+      - ddqn
+      - offline
+      - evaluate
+    outs:
+      - data/flock/offline_k10
+
+  flock_online_k10:
+    desc: online Double DQN fine-tuning with 10 learners in each world (100,000 learner-steps), 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage online --init data/flock/offline_k10/seed_{seed}/model.pt --data data/flock/data_k10
+      --out data/flock/online_k10 --seeds 5 --set env.learners=10 --no-progress --no-record
+    deps:
+      - data/flock/data_k10
+      - data/flock/offline_k10
+      - flock
+    params:
+      - env
+      - ddqn
+      - evaluate
+      - online
+    outs:
+      - data/flock/online_k10
+
+  flock_cbc_k10:
+    desc: continuous BC on the 10-learner dataset, 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage bc --algo cbc --data data/flock/cdata_k10 --out data/flock/cbc_k10 --seeds 5 --set env.learners=10
+      --no-progress --no-record
+    deps:
+      - data/flock/cdata_k10
+      - flock
+    params:
+      - env
+      - cloning
+      - td3
+      - bc
+      - evaluate
+    outs:
+      - data/flock/cbc_k10
+
+  flock_td3bc_k10:
+    desc: TD3+BC on the 10-learner dataset, 3 seeds, seed s from continuous BC seed s
+    wdir: ..
+    cmd: >-
+      flock train --stage offline --algo td3bc --data data/flock/cdata_k10 --init data/flock/cbc_k10/seed_{seed}/model.pt
+      --out data/flock/td3bc_k10 --seeds 3 --set env.learners=10 --no-progress --no-record
+    deps:
+      - data/flock/cdata_k10
+      - data/flock/cbc_k10
+      - flock
+    params:
+      - env
+      - td3
+      - offline
+      - evaluate
+    outs:
+      - data/flock/td3bc_k10
+
+  flock_td3_k10:
+    desc: TD3 fine-tuning (the default, WSRL) with 10 learners in each world, 3 seeds, seed s from TD3+BC seed s
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo td3 --init data/flock/td3bc_k10/seed_{seed}/model.pt
+      --out data/flock/td3_k10 --seeds 3 --set env.learners=10 --no-progress --no-record
+    deps:
+      - data/flock/td3bc_k10
+      - flock
+    params:
+      - env
+      - td3
+      - evaluate
+      - online
+    outs:
+      - data/flock/td3_k10
+
+  flock_deploy:
+    desc: every seed of every flock-study policy acting as 10 learners on the 1000 evaluation worlds, and the references
+    wdir: ..
+    cmd:
+      - flock evaluate --set env.learners=10 --each seed_0=data/seeds/bc/seed_0/model.pt --each seed_1=data/seeds/bc/seed_1/model.pt --each seed_2=data/seeds/bc/seed_2/model.pt --each seed_3=data/seeds/bc/seed_3/model.pt --each seed_4=data/seeds/bc/seed_4/model.pt --out data/flock/deployed/bc_k1 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/bc_k3/seed_0/model.pt --each seed_1=data/flock/bc_k3/seed_1/model.pt --each seed_2=data/flock/bc_k3/seed_2/model.pt --each seed_3=data/flock/bc_k3/seed_3/model.pt --each seed_4=data/flock/bc_k3/seed_4/model.pt --out data/flock/deployed/bc_k3 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/bc_k10/seed_0/model.pt --each seed_1=data/flock/bc_k10/seed_1/model.pt --each seed_2=data/flock/bc_k10/seed_2/model.pt --each seed_3=data/flock/bc_k10/seed_3/model.pt --each seed_4=data/flock/bc_k10/seed_4/model.pt --out data/flock/deployed/bc_k10 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/seeds/offline/seed_0/model.pt --each seed_1=data/seeds/offline/seed_1/model.pt --each seed_2=data/seeds/offline/seed_2/model.pt --each seed_3=data/seeds/offline/seed_3/model.pt --each seed_4=data/seeds/offline/seed_4/model.pt --out data/flock/deployed/offline_k1 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/offline_k3/seed_0/model.pt --each seed_1=data/flock/offline_k3/seed_1/model.pt --each seed_2=data/flock/offline_k3/seed_2/model.pt --each seed_3=data/flock/offline_k3/seed_3/model.pt --each seed_4=data/flock/offline_k3/seed_4/model.pt --out data/flock/deployed/offline_k3 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/offline_k10/seed_0/model.pt --each seed_1=data/flock/offline_k10/seed_1/model.pt --each seed_2=data/flock/offline_k10/seed_2/model.pt --each seed_3=data/flock/offline_k10/seed_3/model.pt --each seed_4=data/flock/offline_k10/seed_4/model.pt --out data/flock/deployed/offline_k10 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/seeds/online/seed_0/model.pt --each seed_1=data/seeds/online/seed_1/model.pt --each seed_2=data/seeds/online/seed_2/model.pt --each seed_3=data/seeds/online/seed_3/model.pt --each seed_4=data/seeds/online/seed_4/model.pt --out data/flock/deployed/online_k1 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/online_k3/seed_0/model.pt --each seed_1=data/flock/online_k3/seed_1/model.pt --each seed_2=data/flock/online_k3/seed_2/model.pt --each seed_3=data/flock/online_k3/seed_3/model.pt --each seed_4=data/flock/online_k3/seed_4/model.pt --out data/flock/deployed/online_k3 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/online_k10/seed_0/model.pt --each seed_1=data/flock/online_k10/seed_1/model.pt --each seed_2=data/flock/online_k10/seed_2/model.pt --each seed_3=data/flock/online_k10/seed_3/model.pt --each seed_4=data/flock/online_k10/seed_4/model.pt --out data/flock/deployed/online_k10 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/seeds/cbc/seed_0/model.pt --each seed_1=data/seeds/cbc/seed_1/model.pt --each seed_2=data/seeds/cbc/seed_2/model.pt --each seed_3=data/seeds/cbc/seed_3/model.pt --each seed_4=data/seeds/cbc/seed_4/model.pt --out data/flock/deployed/cbc_k1 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/cbc_k3/seed_0/model.pt --each seed_1=data/flock/cbc_k3/seed_1/model.pt --each seed_2=data/flock/cbc_k3/seed_2/model.pt --each seed_3=data/flock/cbc_k3/seed_3/model.pt --each seed_4=data/flock/cbc_k3/seed_4/model.pt --out data/flock/deployed/cbc_k3 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/cbc_k10/seed_0/model.pt --each seed_1=data/flock/cbc_k10/seed_1/model.pt --each seed_2=data/flock/cbc_k10/seed_2/model.pt --each seed_3=data/flock/cbc_k10/seed_3/model.pt --each seed_4=data/flock/cbc_k10/seed_4/model.pt --out data/flock/deployed/cbc_k10 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/seeds/td3bc/seed_0/model.pt --each seed_1=data/seeds/td3bc/seed_1/model.pt --each seed_2=data/seeds/td3bc/seed_2/model.pt --each seed_3=data/seeds/td3bc/seed_3/model.pt --each seed_4=data/seeds/td3bc/seed_4/model.pt --out data/flock/deployed/td3bc_k1 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/td3bc_k3/seed_0/model.pt --each seed_1=data/flock/td3bc_k3/seed_1/model.pt --each seed_2=data/flock/td3bc_k3/seed_2/model.pt --out data/flock/deployed/td3bc_k3 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/td3bc_k10/seed_0/model.pt --each seed_1=data/flock/td3bc_k10/seed_1/model.pt --each seed_2=data/flock/td3bc_k10/seed_2/model.pt --out data/flock/deployed/td3bc_k10 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/seeds/td3/seed_0/model.pt --each seed_1=data/seeds/td3/seed_1/model.pt --each seed_2=data/seeds/td3/seed_2/model.pt --each seed_3=data/seeds/td3/seed_3/model.pt --each seed_4=data/seeds/td3/seed_4/model.pt --out data/flock/deployed/td3_k1 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/td3_k3/seed_0/model.pt --each seed_1=data/flock/td3_k3/seed_1/model.pt --each seed_2=data/flock/td3_k3/seed_2/model.pt --out data/flock/deployed/td3_k3 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/td3_k10/seed_0/model.pt --each seed_1=data/flock/td3_k10/seed_1/model.pt --each seed_2=data/flock/td3_k10/seed_2/model.pt --out data/flock/deployed/td3_k10 --no-record
+      - flock evaluate --policy boids --json data/flock/deployed/reference/boids.json
+      - flock evaluate --learners 10 --json data/flock/deployed/reference/expert.json
+      - flock evaluate --learners 10 --actions continuous --json data/flock/deployed/reference/expert_continuous.json
+    deps:
+      - data/seeds/bc
+      - data/flock/bc_k3
+      - data/flock/bc_k10
+      - data/seeds/offline
+      - data/flock/offline_k3
+      - data/flock/offline_k10
+      - data/seeds/online
+      - data/flock/online_k3
+      - data/flock/online_k10
+      - data/seeds/cbc
+      - data/flock/cbc_k3
+      - data/flock/cbc_k10
+      - data/seeds/td3bc
+      - data/flock/td3bc_k3
+      - data/flock/td3bc_k10
+      - data/seeds/td3
+      - data/flock/td3_k3
+      - data/flock/td3_k10
+      - flock
+    params:
+      - env
+      - evaluate
+    outs:
+      - data/flock/deployed
+
+  flock_report:
+    desc: the flock study report, deployed scores and flock metrics over seeds, P(k learners > one), against the boids
+    wdir: ..
+    cmd: >-
+      flock report --flock --data data/flock/deployed --out data/flock/report
+    deps:
+      - data/flock/deployed
+      - flock
+    params:
+      - evaluate
+    outs:
+      - data/flock/report

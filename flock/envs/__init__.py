@@ -4,13 +4,14 @@ and k learners (a natively batched vector env and a PettingZoo ``ParallelEnv``, 
 from typing import Any
 
 from flock.envs.boids import AutoresetMode, FlockEnv, FlockVectorEnv, observation_dim, observation_space
-from flock.envs.learners import LearnersVectorEnv
+from flock.envs.learners import FoldedLearnersEnv, LearnersVectorEnv
 
 __all__ = [
     "AutoresetMode",
     "FlockEnv",
     "FlockParallelEnv",
     "FlockVectorEnv",
+    "FoldedLearnersEnv",
     "LearnersVectorEnv",
     "observation_dim",
     "observation_space",

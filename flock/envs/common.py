@@ -116,9 +116,9 @@ def _one_learner(cfg: EnvConfig, env: str) -> None:
     """Refuse ``env.learners > 1`` in a single-learner env, in one line that says where several can go."""
     if cfg.learners != 1:
         raise ConfigError(
-            f"env.learners: {env} and what is built on it (training, datasets) take one learner, got "
-            f"{cfg.learners}; several learners: flock evaluate --learners, flock.envs.LearnersVectorEnv "
-            "and FlockParallelEnv (docs/many_learners.md)"
+            f"env.learners: {env} takes one learner, got {cfg.learners}; several learners: "
+            "flock.envs.LearnersVectorEnv, FoldedLearnersEnv and FlockParallelEnv, or flock generate, train "
+            "and evaluate with env.learners (docs/many_learners.md)"
         )
 
 

@@ -141,3 +141,49 @@ class LearnersVectorEnv(FlockVectorEnv):
         tr = self.dynamics.transition_learners(self.positions, self.velocities, learner_vel, self._radii)
         self.positions, self.velocities = tr.positions, tr.velocities
         return self._end_step(tr.obs, tr.reward, tr.eps_f, tr.eps_g)
+
+
+class FoldedLearnersEnv:
+    """E worlds of k learners as a vector env of E * k one-learner rows: a shared policy's view of a flock.
+
+    Row ``e * k + i`` is world e's learner i: its observation ``(E * k, d)``, its action (an index,
+    or a velocity ``(2,)``), its reward, and its world's ``terminated``, ``truncated`` and
+    ``info["final_obs"]`` (``SAME_STEP`` autoreset), so every learner's transition is a row of one
+    replay (docs/many_learners.md, "Learning as a flock"). ``reset`` takes one seed per world.
+    ``get_state`` and ``set_state`` are the worlds' (:class:`LearnersVectorEnv`'s).
+    """
+
+    def __init__(
+        self, worlds: int, config: EnvConfig, *, continuous: bool = False, reward: RewardConfig | None = None
+    ) -> None:
+        self.worlds = LearnersVectorEnv(
+            worlds, config, autoreset_mode=AutoresetMode.SAME_STEP, continuous=continuous, reward=reward
+        )
+        self.learners = k = self.worlds.learners
+        self.num_envs = worlds * k
+        space = self.worlds.single_observation_space
+        self.single_observation_space = spaces.Box(space.low[0], space.high[0], dtype=space.dtype)
+        self.single_action_space = action_space(continuous)
+        self.continuous = continuous
+
+    def _fold(self, x: np.ndarray) -> np.ndarray:
+        return x.reshape(self.num_envs, *x.shape[2:])
+
+    def reset(self, *, seed: list[int]) -> tuple[np.ndarray, dict]:
+        obs, _ = self.worlds.reset(seed=seed)
+        return self._fold(obs), {}
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        arr = np.asarray(actions)
+        obs, reward, terminated, truncated, info = self.worlds.step(
+            arr.reshape(self.worlds.num_envs, self.learners, *arr.shape[1:])
+        )
+        out = {"final_obs": self._fold(info["final_obs"])} if "final_obs" in info else {}
+        k = self.learners
+        return self._fold(obs), self._fold(reward), np.repeat(terminated, k), np.repeat(truncated, k), out
+
+    def get_state(self) -> dict[str, Any]:
+        return self.worlds.get_state()
+
+    def set_state(self, state: dict[str, Any]) -> dict:
+        return self.worlds.set_state(state)

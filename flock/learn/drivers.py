@@ -249,8 +249,9 @@ def _draw(
     on, off = buffer.sample(rngs, n_on, count), offline.sample(rngs, n_off, count)
     s = len(rngs)
     return tuple(
-        torch.cat([x.reshape(s, count, n_on, *x.shape[2:]), y.reshape(s, count, n_off, *y.shape[2:])], 2)
-        .reshape(s, count * b, *x.shape[2:])
+        torch.cat(
+            [x.reshape(s, count, n_on, *x.shape[2:]), y.reshape(s, count, n_off, *y.shape[2:])], 2
+        ).reshape(s, count * b, *x.shape[2:])
         for x, y in zip(on, off)
     )
 
@@ -267,18 +268,20 @@ class _Online:
 
 
 def _replays(
-    algo: Algorithm, batch: SeedRuns, fields: dict[str, Any], dataset: Any
+    algo: Algorithm, batch: SeedRuns, fields: dict[str, Any], dataset: Any, rows: int
 ) -> tuple[Replay, Replay | None, float]:
     """The online replay, and the dataset as a replay of its own (RLPD) with its share of every minibatch.
 
+    ``rows``: the env rows of one member (its worlds times their learners).
+
     Without ``offline_fraction`` the dataset's last ``online.buffer_size`` rows seed the replay instead.
     """
-    on, steps, members = batch.cfg.online, batch.cfg.env.episode_steps, len(algo.seeds)
+    on, steps, members, per = batch.cfg.online, batch.cfg.env.episode_steps, len(algo.seeds), rows
 
     def replay(rows: int) -> Replay:
         """A replay of ``rows`` transitions: whole episodes for a recurrent algorithm."""
         if algo.recurrent:
-            return EpisodeReplay(max(1, rows // steps), fields, steps, members * on.num_envs, members)
+            return EpisodeReplay(max(1, rows // steps), fields, steps, members * per, members)
         return ReplayBuffer(rows, fields, members=members)
 
     buffer = replay(on.buffer_size)
@@ -384,6 +387,10 @@ def run_online(
 ) -> list[dict[str, Any]]:
     """Train in ``online.num_envs`` worlds per seed stepped together, one update per environment step.
 
+    With ``env.learners`` k > 1 every world holds k learners of one shared policy: a step of a
+    member's worlds is ``num_envs * k`` learner-steps, each a row of its replay, and the step
+    counts (``steps``, ``learning_starts``, ``train_freq``) count learner-steps.
+
     Member k steps worlds ``world_seeds(seed_k, num_envs)``, the k-th block of one
     vector env. Truncation bootstraps: the final observation is stored and
     ``terminated`` stays False. The worlds return ``reward``'s reward (docs/rewards.md); the
@@ -393,19 +400,26 @@ def run_online(
     where the worlds and the buffer match the step count.
     """
     from flock.envs import AutoresetMode, FlockVectorEnv  # gymnasium's, or flock's shim on gymnasium 1.0
+    from flock.envs.learners import FoldedLearnersEnv
 
     check_finetune(algo, dataset)
     on = batch.cfg.online
-    members, per = len(algo.seeds), on.num_envs
+    learners = batch.cfg.env.learners
+    members, per = len(algo.seeds), on.num_envs * learners  # env rows a member steps: its worlds' learners
     rngs = _rngs(algo)
     continuous = algo.action == "continuous"
-    env = FlockVectorEnv(
-        members * per, batch.cfg.env, autoreset_mode=AutoresetMode.SAME_STEP, continuous=continuous,
-        reward=batch.cfg.reward,
-    )  # fmt: skip
+    if learners > 1:  # every learner's transition is a row (docs/many_learners.md, "Learning as a flock")
+        env: Any = FoldedLearnersEnv(
+            members * on.num_envs, batch.cfg.env, continuous=continuous, reward=batch.cfg.reward
+        )
+    else:
+        env = FlockVectorEnv(
+            members * per, batch.cfg.env, autoreset_mode=AutoresetMode.SAME_STEP, continuous=continuous,
+            reward=batch.cfg.reward,
+        )  # fmt: skip
     fields = transition_fields(algo.action, env.single_observation_space.shape[0])
-    buffer, offline, fraction = _replays(algo, batch, fields, dataset)
-    obs, _ = env.reset(seed=[w for seed in algo.seeds for w in world_seeds(seed, per)])
+    buffer, offline, fraction = _replays(algo, batch, fields, dataset, per)
+    obs, _ = env.reset(seed=[w for seed in algo.seeds for w in world_seeds(seed, on.num_envs)])
     algo.reset(np.ones(members * per, dtype=bool))
     returns = [deque(maxlen=RETURN_WINDOW) for _ in range(members)]
     run = _Online(obs, returns=returns, running=np.zeros(members * per))

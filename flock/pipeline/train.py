@@ -86,6 +86,7 @@ def run_train(
     if stage is Stage.offline:
         transitions = load_rows(data)
         check_action_kind(transitions, cls, algo, data)
+        check_learners(data, cls, cfg)
         transitions = with_training_reward(transitions, data, cfg)
         if cls.action == "continuous":
             own = for_stage(getattr(cfg, cls.section), "offline")
@@ -120,6 +121,11 @@ def _run_dagger(
         raise FlockError("--stage dagger rolls out and labels its own datasets; drop --data")
     if init is not None:
         raise FlockError("--stage dagger starts with behaviour cloning on a*; drop --init")
+    if cfg.env.learners > 1:
+        raise FlockError(
+            f"--stage dagger labels the states of one learner, got env.learners {cfg.env.learners}: "
+            "train a flock from a dataset of several learners (docs/many_learners.md)"
+        )
     _setup_torch(device)
     log = (lambda line: print(line, file=sys.stderr)) if progress else None
     kw = dict(algo=algo or "bc", device=device, progress=progress, log=log, resume=resume)
@@ -128,7 +134,9 @@ def _run_dagger(
     return train.one_by_one(lambda c, f, _: run_dagger(c, f, **kw), "dagger", cfg, out, seeds, None, resume)
 
 
-def clone(cfg: Config, data: list[Path], out: Path, *, algo: str, init: Path | None = None, **kw: Any) -> dict:
+def clone(
+    cfg: Config, data: list[Path], out: Path, *, algo: str, init: Path | None = None, **kw: Any
+) -> dict:
     """Behaviour cloning with ``algo`` (bc, cbc, rbc) on the datasets ``data`` into ``out``; its metrics.
 
     The rows are split by episode with ``bc.seed``; discrete cloning fits the soft targets of
@@ -180,6 +188,19 @@ def check_action_kind(rows: Any, cls: Any, algo: str, data: list[Path] | None) -
         raise FlockError(
             f"--data {where}: a dataset of {kind} actions, but --algo {algo} learns {cls.action} ones "
             f"(flock generate --actions {cls.action}, or a {kind} algorithm)"
+        )
+
+
+def check_learners(data: list[Path], cls: Any, cfg: Config) -> None:
+    """One line for a dataset of several learners given to an offline setting that steps its worlds for one."""
+    from flock.data.loader import dataset_learners
+
+    k = dataset_learners(data)
+    own = for_stage(getattr(cfg, cls.section), "offline")
+    if k > 1 and getattr(own, "actor_backups", False):
+        raise FlockError(
+            f"{cls.section}.actor_backups steps each stored world with the actor's velocity as one learner's, "
+            f"and the dataset holds {k} learners: set {cls.section}.actor_backups=false (docs/many_learners.md)"
         )
 
 

@@ -18,6 +18,7 @@ import numpy as np
 from flock.config import EnvConfig
 from flock.world.dynamics import Backend, Dynamics
 from flock.world.sim import N_ACTIONS, ContinuousLabels, Labels, check_radii, world_radii
+from flock.world.spaces import OBS_DIM
 
 
 def label(
@@ -83,6 +84,55 @@ def action_outcomes(
     """
     labels = Dynamics(cfg).label(positions, velocities, _checked(radii, len(positions)))
     return labels.rewards, labels.obs.astype(np.float32)
+
+
+def learner_outcomes(
+    positions: np.ndarray,
+    velocities: np.ndarray,
+    learner_vel: np.ndarray,
+    learner: np.ndarray,
+    candidates: np.ndarray,
+    cfg: EnvConfig,
+    radii: np.ndarray | None = None,
+    backend: Backend = "numba",
+    chunk: int = 2048,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One learner's reward (M, K) and next observation (M, K, 11, float32) under each of K velocities,
+    from (M, N, 2) worlds of k learners in which every other learner keeps its own velocity.
+
+    ``learner_vel`` (M, k, 2): the velocities the k learners took in each world; ``learner`` (M,):
+    whose outcomes a row asks for; ``candidates`` (K, 2) or (M, K, 2): the velocities it tries
+    (:data:`flock.world.spaces.ACTIONS` for the nine actions). This is the many-learner form of
+    :func:`action_outcomes` (docs/many_learners.md, "Learning as a flock"): with one learner it
+    gives the same rewards and observations.
+    """
+    pos = np.asarray(positions, np.float64)
+    m, k = len(pos), np.shape(learner_vel)[1]
+    cand = np.broadcast_to(np.asarray(candidates, np.float64), (m, *np.shape(candidates)[-2:]))
+    n_cand = cand.shape[1]
+    who = np.asarray(learner, np.int64)
+    rad = np.broadcast_to(
+        np.asarray((cfg.inner_radius, cfg.outer_radius) if radii is None else radii, np.float64), (m, 2)
+    )
+    dyn = Dynamics(cfg, backend)
+    rewards = np.empty((m, n_cand))
+    obs = np.empty((m, n_cand, OBS_DIM), np.float32)
+    for lo in range(0, m, chunk):
+        rows = slice(lo, min(lo + chunk, m))
+        c = len(range(m)[rows])
+        worlds = np.repeat(np.asarray(learner_vel[rows], np.float64)[:, None], n_cand, axis=1)  # (c, K, k, 2)
+        worlds[np.arange(c), :, who[rows]] = cand[rows]
+        tr = dyn.transition_learners(
+            np.repeat(pos[rows], n_cand, axis=0),
+            np.repeat(np.asarray(velocities[rows], np.float64), n_cand, axis=0),
+            worlds.reshape(c * n_cand, k, 2),
+            np.repeat(rad[rows], n_cand, axis=0),
+        )
+        mine = np.repeat(who[rows], n_cand)
+        at = np.arange(c * n_cand)
+        rewards[rows] = tr.reward[at, mine].reshape(c, n_cand)
+        obs[rows] = tr.obs[at, mine].reshape(c, n_cand, -1)
+    return rewards, obs
 
 
 def lookahead_values(

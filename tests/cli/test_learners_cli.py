@@ -63,15 +63,6 @@ def test_bad_learner_options_are_one_line(args: list[str], message: str) -> None
     assert message in line, line
 
 
-def test_commands_of_one_learner_refuse_several_in_one_line(tmp_path) -> None:
-    out = tmp_path / "data"
-    line = one_line(invoke("generate", "--episodes", "2", "--no-record", "--no-progress", "--out", out,
-                           "--set", "env.learners=3"))  # fmt: skip
-    assert "env.learners: FlockVectorEnv" in line and "take one learner, got 3" in line, line
-    assert "flock evaluate --learners" in line
-    assert not out.exists() or not any(out.iterdir())
-
-
 def test_a_checkpoint_of_another_observation_width_is_refused_in_one_line(tmp_path) -> None:
     data, bc = tmp_path / "data", tmp_path / "bc"
     r = invoke("generate", "--episodes", "4", "--no-record", "--no-progress", "--out", data)

@@ -151,7 +151,7 @@ def test_bad_actions_are_refused() -> None:
 @pytest.mark.parametrize("cls", [FlockEnv, FlockVectorEnv])
 def test_single_learner_envs_refuse_several_learners(cls) -> None:
     args = () if cls is FlockEnv else (2,)
-    with pytest.raises(ConfigError, match="env.learners: .* take one learner, got 3"):
+    with pytest.raises(ConfigError, match="env.learners: .* takes one learner, got 3"):
         cls(*args, learners=3)
 
 
