@@ -16,7 +16,15 @@ import numpy as np
 from flock.config import Config, EnvConfig
 from flock.metrics import FLOCK_METRIC_KEYS, METRIC_KEYS, flock_metrics, flocking_metrics, normalized_score
 from flock.records import LearnersRollout, Rollout
-from flock.rollout import ExpertPolicy, Policy, RandomPolicy, ReynoldsPolicy, rollout, rollout_learners
+from flock.rollout import (
+    ContinuousExpertPolicy,
+    ExpertPolicy,
+    Policy,
+    RandomPolicy,
+    ReynoldsPolicy,
+    rollout,
+    rollout_learners,
+)
 
 #: Keys of :func:`evaluate`'s result, in table order.
 RESULT_KEYS = ("mean_reward", "std_reward", "normalized_score", *METRIC_KEYS[1:])
@@ -167,11 +175,13 @@ def evaluate_learners(
     learners (0) and k a*-learners (1) on the same worlds; one learner gives
     :func:`evaluate`'s score. Beside it: the single-learner metrics averaged over the
     learners (each against its own label a*_i) and the flock measures over every member.
-    ``label_continuous``: label a*_c,i at every step (default: for continuous policies, as
-    :func:`~flock.rollout.rollout_learners`); only a policy that reads it needs it.
+    ``label_continuous``: label a*_c,i at every step (1089 one-step worlds per learner and step;
+    default: only for a policy that reads it, a*_c itself or a mixture with it). No metric needs it.
     """
     seeds = evaluation_seeds(cfg, episodes, seed)
     env = dataclasses.replace(cfg.env, learners=learners)
+    if label_continuous is None:
+        label_continuous = reads_continuous_expert(policy)
     r = rollout_learners(policy, seeds, env, label_continuous=label_continuous)
     m = flocking_metrics(r.per_learner(), env)
     random_r, expert_r = _learners_reference_returns(env, tuple(seeds), learners)
@@ -190,6 +200,13 @@ def evaluate_learners(
         "action_kind": getattr(policy, "action_kind", "discrete"),
     }
     return result, r
+
+
+def reads_continuous_expert(policy: Policy) -> bool:
+    """Whether ``policy`` acts on the a*_c label (``info["expert_velocity"]``): a*_c, or a mixture with it."""
+    return isinstance(policy, ContinuousExpertPolicy) or isinstance(
+        getattr(policy, "expert", None), ContinuousExpertPolicy
+    )
 
 
 def evaluate_boids(

@@ -205,3 +205,14 @@ def test_a_learners_recording_draws_every_learner(tmp_path, monkeypatch) -> None
         if "EntityBehavior:visible" in batch.schema.names and "/world/learners/radii" in chunk.entity_path:
             hidden += batch.column("EntityBehavior:visible").to_pylist()
     assert "reward of each learner" in names and hidden == [[False]]
+
+
+def test_a_flock_evaluation_labels_a_star_c_only_for_a_policy_that_reads_it() -> None:
+    from flock.evaluate import evaluate_learners
+    from flock.rollout import ContinuousExpertPolicy, RandomContinuousPolicy
+
+    cfg = Config()
+    _, learned = evaluate_learners(RandomContinuousPolicy(0), cfg, 3, episodes=2)
+    _, expert = evaluate_learners(ContinuousExpertPolicy(), cfg, 3, episodes=2)
+    assert np.isnan(learned.expert_velocity).all()
+    assert np.isfinite(expert.expert_velocity).all()

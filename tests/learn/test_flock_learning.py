@@ -105,13 +105,12 @@ def test_online_training_with_three_learners_stores_every_learners_step_and_scor
     assert ckpt["resume"]["env"]["positions"].shape == (2, 10, 2)
 
 
-def test_online_training_with_three_learners_resumes_exactly_after_kill_9(tmp_path) -> None:
-    import shutil
+def test_online_training_with_ten_learners_resumes_exactly_after_kill_9(tmp_path) -> None:
+    import sys
 
-    flock = shutil.which("flock")
-    args = [flock, "train", "--stage", "online", "--no-progress", "--no-record", *FEW_ONLINE[:-2],
-            "--set", "online.steps=2400", "--set", "online.eval_every=1200",
-            "--set", "online.num_envs=2", "--set", "online.checkpoint_every=240"]  # fmt: skip
+    args = [sys.executable, "-m", "flock.cli", "train", "--stage", "online", "--no-progress", "--no-record",
+            *FEW_ONLINE[:-2], "--set", "env.learners=10", "--set", "online.steps=2400",
+            "--set", "online.eval_every=1200", "--set", "online.checkpoint_every=240"]  # fmt: skip
     straight, killed = run_straight_and_killed(args, tmp_path, wait_s=120)
     same_outputs(straight, killed)
 
