@@ -524,3 +524,15 @@ def test_a_trial_that_still_fails_is_one_line_with_the_command_that_finishes_it(
         assert "Traceback" not in output and "Trial task failed" not in output, output
         ray_log = (plan.root / "ray.log").read_text()
         assert ray_log.count("Trial task failed for trial default/seed_0") == 2 * attempt, ray_log
+
+
+def test_a_sweep_over_the_number_of_learners_trains_each_flock(tmp_path):
+    """A grid over env.learners: each group's trials train and score with that many learners."""
+    plan = sw.plan_sweep(
+        tmp_path / "s", stage="online", grid=["env.learners=1,3"], seeds=1, overrides=[*TINY, "online.steps=120"]
+    )
+    for group, k in (("env.learners=1", 1), ("env.learners=3", 3)):
+        sw.run_trial(plan, group, 0)
+        evaluation = json.loads((plan.run_folder(group, 0) / "evaluation.json").read_text())
+        assert evaluation.get("learners", 1) == k
+        assert ("flock_polarization" in evaluation) == (k > 1)
