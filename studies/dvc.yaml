@@ -1706,6 +1706,24 @@ stages:
     outs:
       - data/flock/online_k10
 
+  flock_onlinews_k10:
+    desc: online Double DQN fine-tuning with 10 learners at one update per world-step (ddqn.train_freq 10), 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage online --init data/flock/offline_k10/seed_{seed}/model.pt --data data/flock/data_k10
+      --out data/flock/onlinews_k10 --seeds 5 --set env.learners=10 --set ddqn.train_freq=10 --no-progress --no-record
+    deps:
+      - data/flock/data_k10
+      - data/flock/offline_k10
+      - flock
+    params:
+      - env
+      - ddqn
+      - evaluate
+      - online
+    outs:
+      - data/flock/onlinews_k10
+
   flock_cbc_k10:
     desc: continuous BC on the 10-learner dataset, 5 seeds
     wdir: ..
@@ -1772,6 +1790,7 @@ stages:
       - flock evaluate --set env.learners=10 --each seed_0=data/seeds/online/seed_0/model.pt --each seed_1=data/seeds/online/seed_1/model.pt --each seed_2=data/seeds/online/seed_2/model.pt --each seed_3=data/seeds/online/seed_3/model.pt --each seed_4=data/seeds/online/seed_4/model.pt --out data/flock/deployed/online_k1 --no-record
       - flock evaluate --set env.learners=10 --each seed_0=data/flock/online_k3/seed_0/model.pt --each seed_1=data/flock/online_k3/seed_1/model.pt --each seed_2=data/flock/online_k3/seed_2/model.pt --each seed_3=data/flock/online_k3/seed_3/model.pt --each seed_4=data/flock/online_k3/seed_4/model.pt --out data/flock/deployed/online_k3 --no-record
       - flock evaluate --set env.learners=10 --each seed_0=data/flock/online_k10/seed_0/model.pt --each seed_1=data/flock/online_k10/seed_1/model.pt --each seed_2=data/flock/online_k10/seed_2/model.pt --each seed_3=data/flock/online_k10/seed_3/model.pt --each seed_4=data/flock/online_k10/seed_4/model.pt --out data/flock/deployed/online_k10 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/onlinews_k10/seed_0/model.pt --each seed_1=data/flock/onlinews_k10/seed_1/model.pt --each seed_2=data/flock/onlinews_k10/seed_2/model.pt --each seed_3=data/flock/onlinews_k10/seed_3/model.pt --each seed_4=data/flock/onlinews_k10/seed_4/model.pt --out data/flock/deployed/onlinews_k10 --no-record
       - flock evaluate --set env.learners=10 --each seed_0=data/seeds/cbc/seed_0/model.pt --each seed_1=data/seeds/cbc/seed_1/model.pt --each seed_2=data/seeds/cbc/seed_2/model.pt --each seed_3=data/seeds/cbc/seed_3/model.pt --each seed_4=data/seeds/cbc/seed_4/model.pt --out data/flock/deployed/cbc_k1 --no-record
       - flock evaluate --set env.learners=10 --each seed_0=data/flock/cbc_k3/seed_0/model.pt --each seed_1=data/flock/cbc_k3/seed_1/model.pt --each seed_2=data/flock/cbc_k3/seed_2/model.pt --each seed_3=data/flock/cbc_k3/seed_3/model.pt --each seed_4=data/flock/cbc_k3/seed_4/model.pt --out data/flock/deployed/cbc_k3 --no-record
       - flock evaluate --set env.learners=10 --each seed_0=data/flock/cbc_k10/seed_0/model.pt --each seed_1=data/flock/cbc_k10/seed_1/model.pt --each seed_2=data/flock/cbc_k10/seed_2/model.pt --each seed_3=data/flock/cbc_k10/seed_3/model.pt --each seed_4=data/flock/cbc_k10/seed_4/model.pt --out data/flock/deployed/cbc_k10 --no-record
@@ -1794,6 +1813,7 @@ stages:
       - data/seeds/online
       - data/flock/online_k3
       - data/flock/online_k10
+      - data/flock/onlinews_k10
       - data/seeds/cbc
       - data/flock/cbc_k3
       - data/flock/cbc_k10

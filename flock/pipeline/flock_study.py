@@ -38,10 +38,13 @@ ALGO_LABELS = {
     "bc": "BC",
     "offline": "Double DQN, offline",
     "online": "Double DQN, fine-tuned",
+    "onlinews": "Double DQN, fine-tuned, one update per world-step",
     "cbc": "continuous BC",
     "td3bc": "TD3+BC",
     "td3": "TD3, fine-tuned",
 }
+#: Variants compared with their algorithm at the same k: one update per world-step against one per learner-step.
+VARIANTS = {"onlinews": "online"}
 _GROUP = re.compile(r"^(?P<algo>[a-z0-9]+)_k(?P<k>\d+)$")
 _SEED = re.compile(r"^seed_(\d+)\.json$")
 REFERENCES = {"boids": "every member a boid", "expert": "a*", "expert_continuous": "a*_c"}
@@ -101,15 +104,19 @@ def summarize_groups(groups: dict[str, dict[str, Any]]) -> dict[str, dict[str, A
 
 
 def comparisons(groups: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
-    """P(k learners > one learner) of the deployed score, for every algorithm and k above one."""
+    """P(X > Y) of the deployed score: every algorithm at k above one against one learner, and each
+    variant against its algorithm at the same k."""
     out = []
     for name, g in groups.items():
-        base = f"{g['algo']}_k1"
-        if g["k"] == 1 or base not in groups:
-            continue
-        x = [r["normalized_score"] for r in g["seeds"].values()]
-        y = [r["normalized_score"] for r in groups[base]["seeds"].values()]
-        out.append({"x": name, "y": base, **compare_runs(x, y)})
+        bases = [f"{g['algo']}_k1"] if g["k"] > 1 else []
+        if g["algo"] in VARIANTS:
+            bases = [f"{VARIANTS[g['algo']]}_k{g['k']}"]
+        for base in bases:
+            if base not in groups:
+                continue
+            x = [r["normalized_score"] for r in g["seeds"].values()]
+            y = [r["normalized_score"] for r in groups[base]["seeds"].values()]
+            out.append({"x": name, "y": base, **compare_runs(x, y)})
     return out
 
 
@@ -225,7 +232,7 @@ def plot_curves(groups: dict[str, dict[str, Any]], summary: dict[str, dict[str, 
     A curve is the ``curve.csv`` beside each evaluated checkpoint (paths relative to the current folder).
     """
     plt = _mpl()
-    tuned = [n for n in _order(summary) if summary[n]["algo"] in ("online", "td3")]
+    tuned = [n for n in _order(summary) if summary[n]["algo"] in ("online", "onlinews", "td3")]
     if not tuned:
         return False
     fig, ax = plt.subplots(figsize=(7, 3.4))

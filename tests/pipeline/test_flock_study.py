@@ -70,3 +70,13 @@ def test_bad_study_folders_are_one_line(tmp_path: Path) -> None:
     assert "not a readable evaluation" in line
     line = one_line(invoke("report", "--flock", "--radii", "--data", tmp_path, "--out", tmp_path / "r"))
     assert "give one" in line
+
+
+def test_a_variant_is_compared_with_its_algorithm_at_the_same_k(tmp_path: Path) -> None:
+    from flock.pipeline.flock_study import comparisons
+
+    for s in range(3):
+        _write(tmp_path / "online_k10" / f"seed_{s}.json", 0.95 + 0.001 * s)
+        _write(tmp_path / "onlinews_k10" / f"seed_{s}.json", 0.90 + 0.001 * s)
+    pairs = {(p["x"], p["y"]): p["poi"] for p in comparisons(read_groups(tmp_path))}
+    assert pairs == {("onlinews_k10", "online_k10"): 0.0}
