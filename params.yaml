@@ -202,6 +202,8 @@ td3:
   critic_warmup: 5000
   finetune_critic_warmup: 5000
   bc_weight: 0.0
+  # docs/finetuning.md: the BC term's weight falls linearly to 0 over this many actor updates (0: it stays)
+  bc_anneal: 0
   finetune_random_steps: 0
   finetune_actor_lr: 0.0001
   finetune_critic_lr: 0.0001

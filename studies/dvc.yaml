@@ -1413,6 +1413,25 @@ stages:
     outs:
       - data/seeds/td3_wsrl_bc20
 
+  finetune_td3_wsrl_bc20_anneal:
+    desc: TD3 fine-tuning, WSRL with its critic warm-up, TD3+BC's actor loss from weight 20 annealed to 0 over the run's 45,000 actor updates; 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
+      data/seeds/td3_wsrl_bc20_anneal --seeds 5 --no-progress --no-record --set td3.finetune_method=wsrl --set
+      td3.finetune_critic_warmup=5000 --set td3.finetune_bc_weight=20 --set td3.bc_anneal=45000
+    deps:
+      - data/seeds/td3bc
+      - flock
+    params:
+      - env
+      - reward
+      - td3
+      - evaluate
+      - online
+    outs:
+      - data/seeds/td3_wsrl_bc20_anneal
+
   finetune_td3_wsrl_bc_slow:
     desc: TD3 fine-tuning, WSRL with its critic warm-up, TD3+BC's actor loss kept at weight 5 and the actor at learning rate 1e-5; 5 seeds
     wdir: ..
@@ -1462,10 +1481,12 @@ stages:
         td3_critic_warmup:td3 --compare td3_bc_kept:td3 --compare td3_wsrl_warmup:td3 --compare
         td3_wsrl_long:td3 --compare td3_wsrl_slow:td3 --compare td3_wsrl_bc20:td3
         --compare td3_wsrl_bc_slow:td3 --compare td3_gamma99:td3bc --compare td3_gamma99:td3
+        --compare td3_wsrl_bc20_anneal:td3bc --compare td3_wsrl_bc20_anneal:td3 --compare td3_wsrl_bc20_anneal:td3_wsrl_bc20
       - >-
         python benchmarks/finetune_split.py data/seeds/td3 data/seeds/td3_rlpd data/seeds/td3_wsrl data/seeds/td3_critic_warmup
         data/seeds/td3_bc_kept data/seeds/td3_wsrl_warmup data/seeds/td3_wsrl_long data/seeds/td3_wsrl_slow
-        data/seeds/td3_wsrl_bc20 data/seeds/td3_wsrl_bc_slow data/seeds/td3_gamma99 --start data/seeds/td3bc
+        data/seeds/td3_wsrl_bc20 data/seeds/td3_wsrl_bc_slow data/seeds/td3_gamma99 data/seeds/td3_wsrl_bc20_anneal
+        --start data/seeds/td3bc
         --json data/finetune/report/split.json
     deps:
       - data/seeds/td3bc
@@ -1480,6 +1501,7 @@ stages:
       - data/seeds/td3_wsrl_bc20
       - data/seeds/td3_wsrl_bc_slow
       - data/seeds/td3_gamma99
+      - data/seeds/td3_wsrl_bc20_anneal
       - benchmarks/finetune_split.py
       - flock
     outs:

@@ -371,6 +371,12 @@ class TD3Config(Section):
         0.0,
         low=0,
     )
+    bc_anneal: int = _help(
+        "online: actor updates over which the BC term's weight falls linearly from bc_weight (or "
+        "finetune_bc_weight) to 0, then stays there (0: it stays at bc_weight; docs/finetuning.md)",
+        0,
+        low=0,
+    )
     finetune_actor_lr: float = _help(
         "actor learning rate when fine-tuning from a checkpoint (--init)", 1e-4, above=0
     )

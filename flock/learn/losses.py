@@ -103,7 +103,7 @@ def actor_loss(q: torch.Tensor) -> torch.Tensor:
 
 
 def td3_bc_actor_loss(
-    q: torch.Tensor, pi: torch.Tensor, target: torch.Tensor, alpha: float, bc_weight: float = 1.0
+    q: torch.Tensor, pi: torch.Tensor, target: torch.Tensor, alpha: float, bc_weight: float | torch.Tensor = 1.0
 ) -> torch.Tensor:
     """TD3+BC (Fujimoto & Gu 2021): ``-lambda * mean Q(s, pi(s)) + bc_weight * mean (pi(s) - a)^2``.
 

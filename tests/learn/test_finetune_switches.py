@@ -152,6 +152,30 @@ def test_a_fine_tuning_critic_warmup_holds_the_start_actor(td3_model):
     assert not torch.equal(algo.actor_opt.flat, actor0)
 
 
+def test_an_annealed_bc_weight_falls_linearly_to_zero_after_the_warmup(td3_model):
+    algo = _finetuning(td3_model, "td3.finetune_critic_warmup=4", "td3.finetune_bc_weight=5", "td3.bc_anneal=10")
+    weights = []
+    for k in range(1, 31):
+        algo.updates = k  # the weight the k-th update's actor step takes
+        weights.append(float(algo.bc_weight_now()))
+    d = algo.policy_delay
+    want = [5.0 * max(0.0, 1 - max(0, k - 4) // d / 10) for k in range(1, 31)]
+    assert weights == pytest.approx(want) and weights[0] == 5.0 and weights[-1] == 0.0
+    held = _finetuning(td3_model, "td3.finetune_bc_weight=5")
+    held.updates = 10**6
+    assert float(held.bc_weight_now()) == 5.0  # bc_anneal 0: the weight stays
+
+
+def test_an_annealed_bc_weight_moves_the_actor_otherwise_than_a_constant_one(td3_model):
+    runs = []
+    for extra in ([], ["td3.bc_anneal=1"]):
+        algo = _finetuning(td3_model, "td3.finetune_critic_warmup=0", "td3.finetune_bc_weight=5", *extra)
+        for k in range(1, 7):
+            algo.update(_batch(k))
+        runs.append(algo.actor_opt.flat.detach().clone())
+    assert not torch.equal(*runs)
+
+
 def test_fine_tuning_moves_the_actor_at_once_without_a_warmup(td3_model):
     algo = _finetuning(td3_model, "td3.critic_warmup=9", "td3.finetune_critic_warmup=0")  # offline's is not it
     assert algo.warmup == 0

@@ -79,6 +79,8 @@ class TD3(Algorithm):
                 f"({setup.total} steps): the actor would never move"
             )
         self.bc_weight = 1.0 if offline else t.bc_weight
+        self.bc_anneal = 0 if offline else t.bc_anneal
+        self._bc_weights: dict[float, torch.Tensor] = {}
         #: Fraction of every online minibatch drawn from the dataset (finetune_method dataset, --data): RLPD.
         self.offline_fraction = 0.5 if self.finetune_method == "dataset" and t.symmetric_sampling else 0.0
         self.obs_mean, self.obs_std = setup.obs_mean, setup.obs_std
@@ -183,11 +185,25 @@ class TD3(Algorithm):
         """The velocities a BC term in the actor loss pulls towards: the replayed ones."""
         return batch[1]
 
-    def actor_objective(self, q: torch.Tensor, pi: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
-        """TD3's actor loss; fine-tuning with ``td3.finetune_bc_weight`` > 0 keeps TD3+BC's, towards ``reference``."""
+    def actor_objective(
+        self, q: torch.Tensor, pi: torch.Tensor, reference: torch.Tensor, weight: torch.Tensor
+    ) -> torch.Tensor:
+        """TD3's actor loss; fine-tuning with ``td3.finetune_bc_weight`` > 0 keeps TD3+BC's, towards
+        ``reference``, with the BC term weighted by ``weight`` (:meth:`bc_weight_now`)."""
         if self.bc_weight == 0:
             return actor_loss(q)
-        return td3_bc_actor_loss(q, pi, reference, self.alpha, self.bc_weight)
+        return td3_bc_actor_loss(q, pi, reference, self.alpha, weight)
+
+    def bc_weight_now(self) -> torch.Tensor:
+        """The BC term's weight at this update: ``bc_weight``, falling linearly to 0 over ``td3.bc_anneal``
+        actor updates after the critic warm-up. A tensor, so that a compiled actor step takes every value."""
+        w = self.bc_weight
+        if self.bc_anneal > 0:
+            done = max(0, self.updates - self.warmup) // self.policy_delay
+            w = self.bc_weight * max(0.0, 1.0 - done / self.bc_anneal)
+        if w not in self._bc_weights:
+            self._bc_weights = {w: torch.tensor(w, dtype=torch.float32, device=self.device)}
+        return self._bc_weights[w]
 
     def update(self, batch: tuple[torch.Tensor, ...]) -> dict[str, torch.Tensor]:
         rows = self.critic_rows(batch)
@@ -196,7 +212,7 @@ class TD3(Algorithm):
         if self.updates % self.policy_delay != 0:
             return out
         if self.updates > self.warmup:  # during a warm-up the critics learn the fixed actor's values
-            out["actor_loss"] = self._actor_step(batch[0], self.bc_reference(batch))
+            out["actor_loss"] = self._actor_step(batch[0], self.bc_reference(batch), self.bc_weight_now())
             self._actor_target_flat.lerp_(self.actor_opt.flat.detach(), self.tau)
         self._critic_target_flat.lerp_(self.critic_opt.flat.detach(), self.tau)
         return out
@@ -211,11 +227,11 @@ class TD3(Algorithm):
             y = td3_target(q_next, rewards, terminated, self.gamma)
         return apply_loss(self.critic_opt, critic_loss(self.critic(obs, actions), y))
 
-    def _actor_step(self, states: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
+    def _actor_step(self, states: torch.Tensor, reference: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
         """One step of the actor up the first critic (a constant function of the velocity); its losses (S,)."""
         pi = self.actor(states)
         q = self.critic(states, pi, detach=True, first=True)[:, 0]
-        return apply_loss(self.actor_opt, self.actor_objective(q, pi, reference))
+        return apply_loss(self.actor_opt, self.actor_objective(q, pi, reference, weight))
 
     # -- online ----------------------------------------------------------------------------------
 
@@ -349,5 +365,7 @@ class TD3BC(TD3):
         """The BC term's velocities: the dataset's a*_c labels (or its actions, ``td3.bc_target``)."""
         return batch[5]
 
-    def actor_objective(self, q: torch.Tensor, pi: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
+    def actor_objective(
+        self, q: torch.Tensor, pi: torch.Tensor, reference: torch.Tensor, weight: torch.Tensor
+    ) -> torch.Tensor:
         return td3_bc_actor_loss(q, pi, reference, self.alpha)
