@@ -45,7 +45,9 @@ ALGO_LABELS = {
 }
 #: Variants compared with their algorithm at the same k: one update per world-step against one per learner-step.
 VARIANTS = {"onlinews": "online"}
-_GROUP = re.compile(r"^(?P<algo>[a-z0-9]+)_k(?P<k>\d+)$")
+#: Group suffixes: the same algorithm and k on other data, compared with the plain group and with k = 1.
+SUFFIXES = {"worlds": "1000 worlds"}
+_GROUP = re.compile(r"^(?P<algo>[a-z0-9]+)_k(?P<k>\d+)(?:_(?P<suffix>[a-z0-9]+))?$")
 _SEED = re.compile(r"^seed_(\d+)\.json$")
 REFERENCES = {"boids": "every member a boid", "expert": "a*", "expert_continuous": "a*_c"}
 
@@ -57,7 +59,7 @@ def read_groups(root: Path) -> dict[str, dict[str, Any]]:
     groups = {}
     for folder in sorted(root.iterdir()):
         m = _GROUP.match(folder.name)
-        if not m or not folder.is_dir():
+        if not m or not folder.is_dir() or (m.group("suffix") and m.group("suffix") not in SUFFIXES):
             continue
         seeds = {}
         for path in sorted(folder.iterdir()):
@@ -68,6 +70,7 @@ def read_groups(root: Path) -> dict[str, dict[str, Any]]:
             groups[folder.name] = {
                 "algo": m.group("algo"),
                 "k": int(m.group("k")),
+                "suffix": m.group("suffix") or "",
                 "seeds": dict(sorted(seeds.items())),
             }
     if not groups:
@@ -96,6 +99,7 @@ def summarize_groups(groups: dict[str, dict[str, Any]]) -> dict[str, dict[str, A
         out[name] = {
             "algo": g["algo"],
             "k": g["k"],
+            "suffix": g["suffix"],
             "seeds": list(g["seeds"]),
             "score": summarize([r["normalized_score"] for r in runs]),
             **{key: summarize([r[key] for r in runs]) for key in FLOCK_COLUMNS},
@@ -104,13 +108,15 @@ def summarize_groups(groups: dict[str, dict[str, Any]]) -> dict[str, dict[str, A
 
 
 def comparisons(groups: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
-    """P(X > Y) of the deployed score: every algorithm at k above one against one learner, and each
-    variant against its algorithm at the same k."""
+    """P(X > Y) of the deployed score: every algorithm at k above one against one learner, each
+    variant against its algorithm at the same k, and a group on other data against both."""
     out = []
     for name, g in groups.items():
         bases = [f"{g['algo']}_k1"] if g["k"] > 1 else []
         if g["algo"] in VARIANTS:
             bases = [f"{VARIANTS[g['algo']]}_k{g['k']}"]
+        if g["suffix"]:
+            bases = [f"{g['algo']}_k{g['k']}", f"{g['algo']}_k1"]
         for base in bases:
             if base not in groups:
                 continue
@@ -143,7 +149,14 @@ def _fmt(s: dict[str, Any], digits: int = 3) -> str:
 
 def _order(summary: dict[str, dict[str, Any]]) -> list[str]:
     rank = {a: i for i, a in enumerate(ALGO_LABELS)}
-    return sorted(summary, key=lambda n: (rank.get(summary[n]["algo"], len(rank)), summary[n]["k"]))
+    return sorted(
+        summary,
+        key=lambda n: (rank.get(summary[n]["algo"], len(rank)), summary[n]["k"], summary[n]["suffix"]),
+    )
+
+
+def _trained_with(s: dict[str, Any]) -> str:
+    return f"k = {s['k']}" + (f", {SUFFIXES[s['suffix']]}" if s["suffix"] else "")
 
 
 def report_markdown(
@@ -172,7 +185,7 @@ def report_markdown(
         s = summary[name]
         label = ALGO_LABELS.get(s["algo"], s["algo"])
         vals = " | ".join(_fmt(s[c]) for c in FLOCK_COLUMNS)
-        lines.append(f"| {label} | k = {s['k']} | {len(s['seeds'])} | {_fmt(s['score'])} | {vals} |")
+        lines.append(f"| {label} | {_trained_with(s)} | {len(s['seeds'])} | {_fmt(s['score'])} | {vals} |")
     if pairs:
         lines += ["", "## Training as a flock against training alone", "",
                   "| X | Y | P(X > Y) | 95% interval | |", "|---|---|---:|---:|---|"]  # fmt: skip
@@ -188,7 +201,7 @@ def report_markdown(
         for name in _order(summary):
             s = summary[name]
             cells = " | ".join(boids_cmp[name][c] for c in FLOCK_COLUMNS)
-            lines.append(f"| {ALGO_LABELS.get(s['algo'], s['algo'])} | k = {s['k']} | {cells} |")
+            lines.append(f"| {ALGO_LABELS.get(s['algo'], s['algo'])} | {_trained_with(s)} | {cells} |")
     return "\n".join(lines) + "\n"
 
 
@@ -198,22 +211,23 @@ def plot_scores(
     """Deployed score per algorithm, one bar per k with its interval."""
     plt = _mpl()
     algos = [a for a in ALGO_LABELS if any(s["algo"] == a for s in summary.values())]
-    ks = sorted({s["k"] for s in summary.values()})
-    fig, ax = plt.subplots(figsize=(8, 3.6))
-    width = 0.8 / max(len(ks), 1)
+    series = sorted({(s["k"], s["suffix"]) for s in summary.values()})
+    fig, ax = plt.subplots(figsize=(9, 3.8))
+    width = 0.8 / max(len(series), 1)
     values = []
-    for j, k in enumerate(ks):
+    for j, (k, suffix) in enumerate(series):
         xs, ys, lo, hi = [], [], [], []
         for i, a in enumerate(algos):
-            s = summary.get(f"{a}_k{k}")
+            s = summary.get(f"{a}_k{k}" + (f"_{suffix}" if suffix else ""))
             if s is None:
                 continue
-            xs.append(i + (j - (len(ks) - 1) / 2) * width)
+            xs.append(i + (j - (len(series) - 1) / 2) * width)
             ys.append(s["score"]["iqm"])
             lo.append(s["score"]["iqm"] - s["score"]["ci_low"])
             hi.append(s["score"]["ci_high"] - s["score"]["iqm"])
         values += ys
-        ax.bar(xs, ys, width, yerr=np.nan_to_num([lo, hi]), capsize=3, label=f"trained with k = {k}")
+        label = "trained with " + _trained_with({"k": k, "suffix": suffix})
+        ax.bar(xs, ys, width, yerr=np.nan_to_num([lo, hi]), capsize=3, label=label)
     for key, style in (("expert", ":"), ("expert_continuous", "--")):
         if key in refs:
             ax.axhline(refs[key]["normalized_score"], color="k", ls=style, lw=0.8, label=REFERENCES[key])
@@ -247,7 +261,7 @@ def plot_curves(groups: dict[str, dict[str, Any]], summary: dict[str, dict[str, 
         mid, lo, hi = curve_band(np.stack([c["eval_score"][:n] for c in curves]))
         steps = curves[0]["step"][:n]
         s = summary[name]
-        line = ax.plot(steps, mid, label=f"{ALGO_LABELS.get(s['algo'], s['algo'])}, k = {s['k']}")[0]
+        line = ax.plot(steps, mid, label=f"{ALGO_LABELS.get(s['algo'], s['algo'])}, {_trained_with(s)}")[0]
         ax.fill_between(
             steps, np.nan_to_num(lo, nan=mid), np.nan_to_num(hi, nan=mid), color=line.get_color(), alpha=0.2
         )

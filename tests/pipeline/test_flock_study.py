@@ -80,3 +80,18 @@ def test_a_variant_is_compared_with_its_algorithm_at_the_same_k(tmp_path: Path) 
         _write(tmp_path / "onlinews_k10" / f"seed_{s}.json", 0.90 + 0.001 * s)
     pairs = {(p["x"], p["y"]): p["poi"] for p in comparisons(read_groups(tmp_path))}
     assert pairs == {("onlinews_k10", "online_k10"): 0.0}
+
+
+def test_a_group_on_other_data_is_compared_with_its_plain_group_and_with_one_learner(tmp_path: Path) -> None:
+    from flock.pipeline.flock_study import comparisons
+
+    _study(tmp_path)
+    for s in range(5):
+        _write(tmp_path / "bc_k10_worlds" / f"seed_{s}.json", 0.99 + 0.001 * s)
+    _write(tmp_path / "bc_k10_other" / "seed_0.json", 0.5)  # a suffix the report does not know: not a group
+    groups = read_groups(tmp_path)
+    assert "bc_k10_other" not in groups and groups["bc_k10_worlds"]["suffix"] == "worlds"
+    pairs = {(p["x"], p["y"]): p["poi"] for p in comparisons(groups)}
+    assert pairs[("bc_k10_worlds", "bc_k10")] == 1.0 and pairs[("bc_k10_worlds", "bc_k1")] == 1.0
+    md = run_flock_report(tmp_path, tmp_path / "out").read_text()
+    assert "| BC | k = 10, 1000 worlds | 5 |" in md
