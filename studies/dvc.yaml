@@ -1799,11 +1799,11 @@ stages:
     outs:
       - data/flock/td3_k10
 
-  flock_data_k10_worlds:
-    desc: the discrete dataset with 10 learners in each of 1000 worlds (as many worlds as the main dataset, ten times its steps)
+  flock_data_k10_x10:
+    desc: the discrete dataset with 10 learners in each of 1000 worlds (as many worlds as the main dataset, ten times its learner-steps)
     wdir: ..
     cmd: >-
-      flock generate --learners 10 --set generate.episodes=1000 --out data/flock/data_k10_worlds
+      flock generate --learners 10 --set generate.episodes=1000 --out data/flock/data_k10_x10
       --no-progress --no-record
     deps:
       - flock
@@ -1811,13 +1811,13 @@ stages:
       - env
       - generate
     outs:
-      - data/flock/data_k10_worlds
+      - data/flock/data_k10_x10
 
-  flock_cdata_k10_worlds:
+  flock_cdata_k10_x10:
     desc: the continuous dataset with 10 learners in each of 1000 worlds
     wdir: ..
     cmd: >-
-      flock generate --learners 10 --actions continuous --set generate.episodes=1000 --out data/flock/cdata_k10_worlds
+      flock generate --learners 10 --actions continuous --set generate.episodes=1000 --out data/flock/cdata_k10_x10
       --no-progress --no-record
     deps:
       - flock
@@ -1825,16 +1825,16 @@ stages:
       - env
       - generate
     outs:
-      - data/flock/cdata_k10_worlds
+      - data/flock/cdata_k10_x10
 
-  flock_bc_k10_worlds:
+  flock_bc_k10_x10:
     desc: behaviour cloning on the 10-learner dataset of 1000 worlds, 5 seeds
     wdir: ..
     cmd: >-
-      flock train --stage bc --data data/flock/data_k10_worlds --out data/flock/bc_k10_worlds --seeds 5 --set env.learners=10
+      flock train --stage bc --data data/flock/data_k10_x10 --out data/flock/bc_k10_x10 --seeds 5 --set env.learners=10
       --no-progress --no-record
     deps:
-      - data/flock/data_k10_worlds
+      - data/flock/data_k10_x10
       - flock
     params:
       - env
@@ -1843,17 +1843,17 @@ stages:
       - bc
       - evaluate
     outs:
-      - data/flock/bc_k10_worlds
+      - data/flock/bc_k10_x10
 
-  flock_offline_k10_worlds:
+  flock_offline_k10_x10:
     desc: offline Double DQN on the 10-learner dataset of 1000 worlds, 5 seeds, seed s from BC seed s
     wdir: ..
     cmd: >-
-      flock train --stage offline --data data/flock/data_k10_worlds --init data/flock/bc_k10_worlds/seed_{seed}/model.pt
-      --out data/flock/offline_k10_worlds --seeds 5 --set env.learners=10 --no-progress --no-record
+      flock train --stage offline --data data/flock/data_k10_x10 --init data/flock/bc_k10_x10/seed_{seed}/model.pt
+      --out data/flock/offline_k10_x10 --seeds 5 --set env.learners=10 --no-progress --no-record
     deps:
-      - data/flock/data_k10_worlds
-      - data/flock/bc_k10_worlds
+      - data/flock/data_k10_x10
+      - data/flock/bc_k10_x10
       - flock
     params:
       - env
@@ -1861,17 +1861,17 @@ stages:
       - offline
       - evaluate
     outs:
-      - data/flock/offline_k10_worlds
+      - data/flock/offline_k10_x10
 
-  flock_online_k10_worlds:
+  flock_online_k10_x10:
     desc: online Double DQN fine-tuning with 10 learners from the 1000-world offline policies, 5 seeds
     wdir: ..
     cmd: >-
-      flock train --stage online --init data/flock/offline_k10_worlds/seed_{seed}/model.pt --data data/flock/data_k10_worlds
-      --out data/flock/online_k10_worlds --seeds 5 --set env.learners=10 --no-progress --no-record
+      flock train --stage online --init data/flock/offline_k10_x10/seed_{seed}/model.pt --data data/flock/data_k10_x10
+      --out data/flock/online_k10_x10 --seeds 5 --set env.learners=10 --no-progress --no-record
     deps:
-      - data/flock/data_k10_worlds
-      - data/flock/offline_k10_worlds
+      - data/flock/data_k10_x10
+      - data/flock/offline_k10_x10
       - flock
     params:
       - env
@@ -1879,16 +1879,16 @@ stages:
       - evaluate
       - online
     outs:
-      - data/flock/online_k10_worlds
+      - data/flock/online_k10_x10
 
-  flock_cbc_k10_worlds:
+  flock_cbc_k10_x10:
     desc: continuous BC on the 10-learner dataset of 1000 worlds, 5 seeds
     wdir: ..
     cmd: >-
-      flock train --stage bc --algo cbc --data data/flock/cdata_k10_worlds --out data/flock/cbc_k10_worlds --seeds 5 --set env.learners=10
+      flock train --stage bc --algo cbc --data data/flock/cdata_k10_x10 --out data/flock/cbc_k10_x10 --seeds 5 --set env.learners=10
       --no-progress --no-record
     deps:
-      - data/flock/cdata_k10_worlds
+      - data/flock/cdata_k10_x10
       - flock
     params:
       - env
@@ -1897,7 +1897,103 @@ stages:
       - bc
       - evaluate
     outs:
-      - data/flock/cbc_k10_worlds
+      - data/flock/cbc_k10_x10
+
+  flock_data_k1_x10:
+    desc: the discrete dataset of one learner in 10,000 worlds (the learner-steps of 1000 worlds of 10 learners)
+    wdir: ..
+    cmd: >-
+      flock generate --set generate.episodes=10000 --out data/flock/data_k1_x10 --no-progress --no-record
+    deps:
+      - flock
+    params:
+      - env
+      - generate
+    outs:
+      - data/flock/data_k1_x10
+
+  flock_cdata_k1_x10:
+    desc: the continuous dataset of one learner in 10,000 worlds
+    wdir: ..
+    cmd: >-
+      flock generate --actions continuous --set generate.episodes=10000 --out data/flock/cdata_k1_x10 --no-progress --no-record
+    deps:
+      - flock
+    params:
+      - env
+      - generate
+    outs:
+      - data/flock/cdata_k1_x10
+
+  flock_bc_k1_x10:
+    desc: behaviour cloning on one learner in 10,000 worlds, 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage bc --data data/flock/data_k1_x10 --out data/flock/bc_k1_x10 --seeds 5 --no-progress --no-record
+    deps:
+      - data/flock/data_k1_x10
+      - flock
+    params:
+      - env
+      - cloning
+      - ddqn
+      - bc
+      - evaluate
+    outs:
+      - data/flock/bc_k1_x10
+
+  flock_offline_k1_x10:
+    desc: offline Double DQN on one learner in 10,000 worlds, 5 seeds, seed s from BC seed s
+    wdir: ..
+    cmd: >-
+      flock train --stage offline --data data/flock/data_k1_x10 --init data/flock/bc_k1_x10/seed_{seed}/model.pt
+      --out data/flock/offline_k1_x10 --seeds 5 --no-progress --no-record
+    deps:
+      - data/flock/data_k1_x10
+      - data/flock/bc_k1_x10
+      - flock
+    params:
+      - env
+      - ddqn
+      - offline
+      - evaluate
+    outs:
+      - data/flock/offline_k1_x10
+
+  flock_online_k1_x10:
+    desc: online Double DQN fine-tuning of one learner from the 10,000-world offline policies, 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage online --init data/flock/offline_k1_x10/seed_{seed}/model.pt --data data/flock/data_k1_x10
+      --out data/flock/online_k1_x10 --seeds 5 --no-progress --no-record
+    deps:
+      - data/flock/data_k1_x10
+      - data/flock/offline_k1_x10
+      - flock
+    params:
+      - env
+      - ddqn
+      - evaluate
+      - online
+    outs:
+      - data/flock/online_k1_x10
+
+  flock_cbc_k1_x10:
+    desc: continuous BC on one learner in 10,000 worlds, 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage bc --algo cbc --data data/flock/cdata_k1_x10 --out data/flock/cbc_k1_x10 --seeds 5 --no-progress --no-record
+    deps:
+      - data/flock/cdata_k1_x10
+      - flock
+    params:
+      - env
+      - cloning
+      - td3
+      - bc
+      - evaluate
+    outs:
+      - data/flock/cbc_k1_x10
 
   flock_deploy:
     desc: every seed of every flock-study policy acting as 10 learners on the 1000 evaluation worlds, and the references
@@ -1922,10 +2018,14 @@ stages:
       - flock evaluate --set env.learners=10 --each seed_0=data/seeds/td3/seed_0/model.pt --each seed_1=data/seeds/td3/seed_1/model.pt --each seed_2=data/seeds/td3/seed_2/model.pt --each seed_3=data/seeds/td3/seed_3/model.pt --each seed_4=data/seeds/td3/seed_4/model.pt --out data/flock/deployed/td3_k1 --no-record
       - flock evaluate --set env.learners=10 --each seed_0=data/flock/td3_k3/seed_0/model.pt --each seed_1=data/flock/td3_k3/seed_1/model.pt --each seed_2=data/flock/td3_k3/seed_2/model.pt --out data/flock/deployed/td3_k3 --no-record
       - flock evaluate --set env.learners=10 --each seed_0=data/flock/td3_k10/seed_0/model.pt --each seed_1=data/flock/td3_k10/seed_1/model.pt --each seed_2=data/flock/td3_k10/seed_2/model.pt --out data/flock/deployed/td3_k10 --no-record
-      - flock evaluate --set env.learners=10 --each seed_0=data/flock/bc_k10_worlds/seed_0/model.pt --each seed_1=data/flock/bc_k10_worlds/seed_1/model.pt --each seed_2=data/flock/bc_k10_worlds/seed_2/model.pt --each seed_3=data/flock/bc_k10_worlds/seed_3/model.pt --each seed_4=data/flock/bc_k10_worlds/seed_4/model.pt --out data/flock/deployed/bc_k10_worlds --no-record
-      - flock evaluate --set env.learners=10 --each seed_0=data/flock/offline_k10_worlds/seed_0/model.pt --each seed_1=data/flock/offline_k10_worlds/seed_1/model.pt --each seed_2=data/flock/offline_k10_worlds/seed_2/model.pt --each seed_3=data/flock/offline_k10_worlds/seed_3/model.pt --each seed_4=data/flock/offline_k10_worlds/seed_4/model.pt --out data/flock/deployed/offline_k10_worlds --no-record
-      - flock evaluate --set env.learners=10 --each seed_0=data/flock/online_k10_worlds/seed_0/model.pt --each seed_1=data/flock/online_k10_worlds/seed_1/model.pt --each seed_2=data/flock/online_k10_worlds/seed_2/model.pt --each seed_3=data/flock/online_k10_worlds/seed_3/model.pt --each seed_4=data/flock/online_k10_worlds/seed_4/model.pt --out data/flock/deployed/online_k10_worlds --no-record
-      - flock evaluate --set env.learners=10 --each seed_0=data/flock/cbc_k10_worlds/seed_0/model.pt --each seed_1=data/flock/cbc_k10_worlds/seed_1/model.pt --each seed_2=data/flock/cbc_k10_worlds/seed_2/model.pt --each seed_3=data/flock/cbc_k10_worlds/seed_3/model.pt --each seed_4=data/flock/cbc_k10_worlds/seed_4/model.pt --out data/flock/deployed/cbc_k10_worlds --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/bc_k10_x10/seed_0/model.pt --each seed_1=data/flock/bc_k10_x10/seed_1/model.pt --each seed_2=data/flock/bc_k10_x10/seed_2/model.pt --each seed_3=data/flock/bc_k10_x10/seed_3/model.pt --each seed_4=data/flock/bc_k10_x10/seed_4/model.pt --out data/flock/deployed/bc_k10_x10 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/offline_k10_x10/seed_0/model.pt --each seed_1=data/flock/offline_k10_x10/seed_1/model.pt --each seed_2=data/flock/offline_k10_x10/seed_2/model.pt --each seed_3=data/flock/offline_k10_x10/seed_3/model.pt --each seed_4=data/flock/offline_k10_x10/seed_4/model.pt --out data/flock/deployed/offline_k10_x10 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/online_k10_x10/seed_0/model.pt --each seed_1=data/flock/online_k10_x10/seed_1/model.pt --each seed_2=data/flock/online_k10_x10/seed_2/model.pt --each seed_3=data/flock/online_k10_x10/seed_3/model.pt --each seed_4=data/flock/online_k10_x10/seed_4/model.pt --out data/flock/deployed/online_k10_x10 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/cbc_k10_x10/seed_0/model.pt --each seed_1=data/flock/cbc_k10_x10/seed_1/model.pt --each seed_2=data/flock/cbc_k10_x10/seed_2/model.pt --each seed_3=data/flock/cbc_k10_x10/seed_3/model.pt --each seed_4=data/flock/cbc_k10_x10/seed_4/model.pt --out data/flock/deployed/cbc_k10_x10 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/bc_k1_x10/seed_0/model.pt --each seed_1=data/flock/bc_k1_x10/seed_1/model.pt --each seed_2=data/flock/bc_k1_x10/seed_2/model.pt --each seed_3=data/flock/bc_k1_x10/seed_3/model.pt --each seed_4=data/flock/bc_k1_x10/seed_4/model.pt --out data/flock/deployed/bc_k1_x10 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/offline_k1_x10/seed_0/model.pt --each seed_1=data/flock/offline_k1_x10/seed_1/model.pt --each seed_2=data/flock/offline_k1_x10/seed_2/model.pt --each seed_3=data/flock/offline_k1_x10/seed_3/model.pt --each seed_4=data/flock/offline_k1_x10/seed_4/model.pt --out data/flock/deployed/offline_k1_x10 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/online_k1_x10/seed_0/model.pt --each seed_1=data/flock/online_k1_x10/seed_1/model.pt --each seed_2=data/flock/online_k1_x10/seed_2/model.pt --each seed_3=data/flock/online_k1_x10/seed_3/model.pt --each seed_4=data/flock/online_k1_x10/seed_4/model.pt --out data/flock/deployed/online_k1_x10 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/flock/cbc_k1_x10/seed_0/model.pt --each seed_1=data/flock/cbc_k1_x10/seed_1/model.pt --each seed_2=data/flock/cbc_k1_x10/seed_2/model.pt --each seed_3=data/flock/cbc_k1_x10/seed_3/model.pt --each seed_4=data/flock/cbc_k1_x10/seed_4/model.pt --out data/flock/deployed/cbc_k1_x10 --no-record
       - flock evaluate --policy boids --json data/flock/deployed/reference/boids.json
       - flock evaluate --learners 10 --json data/flock/deployed/reference/expert.json
       - flock evaluate --learners 10 --actions continuous --json data/flock/deployed/reference/expert_continuous.json
@@ -1949,10 +2049,14 @@ stages:
       - data/seeds/td3
       - data/flock/td3_k3
       - data/flock/td3_k10
-      - data/flock/bc_k10_worlds
-      - data/flock/offline_k10_worlds
-      - data/flock/online_k10_worlds
-      - data/flock/cbc_k10_worlds
+      - data/flock/bc_k10_x10
+      - data/flock/offline_k10_x10
+      - data/flock/online_k10_x10
+      - data/flock/cbc_k10_x10
+      - data/flock/bc_k1_x10
+      - data/flock/offline_k1_x10
+      - data/flock/online_k1_x10
+      - data/flock/cbc_k1_x10
       - flock
     params:
       - env

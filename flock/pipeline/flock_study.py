@@ -45,8 +45,9 @@ ALGO_LABELS = {
 }
 #: Variants compared with their algorithm at the same k: one update per world-step against one per learner-step.
 VARIANTS = {"onlinews": "online"}
-#: Group suffixes: the same algorithm and k on other data, compared with the plain group and with k = 1.
-SUFFIXES = {"worlds": "1000 worlds"}
+#: Group suffixes: the same algorithm and k on other data (``x10``: ten times the learner-steps), compared
+#: with the plain group, with one learner, and with one learner on the same data.
+SUFFIXES = {"x10": "ten times the steps"}
 _GROUP = re.compile(r"^(?P<algo>[a-z0-9]+)_k(?P<k>\d+)(?:_(?P<suffix>[a-z0-9]+))?$")
 _SEED = re.compile(r"^seed_(\d+)\.json$")
 REFERENCES = {"boids": "every member a boid", "expert": "a*", "expert_continuous": "a*_c"}
@@ -116,7 +117,8 @@ def comparisons(groups: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
         if g["algo"] in VARIANTS:
             bases = [f"{VARIANTS[g['algo']]}_k{g['k']}"]
         if g["suffix"]:
-            bases = [f"{g['algo']}_k{g['k']}", f"{g['algo']}_k1"]
+            same = [f"{g['algo']}_k1_{g['suffix']}"] if g["k"] > 1 else []
+            bases = list(dict.fromkeys([f"{g['algo']}_k{g['k']}", f"{g['algo']}_k1", *same]))
         for base in bases:
             if base not in groups:
                 continue

@@ -87,11 +87,14 @@ def test_a_group_on_other_data_is_compared_with_its_plain_group_and_with_one_lea
 
     _study(tmp_path)
     for s in range(5):
-        _write(tmp_path / "bc_k10_worlds" / f"seed_{s}.json", 0.99 + 0.001 * s)
+        _write(tmp_path / "bc_k10_x10" / f"seed_{s}.json", 0.99 + 0.001 * s)
+        _write(tmp_path / "bc_k1_x10" / f"seed_{s}.json", 0.995 + 0.001 * s)
     _write(tmp_path / "bc_k10_other" / "seed_0.json", 0.5)  # a suffix the report does not know: not a group
     groups = read_groups(tmp_path)
-    assert "bc_k10_other" not in groups and groups["bc_k10_worlds"]["suffix"] == "worlds"
+    assert "bc_k10_other" not in groups and groups["bc_k10_x10"]["suffix"] == "x10"
     pairs = {(p["x"], p["y"]): p["poi"] for p in comparisons(groups)}
-    assert pairs[("bc_k10_worlds", "bc_k10")] == 1.0 and pairs[("bc_k10_worlds", "bc_k1")] == 1.0
+    assert pairs[("bc_k10_x10", "bc_k10")] == 1.0 and pairs[("bc_k10_x10", "bc_k1")] == 1.0
+    assert pairs[("bc_k10_x10", "bc_k1_x10")] == 0.0 and pairs[("bc_k1_x10", "bc_k1")] == 1.0
+    assert ("bc_k1_x10", "bc_k1_x10") not in pairs
     md = run_flock_report(tmp_path, tmp_path / "out").read_text()
-    assert "| BC | k = 10, 1000 worlds | 5 |" in md
+    assert "| BC | k = 10, ten times the steps | 5 |" in md
