@@ -44,6 +44,7 @@ nav:
   - Fine-tuning: finetuning.md
   - Memory and radii: radii.md
   - DAgger: dagger.md
+  - Many learners: many_learners.md
   - The reward: rewards.md
   - Seeds and sweeps: seeds_sweeps.md
   - Datasets: datasets.md

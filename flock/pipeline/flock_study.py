@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import re
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -214,7 +215,7 @@ def plot_scores(
     plt = _mpl()
     algos = [a for a in ALGO_LABELS if any(s["algo"] == a for s in summary.values())]
     series = sorted({(s["k"], s["suffix"]) for s in summary.values()})
-    fig, ax = plt.subplots(figsize=(9, 3.8))
+    fig, ax = plt.subplots(figsize=(11, 4))
     width = 0.8 / max(len(series), 1)
     values = []
     for j, (k, suffix) in enumerate(series):
@@ -234,11 +235,13 @@ def plot_scores(
         if key in refs:
             ax.axhline(refs[key]["normalized_score"], color="k", ls=style, lw=0.8, label=REFERENCES[key])
             values.append(refs[key]["normalized_score"])
-    ax.set_xticks(range(len(algos)), [ALGO_LABELS[a] for a in algos], fontsize=8)
-    ax.set_ylim(*score_axis(np.array(values), floor=0.5))
+    ax.set_xticks(range(len(algos)), [textwrap.fill(ALGO_LABELS[a], 16) for a in algos], fontsize=8)
+    finite = np.array(values)[np.isfinite(values)]
+    ax.set_ylim(min(0.95, np.floor((finite.min() - 0.01) * 100) / 100), max(1.02, finite.max() + 0.01))
     ax.set_ylabel(f"normalized score as {learners} learners")
-    ax.legend(fontsize=7, ncol=2)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1))
     ax.set_title(f"Deployed as {learners} learners (IQM over seeds, 95% interval)", fontsize=9)
+    fig.subplots_adjust(left=0.07, right=0.78, bottom=0.2)
     save_figure(fig, path)
 
 
@@ -251,7 +254,7 @@ def plot_curves(groups: dict[str, dict[str, Any]], summary: dict[str, dict[str, 
     tuned = [n for n in _order(summary) if summary[n]["algo"] in ("online", "onlinews", "td3")]
     if not tuned:
         return False
-    fig, ax = plt.subplots(figsize=(7, 3.4))
+    fig, ax = plt.subplots(figsize=(11, 4))
     values = []
     for name in tuned:
         found = [Path(r["policy"]).parent / "curve.csv" for r in groups[name]["seeds"].values()]
@@ -274,10 +277,11 @@ def plot_curves(groups: dict[str, dict[str, Any]], summary: dict[str, dict[str, 
     ax.set_ylim(*score_axis(np.concatenate(values), floor=0.5))
     ax.set_xlabel("learner-steps")
     ax.set_ylabel("normalized score (k learners)")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1))
     ax.set_title(
         "Fine-tuning with k learners, each evaluated as it trains (IQM over seeds, 95% band)", fontsize=9
     )
+    fig.subplots_adjust(left=0.07, right=0.66, bottom=0.13)
     save_figure(fig, path)
     return True
 
