@@ -345,26 +345,30 @@ def truncation_flags(t: int) -> tuple[np.ndarray, np.ndarray]:
     return np.zeros(t, bool), truncated
 
 
+def _stored_episode(
+    fields: dict[str, np.ndarray], episode: int, seed: int, episode_return: float, learner: int = 0
+) -> Episode:
+    """An :class:`Episode` of a rollout's per-step ``fields``, with the flags and step counter a dataset adds."""
+    t = len(fields["actions"])
+    terminated, truncated = truncation_flags(t)
+    return Episode(
+        episode=episode, seed=seed, **fields, terminated=terminated, truncated=truncated,
+        step=np.arange(t, dtype=np.int64), episode_return=episode_return, learner=learner,
+    )  # fmt: skip
+
+
 def rollout_to_episodes(r: Rollout, first_episode: int = 0) -> list[Episode]:
     """World e of ``r`` as :class:`Episode` ``first_episode + e`` (copies), as a dataset stores it."""
-    t = r.num_steps
     returns = r.returns
-    out = []
-    for e in range(r.num_worlds):
-        terminated, truncated = truncation_flags(t)
-        per_world = {f.name: np.array(getattr(r, f.name)[:, e]) for f in FIELDS if not f.stored}
-        out.append(
-            Episode(
-                episode=first_episode + e,
-                seed=int(r.seeds[e]),
-                **per_world,
-                terminated=terminated,
-                truncated=truncated,
-                step=np.arange(t, dtype=np.int64),
-                episode_return=float(returns[e]),
-            )
+    return [
+        _stored_episode(
+            {f.name: np.array(getattr(r, f.name)[:, e]) for f in FIELDS if not f.stored},
+            first_episode + e,
+            int(r.seeds[e]),
+            float(returns[e]),
         )
-    return out
+        for e in range(r.num_worlds)
+    ]
 
 
 def episodes_to_rollout(episodes: Sequence[Episode]) -> Rollout:
@@ -415,26 +419,13 @@ def learners_rollout_to_episodes(r: LearnersRollout, first_episode: int = 0) -> 
     Episode i of world e holds learner i's view (``learner=i``) and the world state of
     world e in its own member order (learner i is member i), as a dataset of k learners stores it.
     """
-    t = r.num_steps
     returns = r.returns
     out = []
     for e in range(r.num_worlds):
         for i in range(r.learners):
-            terminated, truncated = truncation_flags(t)
             at = {f.name: (e,) if f.name in WORLD_WIDE else (e, i) for f in FIELDS if not f.stored}
             own = {name: np.array(getattr(r, name)[(slice(None), *where)]) for name, where in at.items()}
-            out.append(
-                Episode(
-                    episode=first_episode + e,
-                    seed=int(r.seeds[e]),
-                    **own,
-                    terminated=terminated,
-                    truncated=truncated,
-                    step=np.arange(t, dtype=np.int64),
-                    episode_return=float(returns[e, i]),
-                    learner=i,
-                )
-            )
+            out.append(_stored_episode(own, first_episode + e, int(r.seeds[e]), float(returns[e, i]), i))
     return out
 
 

@@ -180,11 +180,10 @@ def load_rollout(paths: str | Path | Iterable[str | Path], episodes: Sequence[in
     present, and be of the same length, population and action kind. A dataset of several
     learners is refused in one line: read it with :func:`load_learners_rollout`.
     """
-    k = dataset_learners(paths)
+    infos = scan(paths)
+    k = _one_learners(infos)
     if k > 1:
-        raise FlockError(
-            f"{scan(paths)[0].path}: a dataset of {k} learners; read it with load_learners_rollout"
-        )
+        raise FlockError(f"{infos[0].path}: a dataset of {k} learners; read it with load_learners_rollout")
     try:
         return records.episodes_to_rollout(_stored_episodes(paths, episodes))
     except ValueError as exc:

@@ -127,13 +127,21 @@ def _row_states(paths: str | Path | Iterable[str | Path], cfg: EnvConfig) -> _St
     return _States(**{name: np.concatenate(x) for name, x in parts.items()})
 
 
+def _states_of_rows(paths: str | Path | Iterable[str | Path], rows: Transitions, cfg: EnvConfig) -> _States:
+    """The stored state of each of ``rows``, in their order (contiguous copies)."""
+    s = _row_states(paths, cfg)
+    at = _match(s.episode, s.learner, s.step, rows)
+    return _States(
+        **{name: np.ascontiguousarray(getattr(s, name)[at]) for name in _States.__dataclass_fields__}
+    )
+
+
 def row_worlds(
     paths: str | Path | Iterable[str | Path], rows: Transitions, cfg: EnvConfig
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The stored world each of ``rows`` started from: positions and velocities (M, N, 2), radii (M, 2)."""
-    s = _row_states(paths, cfg)
-    at = _match(s.episode, s.learner, s.step, rows)
-    return tuple(np.ascontiguousarray(x[at]) for x in (s.positions, s.velocities, s.radii))  # type: ignore[return-value]
+    s = _states_of_rows(paths, rows, cfg)
+    return s.positions, s.velocities, s.radii
 
 
 def velocity_outcomes(
@@ -145,11 +153,10 @@ def velocity_outcomes(
     m, k = velocities.shape[:2]
     if velocities.shape != (len(rows), k, 2):
         raise ValueError(f"velocities: expected ({len(rows)}, K, 2), got {velocities.shape}")
-    s = _row_states(paths, cfg)
-    at = _match(s.episode, s.learner, s.step, rows)
-    pos, vel, rad = (np.ascontiguousarray(x[at]) for x in (s.positions, s.velocities, s.radii))
+    s = _states_of_rows(paths, rows, cfg)
+    pos, vel, rad = s.positions, s.velocities, s.radii
     if s.learner_vel.shape[1] > 1:  # several learners: the others keep the velocities they took
-        rewards, next_obs = learner_outcomes(pos, vel, s.learner_vel[at], s.learner[at], velocities, cfg, rad)
+        rewards, next_obs = learner_outcomes(pos, vel, s.learner_vel, s.learner, velocities, cfg, rad)
         return VelocityOutcomes(velocities, rewards, next_obs, pos, vel, rad)
     dyn = Dynamics(cfg)
     outs = [dyn.transition_velocities(pos, vel, velocities[:, j], rad) for j in range(k)]

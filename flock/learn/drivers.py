@@ -249,9 +249,8 @@ def _draw(
     on, off = buffer.sample(rngs, n_on, count), offline.sample(rngs, n_off, count)
     s = len(rngs)
     return tuple(
-        torch.cat(
-            [x.reshape(s, count, n_on, *x.shape[2:]), y.reshape(s, count, n_off, *y.shape[2:])], 2
-        ).reshape(s, count * b, *x.shape[2:])
+        torch.cat([x.reshape(s, count, n_on, *x.shape[2:]), y.reshape(s, count, n_off, *y.shape[2:])], 2)
+        .reshape(s, count * b, *x.shape[2:])
         for x, y in zip(on, off)
     )
 
@@ -268,15 +267,15 @@ class _Online:
 
 
 def _replays(
-    algo: Algorithm, batch: SeedRuns, fields: dict[str, Any], dataset: Any, rows: int
+    algo: Algorithm, batch: SeedRuns, fields: dict[str, Any], dataset: Any, per: int
 ) -> tuple[Replay, Replay | None, float]:
     """The online replay, and the dataset as a replay of its own (RLPD) with its share of every minibatch.
 
-    ``rows``: the env rows of one member (its worlds times their learners).
+    ``per``: the env rows of one member (its worlds times their learners).
 
     Without ``offline_fraction`` the dataset's last ``online.buffer_size`` rows seed the replay instead.
     """
-    on, steps, members, per = batch.cfg.online, batch.cfg.env.episode_steps, len(algo.seeds), rows
+    on, steps, members = batch.cfg.online, batch.cfg.env.episode_steps, len(algo.seeds)
 
     def replay(rows: int) -> Replay:
         """A replay of ``rows`` transitions: whole episodes for a recurrent algorithm."""

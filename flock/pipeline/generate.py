@@ -116,9 +116,7 @@ class Behaviour:
     policy: Any  # a flock.rollout.Policy
     name: str  # the metadata's behaviour_policy
     sha256: str = ""  # of the checkpoint behind it, if any
-    config: dict[str, Any] = dataclasses.field(
-        default_factory=dict
-    )  # more of what the data depends on, beside env and generate
+    config: dict[str, Any] = dataclasses.field(default_factory=dict)  # more of what the data depends on, beside env and generate
 
 
 def _rollout_shard(

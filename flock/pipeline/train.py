@@ -134,9 +134,7 @@ def _run_dagger(
     return train.one_by_one(lambda c, f, _: run_dagger(c, f, **kw), "dagger", cfg, out, seeds, None, resume)
 
 
-def clone(
-    cfg: Config, data: list[Path], out: Path, *, algo: str, init: Path | None = None, **kw: Any
-) -> dict:
+def clone(cfg: Config, data: list[Path], out: Path, *, algo: str, init: Path | None = None, **kw: Any) -> dict:
     """Behaviour cloning with ``algo`` (bc, cbc, rbc) on the datasets ``data`` into ``out``; its metrics.
 
     The rows are split by episode with ``bc.seed``; discrete cloning fits the soft targets of

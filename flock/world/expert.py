@@ -111,15 +111,13 @@ def learner_outcomes(
     cand = np.broadcast_to(np.asarray(candidates, np.float64), (m, *np.shape(candidates)[-2:]))
     n_cand = cand.shape[1]
     who = np.asarray(learner, np.int64)
-    rad = np.broadcast_to(
-        np.asarray((cfg.inner_radius, cfg.outer_radius) if radii is None else radii, np.float64), (m, 2)
-    )
+    rad = world_radii(cfg, m, radii)
     dyn = Dynamics(cfg, backend)
     rewards = np.empty((m, n_cand))
     obs = np.empty((m, n_cand, OBS_DIM), np.float32)
     for lo in range(0, m, chunk):
         rows = slice(lo, min(lo + chunk, m))
-        c = len(range(m)[rows])
+        c = rows.stop - lo
         worlds = np.repeat(np.asarray(learner_vel[rows], np.float64)[:, None], n_cand, axis=1)  # (c, K, k, 2)
         worlds[np.arange(c), :, who[rows]] = cand[rows]
         tr = dyn.transition_learners(
