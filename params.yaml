@@ -212,3 +212,5 @@ td3:
   symmetric_sampling: true
   finetune_method: wsrl
   wsrl_steps: 5000
+  # docs/finetuning.md: finetune_method pex takes the learned actor's velocity where Q beats the start's by this
+  pex_margin: 0.0

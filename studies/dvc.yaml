@@ -1469,6 +1469,43 @@ stages:
     outs:
       - data/seeds/td3_gamma99
 
+  finetune_td3_pex:
+    desc: TD3 fine-tuning as a policy set (PEX) - the TD3+BC start kept frozen beside the learning actor, the critics choosing - with the default's warm-ups and BC term; 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
+      data/seeds/td3_pex --seeds 5 --no-progress --no-record --set td3.finetune_method=pex
+    deps:
+      - data/seeds/td3bc
+      - flock
+    params:
+      - env
+      - reward
+      - td3
+      - evaluate
+      - online
+    outs:
+      - data/seeds/td3_pex
+
+  finetune_td3_pex_free:
+    desc: TD3 fine-tuning as a policy set (PEX) whose learning actor has no BC term; 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
+      data/seeds/td3_pex_free --seeds 5 --no-progress --no-record --set td3.finetune_method=pex --set
+      td3.finetune_bc_weight=0
+    deps:
+      - data/seeds/td3bc
+      - flock
+    params:
+      - env
+      - reward
+      - td3
+      - evaluate
+      - online
+    outs:
+      - data/seeds/td3_pex_free
+
   finetune_report:
     desc: each fine-tuning method over seeds against its TD3+BC start and the default (seeds_td3)
     wdir: ..

@@ -19,6 +19,7 @@ its new one, and moves an old checkpoint's config.
 from flock.config.checks import ConfigError, Section, setting, validate
 from flock.config.learn import (
     COMPILE_MODES,
+    FROM_INIT_METHODS,
     BCConfig,
     CloningConfig,
     DaggerConfig,
@@ -44,7 +45,7 @@ from flock.config.world import (
 )
 
 __all__ = [
-    "COMPILE_MODES", "RADII_MODES", "RENAMED", "REWARD_KINDS", "UPDATE_ORDERS", "BCConfig", "CloningConfig", "Config",
+    "COMPILE_MODES", "FROM_INIT_METHODS", "RADII_MODES", "RENAMED", "REWARD_KINDS", "UPDATE_ORDERS", "BCConfig", "CloningConfig", "Config",
     "ConfigError", "DaggerConfig", "DDQNConfig", "DQNConfig", "DRQNConfig", "EnvConfig", "EvaluateConfig", "GenerateConfig",
     "OfflineConfig", "OnlineConfig", "RewardConfig", "RunConfig", "Section", "TD3Config", "apply_overrides",
     "config_from_saved", "for_stage", "load_config", "old_key_message", "setting", "validate",

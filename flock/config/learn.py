@@ -22,7 +22,9 @@ from flock.config.checks import setting as _help
 #: ``<driver>.compile``: whether a training stage compiles its update step (docs/performance.md).
 COMPILE_MODES = ("auto", "on", "off")
 #: ``<algorithm>.finetune_method``: how a run from ``--init`` fills its replay (docs/finetuning.md).
-FINETUNE_METHODS = ("dataset", "wsrl", "calql")
+FINETUNE_METHODS = ("dataset", "wsrl", "calql", "pex")
+#: The methods that fill the replay with the ``--init`` policy's own steps, without ``--data``.
+FROM_INIT_METHODS = ("wsrl", "pex")
 
 
 def _finetune_method(default: str) -> str:
@@ -30,7 +32,9 @@ def _finetune_method(default: str) -> str:
     return _help(
         "fine-tuning from --init: dataset (--data joins the replay, as the algorithm says), wsrl (no --data: "
         "the --init policy acts alone for wsrl_steps environment steps, filling the replay, before the first "
-        "update) or calql (drqn: as dataset, the CQL term calibrated by each episode's Monte-Carlo returns)",
+        "update), calql (drqn: as dataset, the CQL term calibrated by each episode's Monte-Carlo returns) or pex "
+        "(td3, ddpg: as wsrl, the --init actor kept frozen beside the learning one, the critics choosing "
+        "between them)",
         default,
         choices=FINETUNE_METHODS,
     )
@@ -39,7 +43,7 @@ def _finetune_method(default: str) -> str:
 def _wsrl_steps() -> int:
     """The ``wsrl_steps`` field: WSRL's warm-up, in place of ``online.learning_starts``."""
     return _help(
-        "finetune_method wsrl: environment steps the --init policy acts before the first update (in place of "
+        "finetune_method wsrl or pex: environment steps the --init policy acts before the first update (in place of "
         "online.learning_starts); must be shorter than the run",
         5000,
         low=1,
@@ -397,3 +401,9 @@ class TD3Config(Section):
     )
     finetune_method: str = _finetune_method("wsrl")
     wsrl_steps: int = _wsrl_steps()
+    pex_margin: float = _help(
+        "finetune_method pex: the learned actor's velocity is taken where the critics value it more than "
+        "this above the start actor's (the smaller critic's Q; 0: wherever it is higher)",
+        0.0,
+        low=0,
+    )

@@ -24,6 +24,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from flock.learn.losses import policy_set_choice
 from flock.rollout import StatelessPolicy
 from flock.world.spaces import OBS_DIM
 
@@ -190,12 +191,17 @@ class Critic(Members):
 
 
 class ActorCritic(nn.Module):
-    """One seed's actor and (optionally) critics: what a continuous model file holds."""
+    """One seed's actor and (optionally) critics: what a continuous model file holds.
 
-    def __init__(self, actor: Actor, critic: Critic | None = None) -> None:
+    A policy set (``td3.finetune_method`` pex) also holds ``start``, the frozen actor it was fine-tuned
+    from; its policy is then :class:`PolicySet`, which the critics choose for.
+    """
+
+    def __init__(self, actor: Actor, critic: Critic | None = None, start: Actor | None = None) -> None:
         super().__init__()
         self.actor = actor
         self.critic = critic
+        self.start = start
 
 
 def parts(state: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:
@@ -221,6 +227,11 @@ def flat_view(module: nn.Module, pad: int = 64) -> torch.Tensor:
     return flat
 
 
+def set_values(critic: Critic, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    """The value a policy set chooses by: the smaller of each member's critics (S, B), as TD3's target takes."""
+    return critic(obs, actions).min(-2).values
+
+
 class ContinuousPolicy(StatelessPolicy):
     """The deterministic policy of an actor's members, one per block of worlds: obs (S * W, obs_dim) -> (S * W, 2)."""
 
@@ -235,3 +246,25 @@ class ContinuousPolicy(StatelessPolicy):
     def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
         x = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device)
         return self.actor(x.reshape(self.actor.members, -1, self.obs_dim)).reshape(-1, ACT_DIM).cpu().numpy()
+
+
+class PolicySet(ContinuousPolicy):
+    """A policy set's greedy policy: per state, the learned actor's velocity where the critics value it
+    more than ``margin`` above the frozen start actor's, the start's elsewhere (docs/finetuning.md)."""
+
+    def __init__(
+        self, actor: Actor, start: Actor, critic: Critic, margin: float, name: str = "policy set",
+        device: str | torch.device = "cpu",
+    ) -> None:  # fmt: skip
+        super().__init__(actor, name, device)
+        self.start, self.critic, self.margin = start.to(device), critic.to(device), float(margin)
+
+    @torch.inference_mode()
+    def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
+        x = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device)
+        x = x.reshape(self.actor.members, -1, self.obs_dim)
+        new, start = self.actor(x), self.start(x)
+        chosen = policy_set_choice(
+            start, new, set_values(self.critic, x, start), set_values(self.critic, x, new), self.margin
+        )
+        return chosen.reshape(-1, ACT_DIM).cpu().numpy()

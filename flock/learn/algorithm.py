@@ -16,7 +16,7 @@ from typing import Any, ClassVar, Literal, TypeVar
 import numpy as np
 import torch
 
-from flock.config import Config, EnvConfig, RunConfig, for_stage
+from flock.config import FROM_INIT_METHODS, Config, EnvConfig, RunConfig, for_stage
 from flock.errors import FlockError
 from flock.rollout import Policy
 
@@ -161,7 +161,7 @@ class Algorithm:
                 f"{self.section}.finetune_method: --algo {self.name} has no method {self.finetune_method} "
                 f"(its methods: {', '.join(self.finetune_methods)})"
             )
-        if self.finetune_method == "wsrl":
+        if self.finetune_method in FROM_INIT_METHODS:
             self.learning_starts = setup.own.wsrl_steps
             if self.learning_starts >= self.total:
                 raise FlockError(

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from flock.config import Config
+from flock.config import FROM_INIT_METHODS, Config
 from flock.errors import FlockError
 from flock.evaluate import evaluate, evaluation_seeds, reference_returns
 from flock.learn.algorithm import Algorithm
@@ -370,9 +370,11 @@ def _train_chunk(
 def check_finetune(algo: Algorithm, dataset: Any) -> None:
     """One line for a fine-tuning run given a dataset its method does not use (docs/finetuning.md); the
     method's own settings are checked where the algorithm reads them (:class:`Algorithm`)."""
-    if algo.finetune_method == "wsrl" and dataset is not None:
+    if algo.finetune_method in FROM_INIT_METHODS and dataset is not None:
         key = f"{algo.section}.finetune_method"
-        raise FlockError(f"{key} is wsrl, which fine-tunes without --data: drop --data, or set {key}=dataset")
+        raise FlockError(
+            f"{key} is {algo.finetune_method}, which fine-tunes without --data: drop --data, or set {key}=dataset"
+        )
 
 
 def run_online(

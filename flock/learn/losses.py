@@ -92,6 +92,15 @@ def td3_target(
     return rewards + gamma * (1.0 - terminated.float()) * q_next.min(-2).values
 
 
+def policy_set_choice(
+    start: torch.Tensor, new: torch.Tensor, q_start: torch.Tensor, q_new: torch.Tensor, margin: float
+) -> torch.Tensor:
+    """PEX's choice between two policies' velocities (Zhang et al. 2023), made greedy and conservative:
+    the new policy's velocity where its value exceeds the start's by more than ``margin``, the start's
+    elsewhere. ``start``, ``new`` (S, B, 2); ``q_start``, ``q_new`` (S, B) -> (S, B, 2)."""
+    return torch.where((q_new > q_start + margin).unsqueeze(-1), new, start)
+
+
 def critic_loss(q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Each member's sum over its critics of the mean squared TD error: ``q`` (S, C, B), ``target`` (S, B) -> (S,)."""
     return (q - target.unsqueeze(-2)).square().mean(-1).sum(-1)

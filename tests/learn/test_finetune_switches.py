@@ -112,7 +112,7 @@ def test_wsrl_is_the_run_without_data_that_starts_learning_after_wsrl_steps(td3_
     [
         ((), True, "td3.finetune_method is wsrl, which fine-tunes without --data"),
         (("td3.wsrl_steps=120",), False, "td3.wsrl_steps (120) is not shorter than the run (120 steps)"),
-        (("td3.finetune_method=pex",), False, "td3.finetune_method"),
+        (("td3.finetune_method=bogus",), False, "td3.finetune_method"),
         (("td3.finetune_critic_warmup=500",), False, "td3.finetune_critic_warmup (500 updates) is not shorter"),
     ],
 )
@@ -280,5 +280,6 @@ def test_a_method_the_algorithm_does_not_have_is_one_line(algo, td3_model, ddqn_
                             str(tmp_path / "x"), "--no-progress", "--no-record",
                             *sets(f"{algo}.finetune_method=calql")])  # fmt: skip
     assert r.exit_code != 0 and "Traceback" not in r.output, r.output
-    want = f"{algo}.finetune_method: --algo {algo} has no method calql (its methods: dataset, wsrl)"
+    methods = "dataset, wsrl, pex" if algo == "td3" else "dataset, wsrl"
+    want = f"{algo}.finetune_method: --algo {algo} has no method calql (its methods: {methods})"
     assert r.output.strip() == f"flock: error: {want}"

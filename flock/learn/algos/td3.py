@@ -41,11 +41,27 @@ import torch
 
 from flock.config import TD3Config
 from flock.errors import FlockError
-from flock.learn.actor_critic import Actor, ActorCritic, ContinuousPolicy, Critic, flat_view, parts
+from flock.learn.actor_critic import (
+    Actor,
+    ActorCritic,
+    ContinuousPolicy,
+    Critic,
+    PolicySet,
+    flat_view,
+    parts,
+    set_values,
+)
 from flock.learn.algorithm import Algorithm, Setup
 from flock.learn.checkpoint import check_init_width, saved_obs_dim
 from flock.learn.continuous import check_continuous_init, continuous_policy_from_checkpoint, expert_velocities
-from flock.learn.losses import actor_loss, critic_loss, smoothed_target_actions, td3_bc_actor_loss, td3_target
+from flock.learn.losses import (
+    actor_loss,
+    critic_loss,
+    policy_set_choice,
+    smoothed_target_actions,
+    td3_bc_actor_loss,
+    td3_target,
+)
 from flock.learn.optim import LeanAdam, apply_loss
 from flock.world.dynamics import Dynamics
 from flock.world.spaces import append_radii
@@ -60,6 +76,7 @@ class TD3(Algorithm):
     stages: ClassVar[tuple[str, ...]] = ("online",)
     loss_names = ("critic_loss", "actor_loss")
     compiled_steps = ("_critic_step", "_actor_step")
+    finetune_methods = ("dataset", "wsrl", "pex")
 
     def prepare(self, setup: Setup) -> None:
         #: The ``td3`` section as this stage uses it (its ``offline_``/``finetune_`` overlay applied).
@@ -83,9 +100,11 @@ class TD3(Algorithm):
         self._bc_weights: dict[float, torch.Tensor] = {}
         #: Fraction of every online minibatch drawn from the dataset (finetune_method dataset, --data): RLPD.
         self.offline_fraction = 0.5 if self.finetune_method == "dataset" and t.symmetric_sampling else 0.0
+        #: finetune_method pex: the --init actor stays, frozen, beside the learning one (:func:`~flock.learn.losses.policy_set_choice`).
+        self.policy_set, self.margin = self.finetune_method == "pex", t.pex_margin
         self.obs_mean, self.obs_std = setup.obs_mean, setup.obs_std
 
-    def new_member(self, init: str | Path | None, setup: Setup) -> tuple[Actor, Critic]:
+    def new_member(self, init: str | Path | None, setup: Setup) -> tuple[Actor, ...]:
         t, width = self.t, len(self.obs_mean)  # 13 with env.observe_radii
         actor = Actor(1, t.actor_hidden, t.negative_slope, width)
         critic = Critic(1, 2 if t.twin_critics else 1, t.critic_hidden, t.negative_slope, t.layer_norm, width)
@@ -93,12 +112,14 @@ class TD3(Algorithm):
         critic.set_normalization(self.obs_mean, self.obs_std)
         if init is not None:
             self._init_member(init, actor, critic)
-        return actor, critic
+        return (actor, critic, actor.member(0)) if self.policy_set else (actor, critic)
 
-    def assemble(self, members: list[tuple[Actor, Critic]], setup: Setup) -> None:
-        actors, critics = [a for a, _ in members], [c for _, c in members]
+    def assemble(self, members: list[tuple[Actor, ...]], setup: Setup) -> None:
+        actors, critics = [m[0] for m in members], [m[1] for m in members]
         dev, t = self.device, self.t
         self.actor, self.critic = Actor.cat(actors).to(dev).train(), Critic.cat(critics).to(dev).train()
+        #: The policy set's frozen start actors (None unless finetune_method pex).
+        self.start = Actor.cat([m[2] for m in members]).to(dev).requires_grad_(False) if self.policy_set else None
         self.actor_target, self.critic_target = Actor.cat(actors).to(dev), Critic.cat(critics).to(dev)
         self.actor_opt = LeanAdam(self.actor, t.actor_lr, pad=True)
         self.critic_opt = LeanAdam(self.critic, t.critic_lr, pad=True)
@@ -137,17 +158,24 @@ class TD3(Algorithm):
         return {
             "actor": self.actor, "critic": self.critic, "actor_target": self.actor_target,
             "critic_target": self.critic_target, "actor_optimizer": self.actor_opt.opt,
-            "critic_optimizer": self.critic_opt.opt,
+            "critic_optimizer": self.critic_opt.opt, **({"start_actor": self.start} if self.policy_set else {}),
         }  # fmt: skip
 
     def ready(self) -> None:
-        self._explorer = ContinuousPolicy(self.actor, self.stage, self.device)
+        self._explorer = self._policy(self.actor, self.critic, self.start, self.stage)
+
+    def _policy(self, actor: Actor, critic: Critic, start: Actor | None, name: str) -> ContinuousPolicy:
+        if start is None:
+            return ContinuousPolicy(actor, name, self.device)
+        return PolicySet(actor, start, critic, self.margin, name, self.device)
 
     def member(self, k: int) -> ActorCritic:
-        return ActorCritic(self.actor.member(k), self.critic.member(k))
+        start = self.start.member(k) if self.policy_set else None
+        return ActorCritic(self.actor.member(k), self.critic.member(k), start)
 
     def policy(self, name: str, k: int = 0) -> ContinuousPolicy:
-        return ContinuousPolicy(self.actor.member(k).eval(), name, self.device)
+        start = self.start.member(k).eval() if self.policy_set else None
+        return self._policy(self.actor.member(k).eval(), self.critic.member(k).eval(), start, name)
 
     @classmethod
     def policy_from_checkpoint(cls, ckpt: dict[str, Any], path: Any, device: str) -> ContinuousPolicy:
@@ -171,8 +199,13 @@ class TD3(Algorithm):
         return torch.stack([torch.randn(shape, generator=g, device=next_obs.device) for g in self.gens])
 
     def target_actions(self, next_obs: torch.Tensor, noise: torch.Tensor | None) -> torch.Tensor:
-        """The target actor's velocities, smoothed with the members' clipped ``noise`` when there is any."""
+        """The target actor's velocities (a policy set's: its choice by the target critics), smoothed with
+        the members' clipped ``noise`` when there is any."""
         a = self.actor_target(next_obs)
+        if self.policy_set:
+            start = self.start(next_obs)
+            q_start, q_new = (set_values(self.critic_target, next_obs, x) for x in (start, a))
+            a = policy_set_choice(start, a, q_start, q_new, self.margin)
         if noise is None:
             return a
         return smoothed_target_actions(a, noise * self.target_noise, self.noise_clip)
@@ -242,7 +275,8 @@ class TD3(Algorithm):
         rngs: list[np.random.Generator],
         upcoming: tuple[torch.Tensor, ...] | None,
     ) -> np.ndarray:
-        """Uniform velocities for the first ``random_steps``, then the actor's plus Gaussian noise, clipped."""
+        """Uniform velocities for the first ``random_steps``, then the actor's (a policy set's choice) plus
+        Gaussian noise, clipped."""
         worlds = len(obs) // len(self.seeds)
         if step < self.random_steps:
             return np.concatenate([g.uniform(-1.0, 1.0, (worlds, 2)) for g in rngs]).astype(np.float32)
