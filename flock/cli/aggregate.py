@@ -37,14 +37,26 @@ def register(app: typer.Typer) -> None:
                 help="also give P(X > Y) for the groups X:Y, e.g. --compare continuous:discrete (repeatable)",
             ),
         ] = None,
+        only: Annotated[
+            list[str] | None,
+            typer.Option(
+                "--group",
+                help="take only this group, NAME or NAME=LABEL (the label of its curve, bar and rows); "
+                "repeatable, in the figures' order (default: every group)",
+            ),
+        ] = None,
         resamples: Annotated[
             int, typer.Option("--resamples", min=100, help="bootstrap resamples of every interval")
         ] = 10_000,
     ) -> None:
         """Final scores over seeds (mean, IQM, 95% bootstrap CI), probability of improvement, IQM learning curves."""
-        from flock.pipeline.aggregate import parse_pair, run_aggregate  # matplotlib, scipy: only when run
+        # matplotlib, scipy: imported only when the command runs
+        from flock.pipeline.aggregate import parse_group, parse_pair, run_aggregate
 
-        result = run_aggregate(root, out, pairs=[parse_pair(p) for p in pairs or []], n_resamples=resamples)
+        result = run_aggregate(
+            root, out, pairs=[parse_pair(p) for p in pairs or []], only=[parse_group(g) for g in only or []],
+            n_resamples=resamples,
+        )  # fmt: skip
 
         def interval(low: float, high: float, digits: int = 3) -> str:
             if not (math.isfinite(low) and math.isfinite(high)):

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -188,9 +188,17 @@ def _band(curves: dict[int, tuple[np.ndarray, np.ndarray] | str], **kw: Any) -> 
 
 
 def aggregate(
-    root: Path, *, confidence: float = CONFIDENCE, n_resamples: int = N_RESAMPLES, seed: int = SEED
+    root: Path,
+    *,
+    confidence: float = CONFIDENCE,
+    n_resamples: int = N_RESAMPLES,
+    seed: int = SEED,
+    only: Sequence[tuple[str, str | None]] = (),
 ) -> dict[str, dict[str, Any]]:
     """One entry per group under ``root``: its seeds' final normalized scores, their summary and curve band.
+
+    ``only``: (group, label) pairs, the groups to take, in this order, with these labels (None: the
+    group's usual one); empty: every group.
 
     Each entry: ``label``, ``stage``, ``n_seeds``, ``seeds`` (the seed numbers), ``scores`` (the
     final normalized score of each, same order), ``runs`` (the folders), ``episodes`` (evaluation
@@ -202,13 +210,19 @@ def aggregate(
     kw = {"confidence": confidence, "n_resamples": n_resamples, "seed": seed}
     out: dict[str, dict[str, Any]] = {}
     groups = find_groups(root)
+    labels = dict(only)
+    if only:
+        for name in labels:
+            if name not in groups:
+                raise FlockError(f"--group {name}: no group {name} in {root} (groups: {', '.join(groups)})")
+        groups = {name: groups[name] for name in labels}
     _check_evaluated(groups)
     for group, runs in groups.items():
         read = {k: _final_score(run) for k, run in runs.items()}
         stages = sorted({_stage(run, group) for run in runs.values()})
         scores = [score for score, _ in read.values()]
         out[group] = {
-            "label": POLICY_LABELS.get(group, group),
+            "label": labels.get(group) or POLICY_LABELS.get(group, group),
             "stage": stages[0] if len(stages) == 1 else "step",
             "n_seeds": len(runs),
             "seeds": list(runs),
@@ -417,24 +431,34 @@ def parse_pair(text: str) -> tuple[str, str]:
     return x, y
 
 
+def parse_group(text: str) -> tuple[str, str | None]:
+    """``NAME`` or ``NAME=LABEL`` as (NAME, LABEL or None)."""
+    name, sep, label = text.partition("=")
+    if not name or (sep and not label.strip()):
+        raise FlockError(f"--group {text}: expected a group name, or NAME=LABEL")
+    return name, label.strip() if sep else None
+
+
 def run_aggregate(
     root: Path,
     out: Path | None = None,
     *,
     pairs: Iterable[tuple[str, str]] = (),
+    only: Sequence[tuple[str, str | None]] = (),
     confidence: float = CONFIDENCE,
     n_resamples: int = N_RESAMPLES,
     seed: int = SEED,
 ) -> dict[str, Any]:
     """Aggregate ``root`` and write ``aggregate.json``, ``results.md`` and the figures into ``out`` (default ``root``).
 
-    ``pairs`` are compared beside the headline pairs; each must name groups that exist.
+    ``pairs`` are compared beside the headline pairs; each must name groups that exist. ``only``: the
+    groups to take, in order, with their labels (:func:`aggregate`).
     Returns what ``aggregate.json`` holds (with NaN where the file has null).
     """
     root = Path(root)
     out = root if out is None else Path(out)
     kw = {"confidence": confidence, "n_resamples": n_resamples, "seed": seed}
-    agg = aggregate(root, **kw)
+    agg = aggregate(root, only=only, **kw)
     pairs = list(pairs)
     for x, y in pairs:
         for g in (x, y):

@@ -309,3 +309,22 @@ def test_flock_metrics_are_summarized_where_every_seed_has_them(tmp_path):
     assert metrics["polarization"]["values"] == [0.5, 0.6, 0.7]
     text = (tmp_path / "out" / "results.md").read_text()
     assert "## Flock metrics" in text and "| policy | polarization |" in text and "| a | 0.600 [" in text
+
+
+def test_groups_taken_in_order_with_their_labels(results, tmp_path):
+    out = tmp_path / "only"
+    r = invoke(results, "--out", out, "--group", "offline=offline, relabelled", "--group", "bc")
+    assert r.exit_code == 0, r.output
+    data = json.loads((out / "aggregate.json").read_text())
+    assert list(data["groups"]) == ["offline", "bc"]
+    assert data["groups"]["offline"]["label"] == "offline, relabelled"
+    assert data["groups"]["bc"]["label"] == "behaviour cloning"
+    r = invoke(results, "--out", tmp_path / "one", "--group", "bc")
+    assert list(json.loads((tmp_path / "one" / "aggregate.json").read_text())["groups"]) == ["bc"]
+
+
+def test_cli_bad_group(results, tmp_path):
+    line = one_line(invoke(results, "--out", tmp_path / "o", "--group", "online"))
+    assert "--group online: no group online" in line and "bc, offline" in line
+    assert "expected a group name, or NAME=LABEL" in one_line(invoke(results, "--group", "bc="))
+    assert not (tmp_path / "o").exists()
