@@ -208,9 +208,10 @@ td3:
   finetune_actor_lr: 0.0001
   finetune_critic_lr: 0.0001
   finetune_explore_noise: 0.05
-  finetune_bc_weight: 5.0
+  finetune_bc_weight: 0.0
   symmetric_sampling: true
-  finetune_method: wsrl
+  # docs/finetuning.md: a policy set, the TD3+BC start frozen beside the learning actor
+  finetune_method: pex
   wsrl_steps: 5000
-  # docs/finetuning.md: finetune_method pex takes the learned actor's velocity where Q beats the start's by this
-  pex_margin: 0.0
+  # the learned actor's velocity is taken where the critics value it this much above the start's
+  pex_margin: 0.3

@@ -34,7 +34,7 @@ SEED_LABELS = {
     "online_scratch": "online Double DQN from scratch (the paper's run)",
     "cbc": "continuous BC (regression on a\\*_c)",
     "td3bc": "TD3+BC (seed k from continuous BC seed k)",
-    "td3": "TD3 fine-tuning (WSRL with the BC term, seed k from TD3+BC seed k)",
+    "td3": "TD3 fine-tuning (a policy set with margin 0.3, seed k from TD3+BC seed k)",
 }
 #: The comparisons of the seed study, as the results pages name them.
 PAIR_LABELS = {

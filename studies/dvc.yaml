@@ -27,7 +27,7 @@ stages:
     wdir: ..
     cmd: >-
       flock train --stage offline --data data/dataset --init data/seeds/bc/seed_{seed}/model.pt
-      --out data/seeds/offline --seeds 5 --no-progress --no-record
+      --out data/seeds/offline --seeds 5 --no-progress --no-record --set offline.eval_episodes=600
     deps:
       - data/dataset
       - data/seeds/bc
@@ -45,7 +45,7 @@ stages:
     wdir: ..
     cmd: >-
       flock train --stage online --init data/seeds/offline/seed_{seed}/model.pt --data data/dataset
-      --out data/seeds/online --seeds 5 --no-progress --no-record
+      --out data/seeds/online --seeds 5 --no-progress --no-record --set online.eval_episodes=600
     deps:
       - data/dataset
       - data/seeds/offline
@@ -109,7 +109,7 @@ stages:
       - data/seeds/td3bc
 
   seeds_td3:
-    desc: TD3 fine-tuning (100,000 steps; the default, WSRL with a critic warm-up and the BC term kept), 5 seeds, seed k from TD3+BC seed k
+    desc: TD3 fine-tuning (100,000 steps; the default, a policy set with margin 0.3 whose learning actor has no BC term), 5 seeds, seed k from TD3+BC seed k
     wdir: ..
     cmd: >-
       flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt
@@ -189,7 +189,9 @@ stages:
   seeds_report:
     desc: mean, IQM and 95% CI per stage, probabilities of improvement, learning curves with bands
     wdir: ..
-    cmd: flock aggregate data/seeds --out data/seeds/report --compare td3bc:cbc --compare td3:td3bc
+    cmd: >-
+      flock aggregate data/seeds --out data/seeds/report --compare td3bc:cbc --compare td3:td3bc --group bc
+      --group offline --group online --group online_scratch --group cbc --group td3bc --group td3
     deps:
       - data/seeds/bc
       - data/seeds/offline
@@ -1452,11 +1454,11 @@ stages:
       - data/seeds/td3_wsrl_bc_slow
 
   finetune_td3_gamma99:
-    desc: TD3 fine-tuning, the default (WSRL, critic warm-up, BC term 5) with the discount at 0.99 (td3.gamma); 5 seeds
+    desc: TD3 fine-tuning, the earlier default (WSRL, critic warm-up, BC term 5) with the discount at 0.99 (td3.gamma); 5 seeds
     wdir: ..
     cmd: >-
       flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
-      data/seeds/td3_gamma99 --seeds 5 --no-progress --no-record --set td3.gamma=0.99
+      data/seeds/td3_gamma99 --seeds 5 --no-progress --no-record --set td3.gamma=0.99 --set td3.finetune_method=wsrl --set td3.finetune_bc_weight=5
     deps:
       - data/seeds/td3bc
       - flock
@@ -1474,7 +1476,8 @@ stages:
     wdir: ..
     cmd: >-
       flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
-      data/seeds/td3_pex --seeds 5 --no-progress --no-record --set td3.finetune_method=pex
+      data/seeds/td3_pex --seeds 5 --no-progress --no-record --set td3.finetune_method=pex --set
+      td3.finetune_bc_weight=5 --set td3.pex_margin=0
     deps:
       - data/seeds/td3bc
       - flock
@@ -1493,7 +1496,7 @@ stages:
     cmd: >-
       flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
       data/seeds/td3_pex_free --seeds 5 --no-progress --no-record --set td3.finetune_method=pex --set
-      td3.finetune_bc_weight=0
+      td3.finetune_bc_weight=0 --set td3.pex_margin=0
     deps:
       - data/seeds/td3bc
       - flock
@@ -1506,28 +1509,205 @@ stages:
     outs:
       - data/seeds/td3_pex_free
 
+  finetune_td3_pex_m01:
+    desc: TD3 fine-tuning as a policy set (PEX) whose learning actor has no BC term, the learned velocity taken where its value beats the start's by more than 0.1; 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
+      data/seeds/td3_pex_m01 --seeds 5 --no-progress --no-record --set td3.finetune_method=pex --set
+      td3.finetune_bc_weight=0 --set td3.pex_margin=0.1
+    deps:
+      - data/seeds/td3bc
+      - flock
+    params:
+      - env
+      - reward
+      - td3
+      - evaluate
+      - online
+    outs:
+      - data/seeds/td3_pex_m01
+
+  finetune_td3_pex_m05:
+    desc: TD3 fine-tuning as a policy set (PEX) whose learning actor has no BC term, the learned velocity taken where its value beats the start's by more than 0.5; 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
+      data/seeds/td3_pex_m05 --seeds 5 --no-progress --no-record --set td3.finetune_method=pex --set
+      td3.finetune_bc_weight=0 --set td3.pex_margin=0.5
+    deps:
+      - data/seeds/td3bc
+      - flock
+    params:
+      - env
+      - reward
+      - td3
+      - evaluate
+      - online
+    outs:
+      - data/seeds/td3_pex_m05
+
+  finetune_td3_pex_m02:
+    desc: TD3 fine-tuning as a policy set (PEX) whose learning actor has no BC term, the learned velocity taken where its value beats the start's by more than 0.2; 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
+      data/seeds/td3_pex_m02 --seeds 5 --no-progress --no-record --set td3.finetune_method=pex --set
+      td3.finetune_bc_weight=0 --set td3.pex_margin=0.2
+    deps:
+      - data/seeds/td3bc
+      - flock
+    params:
+      - env
+      - reward
+      - td3
+      - evaluate
+      - online
+    outs:
+      - data/seeds/td3_pex_m02
+
+  finetune_td3_wsrl_bc5:
+    desc: TD3 fine-tuning, the earlier default - WSRL with its critic warm-up, and TD3+BC's actor loss kept at weight 5; 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
+      data/seeds/td3_wsrl_bc5 --seeds 5 --no-progress --no-record --set td3.finetune_method=wsrl --set td3.finetune_bc_weight=5
+    deps:
+      - data/seeds/td3bc
+      - flock
+    params:
+      - env
+      - reward
+      - td3
+      - evaluate
+      - online
+    outs:
+      - data/seeds/td3_wsrl_bc5
+
+  # The default against the earlier one on five seeds that chose neither (seeds 5-9, from their own
+  # continuous BC and TD3+BC): the check on the choice the 5 seeds above made.
+
+  fresh_cbc:
+    desc: continuous BC, seeds 5-9
+    wdir: ..
+    cmd: >-
+      flock train --stage bc --algo cbc --data data/dataset_continuous --out data/confirm/cbc --seeds 5-9
+      --no-progress --no-record
+    deps:
+      - data/dataset_continuous
+      - flock
+    params:
+      - env
+      - cloning
+      - bc
+      - td3
+      - evaluate
+    outs:
+      - data/confirm/cbc
+
+  fresh_td3bc:
+    desc: TD3+BC, seeds 5-9, seed k from continuous BC seed k
+    wdir: ..
+    cmd: >-
+      flock train --stage offline --algo td3bc --data data/dataset_continuous
+      --init data/confirm/cbc/seed_{seed}/model.pt --out data/confirm/td3bc --seeds 5-9 --no-progress --no-record
+    deps:
+      - data/dataset_continuous
+      - data/confirm/cbc
+      - flock
+    params:
+      - env
+      - reward
+      - td3
+      - offline
+      - evaluate
+    outs:
+      - data/confirm/td3bc
+
+  fresh_td3:
+    desc: TD3 fine-tuning, the default (a policy set, margin 0.3), seeds 5-9
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo td3 --init data/confirm/td3bc/seed_{seed}/model.pt --out data/confirm/td3
+      --seeds 5-9 --no-progress --no-record
+    deps:
+      - data/confirm/td3bc
+      - flock
+    params:
+      - env
+      - reward
+      - td3
+      - evaluate
+      - online
+    outs:
+      - data/confirm/td3
+
+  fresh_td3_wsrl_bc5:
+    desc: TD3 fine-tuning, the earlier default (WSRL, critic warm-up, BC term 5), seeds 5-9
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo td3 --init data/confirm/td3bc/seed_{seed}/model.pt --out
+      data/confirm/td3_wsrl_bc5 --seeds 5-9 --no-progress --no-record --set td3.finetune_method=wsrl --set td3.finetune_bc_weight=5
+    deps:
+      - data/confirm/td3bc
+      - flock
+    params:
+      - env
+      - reward
+      - td3
+      - evaluate
+      - online
+    outs:
+      - data/confirm/td3_wsrl_bc5
+
   finetune_report:
-    desc: each fine-tuning method over seeds against its TD3+BC start and the default (seeds_td3)
+    desc: each fine-tuning method over seeds against its TD3+BC start, the default and the earlier default; the default against the earlier one on fresh seeds; the curves
     wdir: ..
     cmd:
       - >-
-        flock aggregate data/seeds --out data/finetune/report --compare td3:td3bc --compare td3_rlpd:td3bc --compare td3_wsrl:td3bc
-        --compare td3_critic_warmup:td3bc --compare td3_bc_kept:td3bc --compare td3_wsrl_warmup:td3bc
-        --compare td3_wsrl_long:td3bc --compare td3_wsrl_slow:td3bc --compare
-        td3_wsrl_bc20:td3bc --compare td3_wsrl_bc_slow:td3bc --compare td3_rlpd:td3 --compare td3_wsrl:td3 --compare
-        td3_critic_warmup:td3 --compare td3_bc_kept:td3 --compare td3_wsrl_warmup:td3 --compare
-        td3_wsrl_long:td3 --compare td3_wsrl_slow:td3 --compare td3_wsrl_bc20:td3
-        --compare td3_wsrl_bc_slow:td3 --compare td3_gamma99:td3bc --compare td3_gamma99:td3
-        --compare td3_wsrl_bc20_anneal:td3bc --compare td3_wsrl_bc20_anneal:td3 --compare td3_wsrl_bc20_anneal:td3_wsrl_bc20
+        flock aggregate data/seeds --out data/finetune/report --compare td3:td3bc --compare td3_wsrl_bc5:td3bc
+        --compare td3_wsrl_bc5:td3 --compare td3_rlpd:td3bc --compare td3_rlpd:td3 --compare td3_rlpd:td3_wsrl_bc5
+        --compare td3_wsrl:td3bc --compare td3_wsrl:td3 --compare td3_wsrl:td3_wsrl_bc5 --compare
+        td3_critic_warmup:td3bc --compare td3_critic_warmup:td3 --compare td3_critic_warmup:td3_wsrl_bc5 --compare
+        td3_bc_kept:td3bc --compare td3_bc_kept:td3 --compare td3_bc_kept:td3_wsrl_bc5 --compare
+        td3_wsrl_warmup:td3bc --compare td3_wsrl_warmup:td3 --compare td3_wsrl_warmup:td3_wsrl_bc5 --compare
+        td3_wsrl_long:td3bc --compare td3_wsrl_long:td3 --compare td3_wsrl_long:td3_wsrl_bc5 --compare
+        td3_wsrl_slow:td3bc --compare td3_wsrl_slow:td3 --compare td3_wsrl_slow:td3_wsrl_bc5 --compare
+        td3_wsrl_bc20:td3bc --compare td3_wsrl_bc20:td3 --compare td3_wsrl_bc20:td3_wsrl_bc5 --compare
+        td3_wsrl_bc_slow:td3bc --compare td3_wsrl_bc_slow:td3 --compare td3_wsrl_bc_slow:td3_wsrl_bc5 --compare
+        td3_gamma99:td3bc --compare td3_gamma99:td3 --compare td3_gamma99:td3_wsrl_bc5 --compare
+        td3_wsrl_bc20_anneal:td3bc --compare td3_wsrl_bc20_anneal:td3 --compare td3_wsrl_bc20_anneal:td3_wsrl_bc5
+        --compare td3_pex:td3bc --compare td3_pex:td3 --compare td3_pex:td3_wsrl_bc5 --compare td3_pex_free:td3bc
+        --compare td3_pex_free:td3 --compare td3_pex_free:td3_wsrl_bc5 --compare td3_pex_m01:td3bc --compare
+        td3_pex_m01:td3 --compare td3_pex_m01:td3_wsrl_bc5 --compare td3_pex_m02:td3bc --compare td3_pex_m02:td3
+        --compare td3_pex_m02:td3_wsrl_bc5 --compare td3_pex_m05:td3bc --compare td3_pex_m05:td3 --compare
+        td3_pex_m05:td3_wsrl_bc5 --compare td3_wsrl_bc20_anneal:td3_wsrl_bc20
       - >-
-        python benchmarks/finetune_split.py data/seeds/td3 data/seeds/td3_rlpd data/seeds/td3_wsrl data/seeds/td3_critic_warmup
-        data/seeds/td3_bc_kept data/seeds/td3_wsrl_warmup data/seeds/td3_wsrl_long data/seeds/td3_wsrl_slow
-        data/seeds/td3_wsrl_bc20 data/seeds/td3_wsrl_bc_slow data/seeds/td3_gamma99 data/seeds/td3_wsrl_bc20_anneal
-        --start data/seeds/td3bc
-        --json data/finetune/report/split.json
+        python benchmarks/finetune_split.py data/seeds/td3 data/seeds/td3_wsrl_bc5 data/seeds/td3_rlpd
+        data/seeds/td3_wsrl data/seeds/td3_critic_warmup data/seeds/td3_bc_kept data/seeds/td3_wsrl_warmup
+        data/seeds/td3_wsrl_long data/seeds/td3_wsrl_slow data/seeds/td3_wsrl_bc20 data/seeds/td3_wsrl_bc_slow
+        data/seeds/td3_gamma99 data/seeds/td3_wsrl_bc20_anneal data/seeds/td3_pex data/seeds/td3_pex_free
+        data/seeds/td3_pex_m01 data/seeds/td3_pex_m02 data/seeds/td3_pex_m05 --start data/seeds/td3bc --json
+        data/finetune/report/split.json
+      - >-
+        flock aggregate data/confirm --out data/finetune/fresh --compare td3:td3bc --compare td3_wsrl_bc5:td3bc
+        --compare td3:td3_wsrl_bc5
+      - >-
+        python benchmarks/finetune_split.py data/confirm/td3 data/confirm/td3_wsrl_bc5 --start data/confirm/td3bc
+        --json data/finetune/fresh/split.json
+      - >-
+        flock aggregate data/seeds --out data/finetune/curves --group td3_rlpd="RLPD (the first default)"
+        --group td3_wsrl=WSRL --group td3_wsrl_bc5="WSRL, critic warm-up, BC term at weight 5 (the earlier default)"
+        --group td3_wsrl_bc20="the same, BC term at weight 20" --group td3_pex_free="policy set, margin 0"
+        --group td3="policy set, margin 0.3 (the default)"
+      - >-
+        flock aggregate data/seeds --out data/finetune/discrete --group offline --group online
     deps:
       - data/seeds/td3bc
+      - data/seeds/offline
+      - data/seeds/online
       - data/seeds/td3
+      - data/seeds/td3_wsrl_bc5
       - data/seeds/td3_rlpd
       - data/seeds/td3_wsrl
       - data/seeds/td3_critic_warmup
@@ -1539,10 +1719,21 @@ stages:
       - data/seeds/td3_wsrl_bc_slow
       - data/seeds/td3_gamma99
       - data/seeds/td3_wsrl_bc20_anneal
+      - data/seeds/td3_pex
+      - data/seeds/td3_pex_free
+      - data/seeds/td3_pex_m01
+      - data/seeds/td3_pex_m02
+      - data/seeds/td3_pex_m05
+      - data/confirm/td3bc
+      - data/confirm/td3
+      - data/confirm/td3_wsrl_bc5
       - benchmarks/finetune_split.py
       - flock
     outs:
       - data/finetune/report
+      - data/finetune/fresh
+      - data/finetune/curves
+      - data/finetune/discrete
 
   # The flock study (docs/many_learners.md, "Learning as a flock"): each algorithm trained with k learners in
   # every world, k in {1, 3, 10}, on datasets of as many learner-steps as the main ones (1000 worlds of one
@@ -1671,7 +1862,7 @@ stages:
     wdir: ..
     cmd: >-
       flock train --stage online --algo td3 --init data/flock/td3bc_k3/seed_{seed}/model.pt
-      --out data/flock/td3_k3 --seeds 3 --set env.learners=3 --no-progress --no-record
+      --out data/flock/td3_k3 --seeds 3 --set env.learners=3 --no-progress --no-record --set td3.finetune_method=wsrl --set td3.finetune_bc_weight=5
     deps:
       - data/flock/td3bc_k3
       - flock
@@ -1824,7 +2015,7 @@ stages:
     wdir: ..
     cmd: >-
       flock train --stage online --algo td3 --init data/flock/td3bc_k10/seed_{seed}/model.pt
-      --out data/flock/td3_k10 --seeds 3 --set env.learners=10 --no-progress --no-record
+      --out data/flock/td3_k10 --seeds 3 --set env.learners=10 --no-progress --no-record --set td3.finetune_method=wsrl --set td3.finetune_bc_weight=5
     deps:
       - data/flock/td3bc_k10
       - flock
@@ -2052,7 +2243,7 @@ stages:
       - flock evaluate --set env.learners=10 --each seed_0=data/seeds/td3bc/seed_0/model.pt --each seed_1=data/seeds/td3bc/seed_1/model.pt --each seed_2=data/seeds/td3bc/seed_2/model.pt --each seed_3=data/seeds/td3bc/seed_3/model.pt --each seed_4=data/seeds/td3bc/seed_4/model.pt --out data/flock/deployed/td3bc_k1 --no-record
       - flock evaluate --set env.learners=10 --each seed_0=data/flock/td3bc_k3/seed_0/model.pt --each seed_1=data/flock/td3bc_k3/seed_1/model.pt --each seed_2=data/flock/td3bc_k3/seed_2/model.pt --out data/flock/deployed/td3bc_k3 --no-record
       - flock evaluate --set env.learners=10 --each seed_0=data/flock/td3bc_k10/seed_0/model.pt --each seed_1=data/flock/td3bc_k10/seed_1/model.pt --each seed_2=data/flock/td3bc_k10/seed_2/model.pt --out data/flock/deployed/td3bc_k10 --no-record
-      - flock evaluate --set env.learners=10 --each seed_0=data/seeds/td3/seed_0/model.pt --each seed_1=data/seeds/td3/seed_1/model.pt --each seed_2=data/seeds/td3/seed_2/model.pt --each seed_3=data/seeds/td3/seed_3/model.pt --each seed_4=data/seeds/td3/seed_4/model.pt --out data/flock/deployed/td3_k1 --no-record
+      - flock evaluate --set env.learners=10 --each seed_0=data/seeds/td3_wsrl_bc5/seed_0/model.pt --each seed_1=data/seeds/td3_wsrl_bc5/seed_1/model.pt --each seed_2=data/seeds/td3_wsrl_bc5/seed_2/model.pt --each seed_3=data/seeds/td3_wsrl_bc5/seed_3/model.pt --each seed_4=data/seeds/td3_wsrl_bc5/seed_4/model.pt --out data/flock/deployed/td3_k1 --no-record
       - flock evaluate --set env.learners=10 --each seed_0=data/flock/td3_k3/seed_0/model.pt --each seed_1=data/flock/td3_k3/seed_1/model.pt --each seed_2=data/flock/td3_k3/seed_2/model.pt --out data/flock/deployed/td3_k3 --no-record
       - flock evaluate --set env.learners=10 --each seed_0=data/flock/td3_k10/seed_0/model.pt --each seed_1=data/flock/td3_k10/seed_1/model.pt --each seed_2=data/flock/td3_k10/seed_2/model.pt --out data/flock/deployed/td3_k10 --no-record
       - flock evaluate --set env.learners=10 --each seed_0=data/flock/bc_k10_x10/seed_0/model.pt --each seed_1=data/flock/bc_k10_x10/seed_1/model.pt --each seed_2=data/flock/bc_k10_x10/seed_2/model.pt --each seed_3=data/flock/bc_k10_x10/seed_3/model.pt --each seed_4=data/flock/bc_k10_x10/seed_4/model.pt --out data/flock/deployed/bc_k10_x10 --no-record

@@ -390,8 +390,8 @@ class TD3Config(Section):
     finetune_explore_noise: float = _help("exploration noise std when fine-tuning (--init)", 0.05, low=0)
     finetune_bc_weight: float = _help(
         "bc_weight when fine-tuning: keeps TD3+BC's actor loss with this weight on the BC term, towards the "
-        "replayed velocities (0: plain TD3)",
-        5.0,
+        "replayed velocities (0: plain TD3, as the policy set's learning actor is by default)",
+        0.0,
         low=0,
     )
     symmetric_sampling: bool = _help(
@@ -399,11 +399,12 @@ class TD3Config(Section):
         "(RLPD); false: the dataset only seeds the replay",
         True,
     )
-    finetune_method: str = _finetune_method("wsrl")
+    finetune_method: str = _finetune_method("pex")
     wsrl_steps: int = _wsrl_steps()
     pex_margin: float = _help(
         "finetune_method pex: the learned actor's velocity is taken where the critics value it more than "
-        "this above the start actor's (the smaller critic's Q; 0: wherever it is higher)",
-        0.0,
+        "this above the start actor's (the smaller critic's Q, about -6.5 at the start; 0: wherever it is "
+        "higher; docs/finetuning.md)",
+        0.3,
         low=0,
     )

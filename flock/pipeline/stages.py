@@ -48,7 +48,7 @@ CONTINUOUS = Chain(
     (
         TrainStep("cbc", "bc", algo="cbc", data="generate_continuous"),
         TrainStep("td3bc", "offline", algo="td3bc", init="cbc", data="generate_continuous"),
-        TrainStep("td3", "online", algo="td3", init="td3bc"),  # WSRL, td3.finetune_method: no dataset
+        TrainStep("td3", "online", algo="td3", init="td3bc"),  # a policy set (td3.finetune_method pex): no dataset
     ),
 )
 #: The main pipeline's chains; after them every policy is evaluated, then the report is written.

@@ -20,7 +20,7 @@ SMALL = [
     "bc.eval_episodes=2", "offline.eval_episodes=2", "online.eval_episodes=2", "td3.eval_episodes=2", "evaluate.episodes=2",
     "online.steps=120", "online.finetune_steps=120", "online.num_envs=4", "online.learning_starts=40",
     "online.checkpoint_every=120", "online.eval_every=60", "td3.random_steps=40", "td3.batch_size=16",
-    "td3.finetune_critic_warmup=20", "td3.wsrl_steps=60",
+    "td3.finetune_critic_warmup=20", "td3.wsrl_steps=60", "td3.finetune_method=wsrl",
 ]  # fmt: skip
 
 
@@ -94,9 +94,7 @@ def test_wsrl_acts_with_the_start_policy_alone_for_wsrl_steps(algo, td3_model, d
 
 
 def test_wsrl_is_the_run_without_data_that_starts_learning_after_wsrl_steps(td3_model, tmp_path):
-    """The default method equals a run without --data whose updates start after wsrl_steps: the same weights."""
-    default = load_config(None, []).td3
-    assert (default.finetune_method, default.finetune_critic_warmup, default.finetune_bc_weight) == ("wsrl", 5000, 5)
+    """WSRL equals a run without --data whose updates start after wsrl_steps: the same weights."""
     assert _train(tmp_path / "wsrl", td3_model, "td3.wsrl_steps=60").exit_code == 0
     plain = ("td3.finetune_method=dataset", "online.learning_starts=60")
     assert _train(tmp_path / "plain", td3_model, *plain).exit_code == 0
@@ -283,3 +281,9 @@ def test_a_method_the_algorithm_does_not_have_is_one_line(algo, td3_model, ddqn_
     methods = "dataset, wsrl, pex" if algo == "td3" else "dataset, wsrl"
     want = f"{algo}.finetune_method: --algo {algo} has no method calql (its methods: {methods})"
     assert r.output.strip() == f"flock: error: {want}"
+
+
+def test_td3_fine_tunes_as_a_policy_set_by_default():
+    """The default that measured best (docs/finetuning.md): a policy set, margin 0.3, no BC term, critic warm-up."""
+    t = load_config(None, []).td3
+    assert (t.finetune_method, t.pex_margin, t.finetune_bc_weight, t.finetune_critic_warmup) == ("pex", 0.3, 0, 5000)

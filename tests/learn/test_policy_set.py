@@ -53,7 +53,7 @@ def start(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def pex_run(start, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("pex") / "run"
-    r = _train(out, start, PEX)
+    r = _train(out, start, PEX, "td3.pex_margin=0.01")
     assert r.exit_code == 0, r.output
     return out / "model.pt"
 
@@ -82,13 +82,14 @@ def test_a_policy_set_keeps_its_start_frozen_and_acts_by_its_critics(start, pex_
     with torch.no_grad():
         a_new, a_old = new(x)[0].numpy(), old(x)[0].numpy()
         q = [policy.critic(x, torch.as_tensor(a)[None]).min(-2).values[0].numpy() for a in (a_old, a_new)]
-    want = np.where((q[1] > q[0])[:, None], a_new, a_old)  # the rule, written out once more
+    assert policy.margin == pytest.approx(0.01)  # the run's own margin, from its saved config
+    want = np.where((q[1] > q[0] + 0.01)[:, None], a_new, a_old)  # the rule, written out once more
     assert np.array_equal(policy(obs), want)
-    assert 0 < (q[1] > q[0]).mean() < 1 or not np.allclose(a_new, a_old)
+    assert not np.allclose(a_new, a_old)
 
 
 def test_the_critics_back_up_the_sets_choice_at_the_next_state(start):
-    cfg = load_config(None, [*SMALL, PEX])
+    cfg = load_config(None, [*SMALL, PEX, "td3.pex_margin=0.05"])
     algo = TD3.from_config(cfg, "online", device=torch.device("cpu"), obs_mean=np.zeros(11), obs_std=np.ones(11),
                            init=start)  # fmt: skip
     algo.ready()
@@ -100,7 +101,7 @@ def test_the_critics_back_up_the_sets_choice_at_the_next_state(start):
         a_new, a_old = algo.actor_target(nxt), algo.start(nxt)
         q_new, q_old = (algo.critic_target(nxt, a).min(-2).values for a in (a_new, a_old))
         got = algo.target_actions(nxt, None)
-    picked = q_new > q_old
+    picked = q_new > q_old + 0.05
     assert 0 < picked.float().mean() < 1
     assert torch.equal(got[picked], a_new[picked]) and torch.equal(got[~picked], a_old[~picked])
 

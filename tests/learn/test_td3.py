@@ -300,11 +300,11 @@ def test_fine_tuning_starts_from_the_td3bc_actor_and_critics(runs):
     algo = TD3.from_config(cfg, "online", device=torch.device("cpu"), obs_mean=np.zeros(11), obs_std=np.ones(11),
                init=runs["td3bc"] / "model.pt")  # fmt: skip
     saved = torch.load(runs["td3bc"] / "model.pt", weights_only=True)["model"]
-    for k, v in algo.member(0).state_dict().items():
-        assert torch.equal(v, saved[k]), k
+    for k, v in algo.member(0).state_dict().items():  # the policy set's frozen start is the same actor
+        assert torch.equal(v, saved[k.replace("start.", "actor.", 1)]), k
     assert algo.total == cfg.online.finetune_steps
     assert algo.actor_opt.opt.param_groups[0]["lr"] == cfg.td3.finetune_actor_lr
-    assert algo.offline_fraction == 0.0 and algo.finetune_method == "wsrl"  # the default: no dataset
+    assert algo.offline_fraction == 0.0 and algo.finetune_method == "pex"  # the default: no dataset
     rlpd = TD3.from_config(small_cfg("td3.finetune_method=dataset"), "online", device=torch.device("cpu"),
                            obs_mean=np.zeros(11), obs_std=np.ones(11), init=runs["td3bc"] / "model.pt")  # fmt: skip
     assert rlpd.offline_fraction == 0.5 and rlpd.learning_starts == cfg.online.learning_starts
