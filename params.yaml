@@ -120,6 +120,10 @@ ddqn:
   cql_alpha: 0.0
   all_actions: false
   freeze_bn: false
+  # evaluations during training: the driver's 20 from scratch (the paper's curve), 600 offline and when
+  # fine-tuning, so that "best" and "last five" mean something (docs/finetuning.md)
+  eval_episodes: 0
+  offline_eval_episodes: 600
   # offline_all_actions: every stored state backs up all nine actions, their rewards and next states
   # recomputed from the stored worlds; with offline_all_actions: false, offline_cql_alpha 1.0 works best
   offline_lr: 0.0001
@@ -132,6 +136,7 @@ ddqn:
   finetune_eps_start: 0.05
   finetune_cql_alpha: 0.1
   finetune_freeze_bn: true
+  finetune_eval_episodes: 600
   finetune_method: dataset
   wsrl_steps: 5000
 drqn:

@@ -55,7 +55,10 @@ SHORT = {
     "td3": "TD3 fine-tuning",
 }
 #: Figures copied beside the pages: (output folder's file, page file).
-MAIN_FIGURES = (("learning_curves.png", "learning_curves.png"), ("frame_strip.png", "frame_strip.png"))
+MAIN_FIGURES = (
+    ("learning_curves.png", "learning_curves.png"), ("continuous_curves.png", "continuous_curves.png"),
+    ("frame_strip.png", "frame_strip.png"),
+)
 SEED_FIGURES = (("learning_curves.png", "seeds_learning_curves.png"), ("scores.png", "seeds_scores.png"))
 
 

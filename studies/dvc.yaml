@@ -27,7 +27,7 @@ stages:
     wdir: ..
     cmd: >-
       flock train --stage offline --data data/dataset --init data/seeds/bc/seed_{seed}/model.pt
-      --out data/seeds/offline --seeds 5 --no-progress --no-record --set offline.eval_episodes=600
+      --out data/seeds/offline --seeds 5 --no-progress --no-record
     deps:
       - data/dataset
       - data/seeds/bc
@@ -45,7 +45,7 @@ stages:
     wdir: ..
     cmd: >-
       flock train --stage online --init data/seeds/offline/seed_{seed}/model.pt --data data/dataset
-      --out data/seeds/online --seeds 5 --no-progress --no-record --set online.eval_episodes=600
+      --out data/seeds/online --seeds 5 --no-progress --no-record
     deps:
       - data/dataset
       - data/seeds/offline

@@ -123,6 +123,7 @@ NOT_BUDGETS = {
     "td3.finetune_random_steps": "0 already: fine-tuning takes no random steps",
     "env.episode_steps": "the episode length is part of the task (docs/spec.md, section 2), not a budget",
     "generate.shard_episodes": "how episodes are split into files, not how many there are",
+    "ddqn.eval_episodes": "0 already: from scratch the driver's online.eval_episodes, which the profile sets",
 }
 BUDGET_NAME = re.compile(r"(steps|episodes|epochs|_every|warmup|learning_starts)$")
 

@@ -196,6 +196,18 @@ class DDQNConfig(Section):
         False,
     )
     freeze_bn: bool = _help("keep BatchNorm on its running statistics while training", False)
+    eval_episodes: int = _help(
+        "episodes of each evaluation during training, in place of the driver's <stage>.eval_episodes (0): "
+        "from scratch the paper's 20",
+        0,
+        low=0,
+    )
+    offline_eval_episodes: int = _help(
+        "eval_episodes offline: 600 put the standard error of a score near 0.005, where 20 leave it near 0.03 "
+        "(docs/finetuning.md)",
+        600,
+        low=0,
+    )
     offline_lr: float = _help("lr offline", 1e-4, above=0)
     offline_batch_size: int = _help("batch_size offline", 256, low=1)
     offline_target_update: int = _help("target_update offline (in updates)", 2000, low=1)
@@ -217,6 +229,7 @@ class DDQNConfig(Section):
     finetune_freeze_bn: bool = _help(
         "freeze_bn when fine-tuning: keep BatchNorm on the checkpoint's running statistics", True
     )
+    finetune_eval_episodes: int = _help("eval_episodes when fine-tuning from a checkpoint (--init)", 600, low=0)
     finetune_method: str = _finetune_method("dataset")
     wsrl_steps: int = _wsrl_steps()
 

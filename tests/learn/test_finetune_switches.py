@@ -287,3 +287,32 @@ def test_td3_fine_tunes_as_a_policy_set_by_default():
     """The default that measured best (docs/finetuning.md): a policy set, margin 0.3, no BC term, critic warm-up."""
     t = load_config(None, []).td3
     assert (t.finetune_method, t.pex_margin, t.finetune_bc_weight, t.finetune_critic_warmup) == ("pex", 0.3, 0, 5000)
+
+
+@pytest.mark.parametrize(
+    ("stage", "finetune", "want"), [("offline", False, 600), ("online", True, 600), ("online", False, 20)]
+)
+def test_double_dqn_evaluates_on_600_episodes_offline_and_fine_tuning_and_20_from_scratch(stage, finetune, want):
+    """The defaults (docs/finetuning.md): the paper's 20 for the from-scratch curve, 600 where best and last five
+    must mean something."""
+    from flock.config import for_stage
+
+    cfg = load_config(None, [])
+    assert (for_stage(cfg.ddqn, stage, finetune).eval_episodes or cfg.run(stage).eval_episodes) == want
+
+
+@pytest.mark.parametrize(("init", "want"), [(True, 3), (False, 2)])
+def test_double_dqn_fine_tuning_evaluates_on_its_own_episodes(ddqn_model, tmp_path, monkeypatch, init, want):
+    seen = []
+    real = drivers.evaluate
+
+    def counting(policy, cfg, episodes=None, **kw):
+        seen.append(episodes)
+        return real(policy, cfg, episodes=episodes, **kw)
+
+    monkeypatch.setattr(drivers, "evaluate", counting)
+    more = ["--init", str(ddqn_model)] if init else []
+    r = runner.invoke(app, ["train", "--stage", "online", "--algo", "ddqn", *more, "--out", str(tmp_path / "o"),
+                            "--no-progress", "--no-record", *sets("ddqn.finetune_eval_episodes=3")])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert len(seen) >= 2 and set(seen) == {want}  # from scratch: online.eval_episodes (2 here)

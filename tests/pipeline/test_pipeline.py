@@ -29,7 +29,8 @@ def tiny_profile(params: dict) -> dict:
         steps=400, finetune_steps=300, learning_starts=100, checkpoint_every=200, eval_every=200,
         eval_episodes=4, buffer_size=5000,
     )  # fmt: skip
-    params["ddqn"].update(offline_batch_size=64, target_update=100, eps_decay_steps=300)
+    params["ddqn"].update(offline_batch_size=64, target_update=100, eps_decay_steps=300, offline_eval_episodes=4,
+                          finetune_eval_episodes=4)  # fmt: skip
     params["td3"].update(offline_batch_size=64, eval_episodes=4)
     params["evaluate"].update(episodes=4)
     params["td3"].update(random_steps=100, wsrl_steps=100, finetune_critic_warmup=50)
