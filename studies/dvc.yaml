@@ -1566,6 +1566,24 @@ stages:
     outs:
       - data/seeds/td3_pex_m02
 
+  finetune_td3_pex_bc5:
+    desc: TD3 fine-tuning, the default policy set (margin 0.3) with TD3+BC's actor loss kept at weight 5 on its learning actor; 5 seeds
+    wdir: ..
+    cmd: >-
+      flock train --stage online --algo td3 --init data/seeds/td3bc/seed_{seed}/model.pt --out
+      data/seeds/td3_pex_bc5 --seeds 5 --no-progress --no-record --set td3.finetune_bc_weight=5
+    deps:
+      - data/seeds/td3bc
+      - flock
+    params:
+      - env
+      - reward
+      - td3
+      - evaluate
+      - online
+    outs:
+      - data/seeds/td3_pex_bc5
+
   finetune_td3_wsrl_bc5:
     desc: TD3 fine-tuning, the earlier default - WSRL with its critic warm-up, and TD3+BC's actor loss kept at weight 5; 5 seeds
     wdir: ..
@@ -1681,13 +1699,14 @@ stages:
         --compare td3_pex_free:td3 --compare td3_pex_free:td3_wsrl_bc5 --compare td3_pex_m01:td3bc --compare
         td3_pex_m01:td3 --compare td3_pex_m01:td3_wsrl_bc5 --compare td3_pex_m02:td3bc --compare td3_pex_m02:td3
         --compare td3_pex_m02:td3_wsrl_bc5 --compare td3_pex_m05:td3bc --compare td3_pex_m05:td3 --compare
-        td3_pex_m05:td3_wsrl_bc5 --compare td3_wsrl_bc20_anneal:td3_wsrl_bc20
+        td3_pex_m05:td3_wsrl_bc5 --compare td3_pex_bc5:td3bc --compare td3_pex_bc5:td3 --compare td3_pex_bc5:td3_wsrl_bc5
+        --compare td3_wsrl_bc20_anneal:td3_wsrl_bc20
       - >-
         python benchmarks/finetune_split.py data/seeds/td3 data/seeds/td3_wsrl_bc5 data/seeds/td3_rlpd
         data/seeds/td3_wsrl data/seeds/td3_critic_warmup data/seeds/td3_bc_kept data/seeds/td3_wsrl_warmup
         data/seeds/td3_wsrl_long data/seeds/td3_wsrl_slow data/seeds/td3_wsrl_bc20 data/seeds/td3_wsrl_bc_slow
         data/seeds/td3_gamma99 data/seeds/td3_wsrl_bc20_anneal data/seeds/td3_pex data/seeds/td3_pex_free
-        data/seeds/td3_pex_m01 data/seeds/td3_pex_m02 data/seeds/td3_pex_m05 --start data/seeds/td3bc --json
+        data/seeds/td3_pex_m01 data/seeds/td3_pex_m02 data/seeds/td3_pex_m05 data/seeds/td3_pex_bc5 --start data/seeds/td3bc --json
         data/finetune/report/split.json
       - >-
         flock aggregate data/confirm --out data/finetune/fresh --compare td3:td3bc --compare td3_wsrl_bc5:td3bc
@@ -1724,6 +1743,7 @@ stages:
       - data/seeds/td3_pex_m01
       - data/seeds/td3_pex_m02
       - data/seeds/td3_pex_m05
+      - data/seeds/td3_pex_bc5
       - data/confirm/td3bc
       - data/confirm/td3
       - data/confirm/td3_wsrl_bc5
