@@ -227,9 +227,13 @@ def flat_view(module: nn.Module, pad: int = 64) -> torch.Tensor:
     return flat
 
 
-def set_values(critic: Critic, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-    """The value a policy set chooses by: the smaller of each member's critics (S, B), as TD3's target takes."""
-    return critic(obs, actions).min(-2).values
+def set_velocities(
+    critic: Critic, obs: torch.Tensor, start: torch.Tensor, new: torch.Tensor, margin: float
+) -> torch.Tensor:
+    """A policy set's velocities at ``obs`` (S, B, obs_dim): its choice between the start actor's and the
+    learned one's (S, B, 2) by the smaller of each member's critics, as TD3's target takes them."""
+    q_start, q_new = (critic(obs, a).min(-2).values for a in (start, new))
+    return policy_set_choice(start, new, q_start, q_new, margin)
 
 
 class ContinuousPolicy(StatelessPolicy):
@@ -263,8 +267,5 @@ class PolicySet(ContinuousPolicy):
     def act(self, obs: np.ndarray, info: dict | None = None) -> np.ndarray:
         x = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device)
         x = x.reshape(self.actor.members, -1, self.obs_dim)
-        new, start = self.actor(x), self.start(x)
-        chosen = policy_set_choice(
-            start, new, set_values(self.critic, x, start), set_values(self.critic, x, new), self.margin
-        )
+        chosen = set_velocities(self.critic, x, self.start(x), self.actor(x), self.margin)
         return chosen.reshape(-1, ACT_DIM).cpu().numpy()

@@ -59,10 +59,10 @@ def continuous_policy_from_checkpoint(ckpt: dict[str, Any], path: Any, device: s
         return ContinuousPolicy(actor, name=name, device=device)
     cfg = config_from_saved(ckpt["config"])
     state = parts(ckpt["model"], "critic")
-    weights = sorted(k for k in state if k.startswith("net.weights."))
+    weights = sorted((k for k in state if k.startswith("net.weights.")), key=lambda k: int(k.rsplit(".", 1)[1]))
     if not weights:
         raise FlockError(f"{path}: a policy set without the critics that choose between its actors")
-    shapes = [state[k].shape for k in sorted(weights, key=lambda k: int(k.rsplit(".", 1)[1]))]
+    shapes = [state[k].shape for k in weights]
     critic = Critic(
         1, int(shapes[0][0]), tuple(int(s[2]) for s in shapes[:-1]), cfg.td3.negative_slope,
         any(k.startswith("net.ln_weights.") for k in state), actor.obs_dim,

@@ -182,9 +182,9 @@ def test_fine_tuning_moves_the_actor_at_once_without_a_warmup(td3_model):
     assert _finetuning(None, "td3.finetune_critic_warmup=9").warmup == 0  # from scratch: no warm-up
 
 
-@pytest.mark.parametrize(("extra", "want"), [(("td3.eval_episodes=0",), 2), (("td3.eval_episodes=3",), 3)])
-def test_training_evaluations_take_the_algorithms_episodes(tmp_path, monkeypatch, extra, want):
-    seen = []
+def _evaluation_sizes(monkeypatch) -> list[int | None]:
+    """Patch the drivers' evaluation to record the episodes of every call; returns the list it fills."""
+    seen: list[int | None] = []
     real = drivers.evaluate
 
     def counting(policy, cfg, episodes=None, **kw):
@@ -192,6 +192,12 @@ def test_training_evaluations_take_the_algorithms_episodes(tmp_path, monkeypatch
         return real(policy, cfg, episodes=episodes, **kw)
 
     monkeypatch.setattr(drivers, "evaluate", counting)
+    return seen
+
+
+@pytest.mark.parametrize(("extra", "want"), [(("td3.eval_episodes=0",), 2), (("td3.eval_episodes=3",), 3)])
+def test_training_evaluations_take_the_algorithms_episodes(tmp_path, monkeypatch, extra, want):
+    seen = _evaluation_sizes(monkeypatch)
     r = runner.invoke(app, ["train", "--stage", "online", "--algo", "td3", "--out", str(tmp_path / "o"),
                             "--no-progress", "--no-record", *sets(*extra)])  # fmt: skip
     assert r.exit_code == 0, r.output
@@ -303,14 +309,7 @@ def test_double_dqn_evaluates_on_600_episodes_offline_and_fine_tuning_and_20_fro
 
 @pytest.mark.parametrize(("init", "want"), [(True, 3), (False, 2)])
 def test_double_dqn_fine_tuning_evaluates_on_its_own_episodes(ddqn_model, tmp_path, monkeypatch, init, want):
-    seen = []
-    real = drivers.evaluate
-
-    def counting(policy, cfg, episodes=None, **kw):
-        seen.append(episodes)
-        return real(policy, cfg, episodes=episodes, **kw)
-
-    monkeypatch.setattr(drivers, "evaluate", counting)
+    seen = _evaluation_sizes(monkeypatch)
     more = ["--init", str(ddqn_model)] if init else []
     r = runner.invoke(app, ["train", "--stage", "online", "--algo", "ddqn", *more, "--out", str(tmp_path / "o"),
                             "--no-progress", "--no-record", *sets("ddqn.finetune_eval_episodes=3")])  # fmt: skip

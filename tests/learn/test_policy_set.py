@@ -3,6 +3,7 @@ its resume and its bad input."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,12 +13,13 @@ from typer.testing import CliRunner
 
 from flock.cli import app
 from flock.config import load_config
-from flock.learn import drivers, train
 from flock.learn.actor_critic import PolicySet
 from flock.learn.algos import load_policy
 from flock.learn.algos.td3 import TD3
 from flock.learn.continuous import actor_from_checkpoint
 from flock.learn.losses import policy_set_choice
+
+from support.resume import run_straight_and_killed, same_outputs
 
 torch.set_num_threads(1)
 runner = CliRunner()
@@ -106,34 +108,14 @@ def test_the_critics_back_up_the_sets_choice_at_the_next_state(start):
     assert torch.equal(got[picked], a_new[picked]) and torch.equal(got[~picked], a_old[~picked])
 
 
-class Killed(BaseException):
-    pass
-
-
-def test_a_killed_policy_set_run_resumes_to_the_same_bytes(start, tmp_path, monkeypatch):
-    cfg = load_config(None, [*SMALL, PEX])
-    train.train_online(cfg, tmp_path / "straight", algo="td3", init=start)
-    real = drivers.save_checkpoint
-    calls = {"n": 0}
-
-    def crash(path, **kw):
-        real(path, **kw)
-        if Path(path).name == "checkpoint.pt":
-            calls["n"] += 1
-            if calls["n"] == 1:
-                raise Killed
-
-    monkeypatch.setattr(drivers, "save_checkpoint", crash)
-    with pytest.raises(Killed):
-        train.train_online(cfg, tmp_path / "killed", algo="td3", init=start)
-    monkeypatch.undo()
-    train.train_online(cfg, tmp_path / "killed", algo="td3", init=start, resume=True)
-    a = torch.load(tmp_path / "straight" / "model.pt", weights_only=True)["model"]
-    b = torch.load(tmp_path / "killed" / "model.pt", weights_only=True)["model"]
-    assert a.keys() == b.keys() and any(k.startswith("start.") for k in a)
-    assert all(torch.equal(a[k], b[k]) for k in a)
-    for name in ("metrics.json", "curve.csv"):
-        assert (tmp_path / "straight" / name).read_bytes() == (tmp_path / "killed" / name).read_bytes()
+def test_a_policy_set_run_killed_with_sigkill_resumes_to_the_same_bytes(start, tmp_path):
+    """SIGKILL after a checkpoint, then --resume: the same start actor, actor, critics, metrics and curve."""
+    args = [sys.executable, "-m", "flock.cli", "train", "--stage", "online", "--algo", "td3", "--init", str(start),
+            "--no-progress", "--no-record", *sets(PEX, "online.finetune_steps=2400", "online.eval_every=1200",
+                                                  "online.checkpoint_every=240")]  # fmt: skip
+    straight, killed = run_straight_and_killed(args, tmp_path, wait_s=120)
+    same_outputs(straight, killed)
+    assert any(k.startswith("start.") for k in torch.load(killed / "model.pt", weights_only=True)["model"])
 
 
 def _one_line(r, text: str) -> None:

@@ -49,7 +49,7 @@ from flock.learn.actor_critic import (
     PolicySet,
     flat_view,
     parts,
-    set_values,
+    set_velocities,
 )
 from flock.learn.algorithm import Algorithm, Setup
 from flock.learn.checkpoint import check_init_width, saved_obs_dim
@@ -57,7 +57,6 @@ from flock.learn.continuous import check_continuous_init, continuous_policy_from
 from flock.learn.losses import (
     actor_loss,
     critic_loss,
-    policy_set_choice,
     smoothed_target_actions,
     td3_bc_actor_loss,
     td3_target,
@@ -162,20 +161,25 @@ class TD3(Algorithm):
         }  # fmt: skip
 
     def ready(self) -> None:
-        self._explorer = self._policy(self.actor, self.critic, self.start, self.stage)
+        self._explorer = self._policy(self.stage)
 
-    def _policy(self, actor: Actor, critic: Critic, start: Actor | None, name: str) -> ContinuousPolicy:
-        if start is None:
-            return ContinuousPolicy(actor, name, self.device)
-        return PolicySet(actor, start, critic, self.margin, name, self.device)
+    def _policy(self, name: str, k: int | None = None) -> ContinuousPolicy:
+        """The greedy policy of every member (``k`` None: the training networks themselves) or of seed ``k``
+        alone (copies); a policy set's also takes its start actor and critics."""
+
+        def net(m: Any) -> Any:
+            return m if k is None else m.member(k).eval()
+
+        if not self.policy_set:
+            return ContinuousPolicy(net(self.actor), name, self.device)
+        return PolicySet(net(self.actor), net(self.start), net(self.critic), self.margin, name, self.device)
 
     def member(self, k: int) -> ActorCritic:
         start = self.start.member(k) if self.policy_set else None
         return ActorCritic(self.actor.member(k), self.critic.member(k), start)
 
     def policy(self, name: str, k: int = 0) -> ContinuousPolicy:
-        start = self.start.member(k).eval() if self.policy_set else None
-        return self._policy(self.actor.member(k).eval(), self.critic.member(k).eval(), start, name)
+        return self._policy(name, k)
 
     @classmethod
     def policy_from_checkpoint(cls, ckpt: dict[str, Any], path: Any, device: str) -> ContinuousPolicy:
@@ -203,9 +207,7 @@ class TD3(Algorithm):
         the members' clipped ``noise`` when there is any."""
         a = self.actor_target(next_obs)
         if self.policy_set:
-            start = self.start(next_obs)
-            q_start, q_new = (set_values(self.critic_target, next_obs, x) for x in (start, a))
-            a = policy_set_choice(start, a, q_start, q_new, self.margin)
+            a = set_velocities(self.critic_target, next_obs, self.start(next_obs), a, self.margin)
         if noise is None:
             return a
         return smoothed_target_actions(a, noise * self.target_noise, self.noise_clip)
